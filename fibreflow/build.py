@@ -1,0 +1,220 @@
+"""Fibres as LAMMPS sphere chains: one fibre's model, its copies placed in space, the data file.
+
+Data flows scene -> FibreModel (one fibre, local frame) -> System (all fibres placed) ->
+data file / rigid-body file. Nothing here runs LAMMPS.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import mechanics as mech
+from .chain import ChainLayout, chain_layout, element_body, element_sphere_masses, fibre_body, lumped_masses
+from .scene import Scene
+
+
+@dataclass
+class FibreModel:
+    """One fibre in its own frame (axis along +x from the first sphere centre)."""
+
+    kind: str  # "rigid", "joints", "beam"
+    layout: ChainLayout
+    mass: np.ndarray  # per sphere
+    body: mech.Body  # the whole real fibre
+    element: mech.Body  # one sub-element (the whole fibre if rigid)
+    contact_k: float  # contact stiffness, N/m
+    bond_types: list[dict]  # distinct bond coefficient sets (bpm/rotational order below)
+    bond_type_of: np.ndarray  # bond type (1-based) of each layout bond
+    notes: dict = field(default_factory=dict)  # inertia deviations etc., reported in summary.json
+
+    @property
+    def n_spheres(self) -> int:
+        return self.layout.n_spheres
+
+
+def contact_stiffness(scene: Scene, element_mass: float) -> float:
+    c = scene["contact"]
+    k = mech.paper_contact_stiffness(element_mass) if c["stiffness"] == "paper" else float(c["stiffness"])
+    return k * c["stiffness_scale"]
+
+
+def fibre_model(scene: Scene) -> FibreModel:
+    f = scene["fibre"]
+    lay = chain_layout(f)
+    d, r = lay.d, lay.d / 2.0
+    body = fibre_body(f)
+    rigid = f["model"] == "rigid"
+    kind = "rigid" if rigid else ("joints" if f["flex_mode"] == "joints" else "beam")
+    if kind == "joints" and f["n_elem"] == 1:
+        kind = "rigid"  # one element, no joint: the rigid fibre
+    elem = body if kind == "rigid" else element_body(f)
+    k = contact_stiffness(scene, elem.mass)
+    notes: dict = {}
+    zeta = f["joint_damping"]
+    E, G = f["young_modulus"], f["shear_modulus"]
+
+    if kind == "rigid":
+        mass = np.full(lay.n_spheres, body.mass / lay.n_spheres)  # exact body values come from the infile
+        notes["inertia"] = "exact spherocylinder mass and inertia (fix rigid/small infile)"
+        bond_types, type_of = [], np.zeros(0, int)
+    elif kind == "joints":
+        m = lay.per_elem
+        mass = np.empty(lay.n_spheres)
+        worst = 0.0
+        for e in range(f["n_elem"]):
+            idx = slice(e * m, (e + 1) * m)
+            s_loc = lay.s[idx] - lay.s[idx].mean()
+            mass[idx], err = element_sphere_masses(s_loc, elem, r)
+            worst = max(worst, abs(err))
+        notes["inertia"] = (
+            f"element mass exact; transverse inertia within {worst:.1e}; axial inertia of the sphere chain "
+            f"0.4 M r^2 is {0.4 * elem.mass * r * r / elem.i_axial - 1:+.1%} off the spherocylinder's"
+        )
+        notes["axial_inertia_deviation"] = 0.4 * elem.mass * r * r / elem.i_axial - 1.0
+        # Appendix A: stretch and shear = contact stiffness, bending EI/L_e, torsion GJ/L_e
+        stiff = {"kr": k, "ks": k, "kb": mech.joint_bending_stiffness(E, d, lay.L_e),
+                 "kt": mech.joint_torsion_stiffness(G, d, lay.L_e)}
+        # reduced inertia of the two elements: bending about the joint point, twist about the axis
+        arm = m * lay.spacing / 2.0  # element centre to joint
+        i_bend = elem.i_transverse + elem.mass * arm * arm
+        i_twist = 0.4 * elem.mass * r * r  # what the engine's element really has
+        damp = mech.bond_damping(zeta, stiff, lay.spacing, mech.reduced(elem.mass, elem.mass),
+                                 mech.reduced(i_bend, i_bend), mech.reduced(i_twist, i_twist))
+        bond_types = [{**stiff, **damp}]
+        type_of = np.ones(len(lay.bonds), int)
+    else:  # beam
+        mass = lumped_masses(f, lay)
+        stiff = mech.beam_bond_stiffness(E, G, d, lay.spacing)
+        inertia = 0.4 * mass * r * r
+        sets: dict[tuple, int] = {}
+        bond_types, type_of = [], np.zeros(len(lay.bonds), int)
+        for b, (i, j) in enumerate(lay.bonds):
+            arm = lay.spacing / 2.0
+            ib = (inertia[i] + mass[i] * arm**2, inertia[j] + mass[j] * arm**2)
+            damp = mech.bond_damping(zeta, stiff, lay.spacing, mech.reduced(mass[i], mass[j]),
+                                     mech.reduced(*ib), mech.reduced(inertia[i], inertia[j]))
+            key = tuple(round(v, 12) for v in damp.values())
+            if key not in sets:
+                sets[key] = len(bond_types) + 1
+                bond_types.append({**stiff, **damp})
+            type_of[b] = sets[key]
+        lin = float(mass.sum() * r * r * 0.4)
+        notes["inertia"] = (
+            f"fibre mass exact, distributed as the real spherocylinder; sphere rotational inertia 0.4 m r^2: "
+            f"axial {lin / body.i_axial - 1:+.1%} off the spherocylinder's"
+        )
+        notes["axial_inertia_deviation"] = lin / body.i_axial - 1.0
+    return FibreModel(kind, lay, mass, body, elem, k, bond_types, type_of, notes)
+
+
+def bond_coeff_values(bt: dict) -> list[float]:
+    """bond_coeff order as bond_bpm_rotational.cpp reads it:
+    Kr Ks Kt Kb Fcr Fcs Tct Tcb gamma_n gamma_s gamma_r gamma_t (no breaking: huge critical values)."""
+    big = 1e30
+    return [bt["kr"], bt["ks"], bt["kt"], bt["kb"], big, big, big, big,
+            bt["gamma_n"], bt["gamma_s"], bt["gamma_r"], bt["gamma_t"]]
+
+
+@dataclass
+class System:
+    """All fibres placed: the contents of the LAMMPS data file."""
+
+    model: FibreModel
+    x: np.ndarray  # (N, 3)
+    fibre: np.ndarray  # fibre id (1-based) of each sphere
+    elem: np.ndarray  # element index (1-based) within its fibre
+    mass: np.ndarray
+    diameter: float
+    bonds: np.ndarray  # (n_bonds, 3): type, atom id 1, atom id 2
+    axes: np.ndarray  # (n_fibres, 3) unit axis of each fibre (first to last sphere)
+    starts: np.ndarray  # (n_fibres, 3) first sphere centre of each fibre
+    box: np.ndarray  # (3, 2)
+
+    @property
+    def n_atoms(self) -> int:
+        return len(self.x)
+
+    @property
+    def n_fibres(self) -> int:
+        return len(self.axes)
+
+    @property
+    def body(self) -> np.ndarray:
+        """Rigid-body id of each sphere: the element (joints), the fibre (rigid), 0 (beam)."""
+        kind = self.model.kind
+        if kind == "joints":
+            return (self.fibre - 1) * self.model.layout.n_elem + self.elem
+        if kind == "rigid":
+            return self.fibre.copy()
+        return np.zeros_like(self.fibre)
+
+
+def place_fibres(model: FibreModel, starts: np.ndarray, axes: np.ndarray, box: np.ndarray) -> System:
+    """Copies of the fibre with their first sphere at ``starts`` and axes along ``axes``."""
+    starts = np.atleast_2d(np.asarray(starts, float))
+    axes = np.atleast_2d(np.asarray(axes, float))
+    axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
+    lay = model.layout
+    nf, ns = len(starts), lay.n_spheres
+    x = (starts[:, None, :] + lay.s[None, :, None] * axes[:, None, :]).reshape(-1, 3)
+    fibre = np.repeat(np.arange(1, nf + 1), ns)
+    elem = np.tile(lay.elem, nf)
+    mass = np.tile(model.mass, nf)
+    if len(lay.bonds):
+        off = (np.arange(nf) * ns)[:, None, None]
+        pairs = (lay.bonds[None, :, :] + off + 1).reshape(-1, 2)
+        types = np.tile(model.bond_type_of, nf)
+        bonds = np.column_stack([types, pairs])
+    else:
+        bonds = np.zeros((0, 3), int)
+    return System(model, x, fibre, elem, mass, lay.d, bonds, axes, starts, np.asarray(box, float))
+
+
+def sphere_density(mass: np.ndarray, d: float) -> np.ndarray:
+    return mass / (math.pi / 6.0 * d**3)
+
+
+def _g(v: float) -> str:
+    return repr(float(v))
+
+
+def data_file_text(sys_: System, title: str) -> str:
+    """LAMMPS data file, atom_style bpm/sphere (id mol type diameter density x y z), plus the
+    custom section Elements read into i_elem (docs/files.md)."""
+    n_bt = max(1, len(sys_.model.bond_types))
+    rho = sphere_density(sys_.mass, sys_.diameter)
+    out = [f"# {title}", "", f"{sys_.n_atoms} atoms", "1 atom types"]
+    if len(sys_.bonds):
+        out += [f"{len(sys_.bonds)} bonds", f"{n_bt} bond types"]
+    out.append("")
+    for ax, (lo, hi) in zip("xyz", sys_.box):
+        out.append(f"{_g(lo)} {_g(hi)} {ax}lo {ax}hi")
+    # molecule id = fibre (contacts inside a fibre are excluded by molecule/intra); the element
+    # index is the custom property i_elem; a joints-mode rigid body is (mol - 1) * n_elem + i_elem
+    mol = sys_.fibre
+    out += ["", "Atoms # bpm/sphere", ""]
+    for i in range(sys_.n_atoms):
+        x, y, z = sys_.x[i]
+        out.append(f"{i + 1} {mol[i]} 1 {_g(sys_.diameter)} {_g(rho[i])} {_g(x)} {_g(y)} {_g(z)}")
+    if len(sys_.bonds):
+        out += ["", "Bonds", ""]
+        for b, (t, i, j) in enumerate(sys_.bonds):
+            out.append(f"{b + 1} {t} {i} {j}")
+    out += ["", "Elements", ""] + [f"{i + 1} {v}" for i, v in enumerate(sys_.elem)]
+    return "\n".join(out) + "\n"
+
+
+def rigid_infile_text(sys_: System) -> str:
+    """fix rigid/small infile: exact spherocylinder mass and inertia of each rigid fibre.
+    Columns: id mass xcm ycm zcm ixx iyy izz ixy ixz iyz vxcm vycm vzcm lx ly lz ixcm iycm izcm."""
+    m = sys_.model
+    half = m.layout.axis_length / 2.0
+    lines = ["# fibreflow rigid bodies: exact spherocylinder mass properties", str(sys_.n_fibres)]
+    for f in range(sys_.n_fibres):
+        c = sys_.starts[f] + half * sys_.axes[f]
+        I = mech.inertia_tensor(m.body, sys_.axes[f])
+        vals = [m.body.mass, *c, I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2], 0, 0, 0, 0, 0, 0, 0, 0, 0]
+        lines.append(f"{f + 1} " + " ".join(_g(v) for v in vals))
+    return "\n".join(lines) + "\n"

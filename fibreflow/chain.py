@@ -1,0 +1,129 @@
+"""The sphere chain of one fibre: where its spheres sit, which element each belongs to,
+and how the real spherocylinder's mass is shared among them. Pure geometry, no engine.
+
+Conventions (docs/model.md): L = aspect_ratio * d is the whole length including both
+hemispherical ends; the axis between the two end-sphere centres has length L - d. A
+flexible fibre of n_elem sub-elements has element axis length L_e = (L - d) / n_elem.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import mechanics as mech
+
+
+@dataclass(frozen=True)
+class ChainLayout:
+    d: float
+    length: float  # L, whole length
+    axis_length: float  # L - d
+    n_elem: int
+    L_e: float  # nominal element axis length (L - d) / n_elem
+    n_spheres: int
+    spacing: float  # actual centre spacing
+    s: np.ndarray  # sphere positions along the axis, 0 .. L - d
+    elem: np.ndarray  # element index (1-based) of each sphere
+    per_elem: int  # spheres per element (joints mode), else 0
+    joint_s: np.ndarray  # joint positions along the axis (mid-gap between elements' facing spheres)
+    bonds: np.ndarray  # (n_bonds, 2) sphere indices (0-based) of bonded pairs
+
+
+def chain_layout(fibre: dict) -> ChainLayout:
+    """Layout for a validated ``[fibre]`` table. Raises ValueError if it cannot be built."""
+    d = fibre["diameter"]
+    lam = fibre["aspect_ratio"]
+    n_elem = fibre["n_elem"]
+    target = fibre["sphere_spacing"] * d
+    L = lam * d
+    a = L - d
+    rigid = fibre["model"] == "rigid"
+    joints = fibre["flex_mode"] == "joints" and not rigid
+    if joints and n_elem > 1:
+        # each element holds the same number m of spheres, spacing uniform along the chain:
+        # n = n_elem * m spheres, spacing a / (n - 1) as close as possible to the target
+        m_float = (a / target + 1.0) / n_elem
+        cands = {max(1, math.floor(m_float)), max(1, math.ceil(m_float))}
+        m = min(cands, key=lambda m: abs(a / (n_elem * m - 1) - target))
+        if m < 2:
+            raise ValueError(
+                f"fibre.sphere_spacing = {fibre['sphere_spacing']!r}: an element of axis length "
+                f"{a / n_elem:.4g} m would hold {m} sphere(s); joints mode needs at least 2 per element; "
+                f"allowed: sphere_spacing <= {a / (2 * n_elem - 1) / d:.3g} for this fibre"
+            )
+        n = n_elem * m
+    else:
+        m = 0
+        n = max(2, round(a / target) + 1) if a > 0 else 1
+    spacing = a / (n - 1) if n > 1 else 0.0
+    s = np.linspace(0.0, a, n) if n > 1 else np.zeros(1)
+    if joints and n_elem > 1:
+        elem = np.repeat(np.arange(1, n_elem + 1), m)
+        joint_s = np.array([(k * m - 0.5) * spacing for k in range(1, n_elem)])
+        bonds = np.array([[k * m - 1, k * m] for k in range(1, n_elem)], dtype=int)
+    else:
+        # beam mode and rigid fibres: the element of a sphere is the 1/n_elem slice of the axis it lies in
+        elem = np.minimum((s / (a / n_elem)).astype(int) + 1, n_elem) if a > 0 else np.ones(n, int)
+        joint_s = np.array([k * a / n_elem for k in range(1, n_elem)])
+        if rigid or joints or n == 1:  # joints with n_elem = 1: one rigid element, no joint
+            bonds = np.zeros((0, 2), dtype=int)
+        else:
+            bonds = np.column_stack([np.arange(n - 1), np.arange(1, n)])
+    if n > 1 and spacing > d * 1.0000001:
+        raise ValueError(f"fibre.sphere_spacing: spheres would be {spacing / d:.3g} d apart; allowed: <= 1 d")
+    return ChainLayout(d, L, a, n_elem, a / n_elem, n, spacing, s, elem, m, joint_s, bonds)
+
+
+def fibre_body(fibre: dict) -> mech.Body:
+    """The real spherocylinder of one whole fibre."""
+    d = fibre["diameter"]
+    return mech.spherocylinder(d, (fibre["aspect_ratio"] - 1.0) * d, fibre["density"])
+
+
+def element_body(fibre: dict) -> mech.Body:
+    """One sub-element: mass = fibre mass / n_elem (the paper's sub-element mass, as its
+    stiffness scaling implies), shape and so inertia of a spherocylinder of axis L_e."""
+    d = fibre["diameter"]
+    n = fibre["n_elem"]
+    whole = fibre_body(fibre)
+    shape = mech.spherocylinder(d, (fibre["aspect_ratio"] - 1.0) * d / n, fibre["density"])
+    return mech.scaled(shape, whole.mass / n)
+
+
+def lumped_masses(fibre: dict, lay: ChainLayout) -> np.ndarray:
+    """Sphere masses that reproduce the real fibre's mass and its distribution along the axis:
+    each sphere takes the cylinder over half a spacing on either side; the end spheres also
+    take their hemispherical caps. Their sum is the spherocylinder's mass exactly."""
+    d, rho = lay.d, fibre["density"]
+    if lay.n_spheres == 1:
+        return np.array([fibre_body(fibre).mass])
+    w = np.full(lay.n_spheres, lay.spacing)
+    w[0] = w[-1] = lay.spacing / 2.0
+    m = rho * mech.area(d) * w
+    cap = rho * (2.0 / 3.0) * math.pi * (d / 2.0) ** 3
+    m[0] += cap
+    m[-1] += cap
+    return m
+
+
+def element_sphere_masses(s_local: np.ndarray, body: mech.Body, r: float) -> tuple[np.ndarray, float]:
+    """Masses of the spheres of one rigid element (positions s_local about its centre) such that
+    their total is the element's mass and their transverse inertia, point masses plus the spheres'
+    own 0.4 m r^2 as LAMMPS counts them, is the element's exact transverse inertia.
+
+    A profile m_i = alpha + beta s_i^2 meets both; if it would make a mass negative the masses are
+    uniform. Returns (masses, relative transverse-inertia error left). The axial inertia of a
+    sphere chain is 0.4 M r^2 whatever the masses: its deviation is reported by ``inertia_report``.
+    """
+    s2 = np.asarray(s_local, float) ** 2
+    n = len(s2)
+    target = body.i_transverse - 0.4 * body.mass * r * r  # what the point masses must carry
+    A = np.array([[n, s2.sum()], [s2.sum(), (s2 * s2).sum()]])
+    alpha, beta = np.linalg.solve(A, [body.mass, target])
+    m = alpha + beta * s2
+    if np.any(m <= 0):
+        m = np.full(n, body.mass / n)
+    got = float((m * s2).sum() + 0.4 * body.mass * r * r)
+    return m, got / body.i_transverse - 1.0

@@ -1,0 +1,78 @@
+"""The fibreflow command line: init, validate, run."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .scene import SceneError, base_case_toml, load_scene
+
+
+def _cmd_init(a) -> int:
+    path = Path(a.path)
+    if path.exists() and not a.force:
+        raise SceneError(f"{path} exists; use --force to overwrite it")
+    path.write_text(base_case_toml(name=path.stem.replace(" ", "_") or "base_case", scene=a.scene))
+    print(f"wrote {path}")
+    return 0
+
+
+def _cmd_validate(a) -> int:
+    for p in a.scenes:
+        s = load_scene(p)
+        print(f"{p}: ok ({s.kind}, {s['fibre']['model']}"
+              + (f" {s['fibre']['flex_mode']}" if s['fibre']['model'] == 'flexible' else "") + ")")
+    return 0
+
+
+def _cmd_run(a) -> int:
+    from .run import run_scene
+
+    scene = load_scene(a.scene)
+    out = Path(a.out) if a.out else Path("runs") / "out" / scene.name
+    s = run_scene(scene, out, ranks=a.np, force=a.force)
+    if s.get("_skipped"):
+        print(f"{out}: already finished ({s['status']}); use --force to run again")
+    if s["status"] == "failed":
+        print(f"run failed: {s.get('reason')}\nresults so far: {out}", file=sys.stderr)
+        return 1
+    if "measured" in s:
+        print(f"{s['scene']} ({s['fibre_model']}): measured {s['measured']:.6g}, theory {s['theory']:.6g} "
+              f"({s['theory_name']}), relative error {s['relative_error']:+.3%}")
+        print(f"period: measured {s['period_measured']:.6g} s, theory {s['period_theory']:.6g} s "
+              f"({s['period_theory_name']}), relative error {s['period_relative_error']:+.2%}")
+    print(f"status {s['status']}, {s['steps']} steps in {s['wall_time_s']:.1f} s; results in {out}/summary.json")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="fibreflow", description="Packing of rigid and flexible fibres (LAMMPS)")
+    sub = p.add_subparsers(dest="cmd", required=True)
+    q = sub.add_parser("init", help="write a commented base-case scene file")
+    q.add_argument("path", nargs="?", default="scene.toml")
+    q.add_argument("--scene", choices=("pour", "bend", "torsion"), default="bend")
+    q.add_argument("--force", action="store_true")
+    q.set_defaults(func=_cmd_init)
+    q = sub.add_parser("validate", help="check scene files")
+    q.add_argument("scenes", nargs="+")
+    q.set_defaults(func=_cmd_validate)
+    q = sub.add_parser("run", help="run a scene into a directory")
+    q.add_argument("scene")
+    q.add_argument("--out", help="run directory (default runs/out/NAME)")
+    q.add_argument("--np", type=int, default=1, help="MPI ranks")
+    q.add_argument("--force", action="store_true", help="rerun a finished run")
+    q.set_defaults(func=_cmd_run)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = build_parser().parse_args(argv)
+    try:
+        return a.func(a)
+    except SceneError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,35 @@
+"""The jinja2 environment: LAMMPS decks are rendered from templates/ (installed as
+fibreflow.templates). StrictUndefined: a value the template needs and was not given is an error."""
+from __future__ import annotations
+
+from functools import lru_cache
+from importlib.resources import files
+
+import jinja2
+
+
+def _num(v) -> str:
+    """Numbers reach LAMMPS as repr() of a float or int: exact, and never a command."""
+    if isinstance(v, bool):
+        raise TypeError("a boolean is not a LAMMPS number")
+    if isinstance(v, int):
+        return str(v)
+    return repr(float(v))
+
+
+@lru_cache(maxsize=1)
+def environment() -> jinja2.Environment:
+    loader = jinja2.FileSystemLoader(str(files("fibreflow.templates")))
+    env = jinja2.Environment(loader=loader, undefined=jinja2.StrictUndefined, keep_trailing_newline=True,
+                             trim_blocks=True, lstrip_blocks=True, autoescape=False)
+    env.filters["num"] = _num
+    env.filters["nums"] = lambda vs: " ".join(_num(v) for v in vs)
+    return env
+
+
+def template_names() -> list[str]:
+    return sorted(n for n in environment().list_templates() if n.endswith(".lmp.j2"))
+
+
+def render(template: str, context: dict) -> str:
+    return environment().get_template(template).render(**context)

@@ -1,0 +1,339 @@
+"""Scene files: keys, defaults, validation.
+
+A scene is a TOML file a person writes by hand (SI units). Defaults are the paper's
+base case (Table 3: lambda = 20, n_elem = 3). ``load_scene`` returns a fully resolved,
+validated ``Scene``; every problem raises ``SceneError`` naming the key, the value and
+the allowed range, before anything is rendered. The key reference is docs/scene.md.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python < 3.11
+    import tomli as tomllib  # type: ignore
+
+
+class SceneError(ValueError):
+    """A scene value is missing, unknown, of the wrong type or out of range."""
+
+
+NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]{0,63}$")
+INF = math.inf
+
+
+@dataclass(frozen=True)
+class Key:
+    """One scene key: its type, default and allowed range or choices."""
+
+    kind: str  # "float", "int", "str", "name", "bool", "float|auto", "float|paper"
+    default: Any = None
+    lo: float = -INF
+    hi: float = INF
+    lo_open: bool = False  # lo excluded
+    choices: tuple = ()
+    doc: str = ""
+    required: bool = False
+    odd: bool = False
+
+
+def _f(default, lo=-INF, hi=INF, doc="", lo_open=False, kind="float"):
+    return Key(kind, default, lo, hi, lo_open, doc=doc)
+
+
+# The schema: section -> key -> Key. Top-level keys live in section "".
+SCHEMA: dict[str, dict[str, Key]] = {
+    "": {
+        "name": Key("name", None, doc="run name: letters, digits, _ . -", required=True),
+        "scene": Key("str", "pour", choices=("pour", "bend", "torsion"), doc="what is simulated"),
+        "engine": Key("str", "lammps", choices=("lammps", "reference"), doc="which engine runs it"),
+        "seed": Key("int", 1, 1, 2**31 - 1, doc="random seed (placement, velocities, sample grids)"),
+    },
+    "fibre": {
+        "model": Key("str", "flexible", choices=("flexible", "rigid")),
+        "flex_mode": Key("str", "joints", choices=("joints", "beam"),
+                         doc="joints: rigid sub-elements and compliant joints (the paper); beam: every bond a beam segment"),
+        "diameter": _f(0.01, 1e-5, 1.0, "fibre diameter d, m", lo_open=False),
+        "aspect_ratio": _f(20.0, 1.0, 200.0, "lambda = L/d, L including both hemispherical ends", lo_open=True),
+        "n_elem": Key("int", 3, 1, 51, odd=True, doc="sub-elements per fibre (odd)"),
+        "density": _f(2700.0, 1.0, 1e5, "solid density, kg/m^3"),
+        "young_modulus": _f(2.8e7, 1.0, 1e13, "E, Pa"),
+        "shear_modulus": _f(1.0e7, 1.0, 1e13, "G, Pa"),
+        "sphere_spacing": _f(0.5, 0.1, 1.0, "target centre spacing of the chain's spheres, in diameters"),
+        "joint_damping": _f(0.1, 0.0, 1.0, "joint damping, fraction of critical"),
+    },
+    "contact": {
+        "stiffness": Key("float|paper", "paper", 1e-6, 1e12, lo_open=True,
+                         doc='N/m, or "paper": 3.37e6 s^-2 x element mass'),
+        "stiffness_scale": _f(1.0, 0.0, 1e3, "multiplies the stiffness", lo_open=True),
+        "damping": _f(0.1, 0.0, 0.99, "contact damping, fraction of critical"),
+        "friction": _f(0.2, 0.0, 10.0, "fibre-fibre Coulomb friction"),
+        "wall_friction": _f(0.2, 0.0, 10.0, "fibre-wall and fibre-floor Coulomb friction"),
+    },
+    "run": {
+        "timestep": Key("float|auto", "auto", 0.0, 1e-2, lo_open=True, doc='s, or "auto"'),
+        "timestep_safety": _f(0.5, 0.0, 1.0, "auto step = safety x min sqrt(m / sum k)", lo_open=True),
+        "max_time": _f(15.0, 0.0, 1e4, "simulated-time limit, s", lo_open=True),
+        "max_overlap": _f(0.1, 0.0, 1.0, "stop when an overlap exceeds this fraction of d", lo_open=True),
+        "max_bond_strain": _f(0.05, 0.0, 1.0, "stop when a bond stretches beyond this strain", lo_open=True),
+        "thermo_interval": Key("int", 1000, 1, 10**9, doc="steps between log lines"),
+    },
+    "bend": {
+        "gravity_scale": _f(1.0, 0.0, 100.0, "gravity as a multiple of 9.81 m/s^2", lo_open=True),
+        "clamp": Key("str", "auto", choices=("auto", "first_sphere", "first_element"),
+                     doc="auto: first element (joints) or first sphere (beam)"),
+        "periods": _f(3.0, 1.0, 100.0, "undamped oscillation periods recorded"),
+        "settle_periods": _f(30.0, 1.0, 1000.0, "damped periods allowed to reach the static state"),
+        "settle_damping": _f(0.5, 0.0, 5.0, "extra damping of the static phase, fraction of critical of mode 1",
+                             lo_open=True),
+    },
+    "torsion": {
+        "twist_angle": _f(0.05, -3.0, 3.0, "prescribed twist of the far end, rad"),
+        "clamp": Key("str", "auto", choices=("auto", "first_sphere", "first_element"),
+                     doc="auto: first element (joints) or first sphere (beam)"),
+        "ramp_periods": _f(10.0, 1.0, 1000.0, "periods over which the twist is applied"),
+        "periods": _f(3.0, 1.0, 100.0, "free oscillation periods recorded"),
+        "settle_periods": _f(30.0, 1.0, 1000.0, "damped periods allowed to reach the static state"),
+        "settle_damping": _f(0.5, 0.0, 5.0, "extra damping of the static phase, fraction of critical",
+                             lo_open=True),
+    },
+}
+
+# Sections that only make sense for one kind of scene (others may still be present).
+SCENE_SECTIONS = {"bend": "bend", "torsion": "torsion"}
+
+
+def _range_text(k: Key) -> str:
+    if k.choices:
+        return "one of " + ", ".join(repr(c) for c in k.choices)
+    lo = "(" if k.lo_open else "["
+    parts = f"{lo}{k.lo:g}, {k.hi:g}]"
+    extra = []
+    if k.kind == "float|auto":
+        extra.append('or "auto"')
+    if k.kind == "float|paper":
+        extra.append('or "paper"')
+    if k.odd:
+        extra.append("odd")
+    return "a number in " + parts + ("" if not extra else " " + " ".join(extra))
+
+
+def _where(section: str, key: str) -> str:
+    return f"{section}.{key}" if section else key
+
+
+def _check_value(section: str, name: str, k: Key, value: Any) -> Any:
+    where = _where(section, name)
+
+    def bad(why: str) -> SceneError:
+        return SceneError(f"{where} = {value!r}: {why}; allowed: {_range_text(k)}")
+
+    if k.kind in ("str", "name"):
+        if not isinstance(value, str):
+            raise bad(f"expected a string, got {type(value).__name__}")
+        if k.kind == "name" and not NAME_RE.match(value):
+            raise SceneError(
+                f"{where} = {value!r}: only letters, digits, '_', '.', '-' (1-64 characters, "
+                "starting with a letter or digit) are allowed, so that no value can reach LAMMPS as a command"
+            )
+        if k.choices and value not in k.choices:
+            raise bad("not a known choice")
+        return value
+    if k.kind == "bool":
+        if not isinstance(value, bool):
+            raise bad(f"expected true or false, got {type(value).__name__}")
+        return value
+    if isinstance(value, str):
+        word = {"float|auto": "auto", "float|paper": "paper"}.get(k.kind)
+        if word and value == word:
+            return value
+        raise bad("expected a number" + (f' or "{word}"' if word else ""))
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise bad(f"expected a number, got {type(value).__name__}")
+    if k.kind == "int":
+        if isinstance(value, float):
+            if not value.is_integer():
+                raise bad("expected an integer")
+            value = int(value)
+    else:
+        value = float(value)
+    if not math.isfinite(value):
+        raise bad("not a finite number")
+    if value < k.lo or value > k.hi or (k.lo_open and value == k.lo):
+        raise bad("out of range")
+    if k.odd and value % 2 == 0:
+        raise bad("must be odd (the paper's central element)")
+    return value
+
+
+@dataclass
+class Scene:
+    """A validated scene: ``data[section][key]``; top-level keys in ``data[""]``."""
+
+    data: dict = field(default_factory=dict)
+    source: str | None = None
+
+    def __getitem__(self, section: str) -> dict:
+        return self.data[section]
+
+    @property
+    def name(self) -> str:
+        return self.data[""]["name"]
+
+    @property
+    def kind(self) -> str:
+        return self.data[""]["scene"]
+
+    def to_dict(self) -> dict:
+        """The resolved scene in the file's own shape (top-level keys at the top)."""
+        out = dict(self.data[""])
+        for sec, vals in self.data.items():
+            if sec:
+                out[sec] = dict(vals)
+        return out
+
+    def to_toml(self) -> str:
+        return dumps_toml(self.to_dict())
+
+
+def resolve(raw: dict, source: str | None = None) -> Scene:
+    """Validate ``raw`` (the parsed TOML) against the schema and fill in defaults."""
+    if not isinstance(raw, dict):
+        raise SceneError("a scene must be a table of keys")
+    data: dict[str, dict] = {}
+    for section, keys in SCHEMA.items():
+        given = raw if section == "" else raw.get(section, {})
+        if section and not isinstance(given, dict):
+            raise SceneError(f"[{section}] must be a table, got {type(given).__name__}")
+        out = {}
+        for name, k in keys.items():
+            if name in given:
+                out[name] = _check_value(section, name, k, given[name])
+            elif k.required:
+                raise SceneError(f"{_where(section, name)} is missing; allowed: {k.doc}")
+            else:
+                out[name] = copy.deepcopy(k.default)
+        for name in given:
+            if section == "" and isinstance(given[name], dict):
+                if name not in SCHEMA:
+                    raise SceneError(f"[{name}] is not a known section; known: "
+                                     + ", ".join(f"[{s}]" for s in SCHEMA if s))
+                continue
+            if name not in keys:
+                raise SceneError(f"{_where(section, name)} is not a known key; known keys of "
+                                 f"{'the top level' if not section else '[' + section + ']'}: "
+                                 + ", ".join(keys))
+        data[section] = out
+    scene = Scene(data, source)
+    check_consistency(scene)
+    return scene
+
+
+def check_consistency(s: Scene) -> None:
+    """Checks that involve several keys."""
+    from .chain import chain_layout
+
+    f = s["fibre"]
+    nu = f["young_modulus"] / (2.0 * f["shear_modulus"]) - 1.0
+    if not (-1.0 < nu <= 0.5):
+        raise SceneError(
+            f"fibre.shear_modulus = {f['shear_modulus']!r}: with young_modulus = {f['young_modulus']!r} "
+            f"Poisson's ratio E/2G - 1 = {nu:.3g}; allowed: G in [E/3, E/2) (ratio in (-1, 0.5])"
+        )
+    try:
+        chain_layout(f)
+    except ValueError as e:
+        raise SceneError(str(e)) from None
+    if s.kind in ("bend", "torsion"):
+        sec = s[s.kind]
+        if f["model"] == "rigid":
+            raise SceneError(f"fibre.model = 'rigid': the {s.kind} test needs a flexible fibre; allowed: 'flexible'")
+        joints = f["flex_mode"] == "joints"
+        clamp = sec["clamp"]
+        if joints and clamp == "first_sphere":
+            raise SceneError(f"{s.kind}.clamp = 'first_sphere': in joints mode the clamp is the first element; "
+                             "allowed: 'auto', 'first_element'")
+        if joints and f["n_elem"] < 3:
+            raise SceneError(f"fibre.n_elem = {f['n_elem']}: the {s.kind} test in joints mode needs at least "
+                             "two joints; allowed: odd n_elem >= 3")
+    if s.data[""]["engine"] == "reference":
+        raise SceneError("engine = 'reference': the reference spherocylinder engine is not available yet; "
+                         "allowed: 'lammps'")
+
+
+def load_scene(path: str | Path) -> Scene:
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise SceneError(f"cannot read scene file {path}: {e.strerror}") from None
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise SceneError(f"{path}: not valid TOML: {e}") from None
+    return resolve(raw, str(path))
+
+
+def loads_scene(text: str) -> Scene:
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise SceneError(f"not valid TOML: {e}") from None
+    return resolve(raw)
+
+
+# ---------------------------------------------------------------- writing
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {type(v).__name__} to TOML")
+
+
+def dumps_toml(d: dict, comments: bool = False) -> str:
+    lines = []
+    for k, v in d.items():
+        if not isinstance(v, dict):
+            lines.append(_line("", k, v, comments))
+    for sec, vals in d.items():
+        if isinstance(vals, dict):
+            lines.append(f"\n[{sec}]")
+            for k, v in vals.items():
+                lines.append(_line(sec, k, v, comments))
+    return "\n".join(lines) + "\n"
+
+
+def _line(section: str, key: str, value: Any, comments: bool) -> str:
+    s = f"{key} = {_toml_value(value)}"
+    if comments and section in SCHEMA and key in SCHEMA[section]:
+        k = SCHEMA[section][key]
+        note = k.doc or ""
+        s = f"{s:<32} # {note}{'; ' if note else ''}{_range_text(k)}"
+    return s
+
+
+def base_case_toml(name: str = "base_case", scene: str = "bend") -> str:
+    """A commented scene with every key at its default (the paper's base case)."""
+    d: dict[str, Any] = {}
+    for section, keys in SCHEMA.items():
+        vals = {k: key.default for k, key in keys.items()}
+        if section == "":
+            vals["name"] = name
+            vals["scene"] = scene
+            d.update(vals)
+        else:
+            d[section] = vals
+    head = ("# fibreflow scene: the paper's base case (Langston et al. 2015, Table 3).\n"
+            "# SI units. Each line says what the key means and the values allowed.\n")
+    return head + dumps_toml(d, comments=True)

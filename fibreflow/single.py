@@ -1,0 +1,253 @@
+"""The single-fibre scenes, bend and torsion (the paper's Figs 2 and 3): what the deck is given,
+what beam theory predicts, and what the run measured."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import mechanics as mech
+from .build import FibreModel, System, fibre_model, place_fibres
+from .scene import Scene
+from .timestep import choose_timestep
+
+SAMPLES_PER_PERIOD = 200
+
+
+def _ids(mask: np.ndarray) -> str:
+    """A LAMMPS id range for a contiguous block of atoms (1-based)."""
+    idx = np.flatnonzero(mask) + 1
+    assert len(idx) and np.all(np.diff(idx) == 1), "clamp and drive groups are contiguous"
+    return f"{idx[0]}:{idx[-1]}"
+
+
+def clamp_mask(model: FibreModel, section: dict) -> np.ndarray:
+    clamp = section["clamp"]
+    if clamp == "auto":
+        clamp = "first_element" if model.kind == "joints" else "first_sphere"
+    if clamp == "first_element":
+        return model.layout.elem == 1
+    mask = np.zeros(model.n_spheres, bool)
+    mask[0] = True
+    return mask
+
+
+def single_system(model: FibreModel) -> System:
+    """One fibre along +x from the origin, in a closed box with room to bend and twist."""
+    L = model.layout.length
+    box = np.array([[-L, 2 * L], [-L, L], [-2 * L, L]])
+    return place_fibres(model, [[0.0, 0.0, 0.0]], [[1.0, 0.0, 0.0]], box)
+
+
+# ------------------------------------------------------------------ theory
+def bend_theory(scene: Scene, model: FibreModel, clamp: np.ndarray) -> dict:
+    f = scene["fibre"]
+    g = mech.G_ACCEL * scene["bend"]["gravity_scale"]
+    lay, d = model.layout, model.layout.d
+    EI = f["young_modulus"] * mech.second_moment(d)
+    if model.kind == "joints":
+        m = lay.per_elem
+        com = np.array([lay.s[e * m:(e + 1) * m].mean() for e in range(lay.n_elem)])
+        masses = np.full(lay.n_elem, model.element.mass)
+        kb = model.bond_types[0]["kb"]
+        ks = model.bond_types[0]["ks"]
+        delta = mech.link_chain_tip_deflection(lay.joint_s, com, masses, kb, lay.axis_length, g, k_shear=ks)
+        _, M, K = mech.link_chain_matrices(lay.joint_s, com, masses, np.full(lay.n_elem, model.element.i_transverse), kb)
+        return {"theory": delta, "theory_name": "rigid links with rotational springs, small deflection (Appendix A)",
+                "period_theory": mech.lowest_period(M, K), "period_theory_name": "linearised link chain, lowest mode"}
+    x_c = lay.s[np.flatnonzero(clamp)[-1]]
+    length = lay.axis_length - x_c
+    rho = f["density"]
+    q = rho * mech.area(d) * g
+    tip = rho * (2.0 / 3.0) * math.pi * (d / 2.0) ** 3 * g  # the free end's hemispherical cap
+    kGA = mech.shear_coefficient(mech.poisson_ratio(f["young_modulus"], f["shear_modulus"])) * f["shear_modulus"] * mech.area(d)
+    return {
+        "theory": mech.cantilever_uniform(q, length, EI, kGA, tip),
+        "theory_name": "Timoshenko cantilever, uniform load plus end cap",
+        "theory_euler_bernoulli": mech.cantilever_uniform(q, length, EI, None, tip),
+        "period_theory": mech.cantilever_period(EI, rho * mech.area(d), length, tip / g),
+        "period_theory_name": "Euler-Bernoulli cantilever, first mode, end cap as tip mass (Rayleigh)",
+    }
+
+
+def torsion_inertia_chain(model: FibreModel, clamp: np.ndarray, real: bool) -> tuple[list, list]:
+    """Axial inertias of the free bodies from the clamp outwards and the springs between them."""
+    lay, r = model.layout, model.layout.d / 2.0
+    if model.kind == "joints":
+        i_e = model.element.i_axial if real else 0.4 * model.element.mass * r * r
+        kt = model.bond_types[0]["kt"]
+        n_free = lay.n_elem - 1
+        return [i_e] * n_free, [kt] * n_free
+    first = np.flatnonzero(clamp)[-1] + 1
+    masses = model.mass[first:]
+    kt = model.bond_types[0]["kt"]
+    if real:  # the spherocylinder's axial inertia shared as its mass is
+        body = model.body
+        inert = list(masses / model.mass.sum() * body.i_axial)
+    else:
+        inert = list(0.4 * masses * r * r)
+    return inert, [kt] * len(masses)
+
+
+def torsion_period(model: FibreModel, clamp: np.ndarray, real: bool) -> float:
+    inert, springs = torsion_inertia_chain(model, clamp, real)
+    M, K = mech.torsion_chain_matrices(inert, springs)
+    return mech.lowest_period(M, K)
+
+
+def torsion_length(model: FibreModel, clamp: np.ndarray) -> float:
+    """Length of shaft between the held end and the turned end."""
+    lay = model.layout
+    if model.kind == "joints":
+        return (lay.n_elem - 1) * lay.L_e
+    return lay.axis_length - lay.s[np.flatnonzero(clamp)[-1]]
+
+
+# ------------------------------------------------------------------ deck context
+def base_context(scene: Scene, model: FibreModel, system: System, dt: float, template: str) -> dict:
+    from . import __version__
+
+    lay = model.layout
+    rigid = {"joints": "element", "rigid": "fibre", "beam": "none"}[model.kind]
+    reach = lay.length / 2.0 + 2 * lay.d if rigid == "fibre" else (lay.L_e / 2.0 + 2 * lay.d if rigid == "element" else 0.0)
+    from .build import bond_coeff_values
+
+    return {
+        "version": __version__, "name": scene.name, "kind": scene.kind, "model": model.kind,
+        "template": template, "data_file": "data.fibres", "rigid_file": "rigid_bodies.txt",
+        "boundary": "f f f", "n_elem": lay.n_elem,
+        "bond_types": [bond_coeff_values(bt) for bt in model.bond_types],
+        "rigid": rigid, "comm_cutoff": max(reach, 2.0 * lay.spacing + lay.d, 2 * lay.d),
+        "skin": 0.2 * lay.d, "timestep": dt, "thermo_interval": scene["run"]["thermo_interval"],
+    }
+
+
+def bend_context(scene: Scene) -> tuple[dict, System, dict]:
+    model = fibre_model(scene)
+    system = single_system(model)
+    sec = scene["bend"]
+    clamp = clamp_mask(model, sec)
+    theory = bend_theory(scene, model, clamp)
+    dt, governs, limits = choose_timestep(scene["run"], model)
+    T = theory["period_theory"]
+    ctx = base_context(scene, model, system, dt, "bend.lmp.j2")
+    free = ~clamp
+    # viscous force -gamma v on every free sphere: settle_damping of critical on mode 1
+    gamma = 2.0 * sec["settle_damping"] * (2 * math.pi / T) * model.mass[free].sum() / free.sum()
+    ctx.update({
+        "clamp_ids": _ids(clamp), "integrate_group": "free", "tip_id": model.n_spheres,
+        "gravity": mech.G_ACCEL * sec["gravity_scale"],
+        "sample_every": max(1, int(T / dt / SAMPLES_PER_PERIOD)),
+        "steps_dynamic": math.ceil(sec["periods"] * T / dt),
+        "steps_static": math.ceil(sec["settle_periods"] * T / dt),
+        "settle_gamma": gamma,
+    })
+    meta = {"model": model, "theory": theory, "timestep_governs": governs, "timestep_limits": limits}
+    return ctx, system, meta
+
+
+def torsion_context(scene: Scene) -> tuple[dict, System, dict]:
+    model = fibre_model(scene)
+    system = single_system(model)
+    sec = scene["torsion"]
+    clamp = clamp_mask(model, sec)
+    drive = (model.layout.elem == model.layout.n_elem) if model.kind == "joints" else np.arange(model.n_spheres) == model.n_spheres - 1
+    dt, governs, limits = choose_timestep(scene["run"], model)
+    # the period while the far end is held (both ends fixed) sets the ramp and the settling
+    T_held = torsion_period(model, clamp, real=False)  # fixed-free: the longest torsional period
+    inert, _ = torsion_inertia_chain(model, clamp, real=False)
+    phi = sec["twist_angle"]
+    steps_ramp = math.ceil(sec["ramp_periods"] * T_held / dt)
+    free_mask = ~(clamp | drive)
+    gamma_rot = 2.0 * sec["settle_damping"] * (2 * math.pi / T_held) * sum(inert[:-1] or inert) / max(1, free_mask.sum())
+    ctx = base_context(scene, model, system, dt, "torsion.lmp.j2")
+    ctx.update({
+        "clamp_ids": _ids(clamp), "drive_ids": _ids(drive), "integrate_group": "free",
+        "axis_point": [0.0, 0.0, 0.0], "twist_axis": [1.0 if phi >= 0 else -1.0, 0.0, 0.0],
+        "rotate_period": 2 * math.pi * steps_ramp * dt / abs(phi) if phi else 1e30,
+        "steps_ramp": steps_ramp,
+        "steps_static": math.ceil(sec["settle_periods"] * T_held / dt),
+        "steps_free": math.ceil(1.1 * sec["periods"] * T_held / dt),
+        "sample_every": max(1, int(T_held / dt / SAMPLES_PER_PERIOD)),
+        "settle_gamma_rot": gamma_rot,
+    })
+    theory = {
+        "period_theory": T_held,
+        "period_theory_name": "fixed-free torsion chain of the model's bodies, lowest mode",
+        "period_theory_real_fibre": torsion_period(model, clamp, real=True),
+        "length": torsion_length(model, clamp),
+    }
+    meta = {"model": model, "theory": theory, "timestep_governs": governs, "timestep_limits": limits,
+            "twist_angle": phi}
+    return ctx, system, meta
+
+
+# ------------------------------------------------------------------ measurement
+def read_series(path) -> np.ndarray:
+    return np.loadtxt(path, comments="#", ndmin=2)
+
+
+def period_from_crossings(t: np.ndarray, y: np.ndarray) -> float:
+    """Mean spacing of the upward zero crossings of y(t) (linear interpolation)."""
+    y = y - 0.0
+    idx = np.flatnonzero((y[:-1] < 0) & (y[1:] >= 0))
+    if len(idx) < 2:
+        return float("nan")
+    tc = t[idx] - y[idx] * (t[idx + 1] - t[idx]) / (y[idx + 1] - y[idx])
+    return float(np.mean(np.diff(tc)))
+
+
+def measure_bend(rundir, meta) -> dict:
+    dyn = read_series(rundir / "bend_dynamic.txt")
+    sta = read_series(rundir / "bend_static.txt")
+    th = meta["theory"]
+    period = period_from_crossings(dyn[:, 1], dyn[:, 3])
+    z0 = 0.0
+    delta = z0 - sta[-1, 2]
+    # settled: over the last tenth of the static phase the tip moved by < 1e-4 of the deflection
+    tail = sta[int(0.9 * len(sta)):, 2]
+    drift = float(np.ptp(tail)) / abs(delta) if delta else float("inf")
+    out = {
+        "measured": delta, "measured_name": "static tip deflection, m (downward)",
+        "theory": th["theory"], "theory_name": th["theory_name"],
+        "relative_error": delta / th["theory"] - 1.0,
+        "period_measured": period, "period_theory": th["period_theory"],
+        "period_theory_name": th["period_theory_name"],
+        "period_relative_error": period / th["period_theory"] - 1.0,
+        "static_drift": drift,
+        "status": "settled" if drift < 1e-4 else "not_settled",
+    }
+    if "theory_euler_bernoulli" in th:
+        out["theory_euler_bernoulli"] = th["theory_euler_bernoulli"]
+        out["relative_error_euler_bernoulli"] = delta / th["theory_euler_bernoulli"] - 1.0
+    return out
+
+
+def measure_torsion(rundir, meta, scene: Scene) -> dict:
+    sta = read_series(rundir / "torsion_static.txt")
+    free = read_series(rundir / "torsion_free.txt")
+    th = meta["theory"]
+    f = scene["fibre"]
+    half = sta[len(sta) // 2:]
+    torque_clamp = float(np.mean(half[:, 2]))
+    torque_drive = float(np.mean(half[:, 3]))
+    torque = 0.5 * (torque_clamp - torque_drive)  # equal and opposite at rest
+    twist_theory = torque * th["length"] / (f["shear_modulus"] * mech.polar_moment(f["diameter"]))
+    phi = meta["twist_angle"]
+    period = period_from_crossings(free[:, 1], free[:, 2])
+    spread = float(np.std(half[:, 2]) / abs(torque_clamp)) if torque_clamp else float("inf")
+    return {
+        "measured": phi, "measured_name": "prescribed twist of the far end, rad",
+        "theory": twist_theory,
+        "theory_name": ("T (n_elem - 1) L_e / (G J)" if meta["model"].kind == "joints" else "T (L - d) / (G J)")
+        + " with T the measured reaction torque",
+        "relative_error": phi / twist_theory - 1.0 if twist_theory else float("inf"),
+        "torque_clamp": torque_clamp, "torque_drive": torque_drive,
+        "period_measured": period, "period_theory": th["period_theory"],
+        "period_theory_name": th["period_theory_name"],
+        "period_relative_error": period / th["period_theory"] - 1.0,
+        "period_theory_real_fibre": th["period_theory_real_fibre"],
+        "period_relative_error_real_fibre": period / th["period_theory_real_fibre"] - 1.0,
+        "torque_oscillation": spread,
+        "status": "settled" if spread < 0.05 else "not_settled",
+    }

@@ -1,0 +1,1 @@
+# The LAMMPS deck templates, installed as the package fibreflow.templates.
