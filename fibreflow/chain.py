@@ -46,6 +46,8 @@ def chain_layout(fibre: dict) -> ChainLayout:
         # n = n_elem * m spheres, spacing a / (n - 1) as close as possible to the target
         m_float = (a / target + 1.0) / n_elem
         cands = {max(1, math.floor(m_float)), max(1, math.ceil(m_float))}
+        # spheres further apart than d would leave gaps in the surface: never chosen
+        cands = {c for c in cands if c == 1 or a / (n_elem * c - 1) <= d * (1 + 1e-9)} or {math.ceil(m_float)}
         m = min(cands, key=lambda m: abs(a / (n_elem * m - 1) - target))
         if m < 2:
             raise ValueError(
@@ -57,6 +59,8 @@ def chain_layout(fibre: dict) -> ChainLayout:
     else:
         m = 0
         n = max(2, round(a / target) + 1) if a > 0 else 1
+        if n > 1 and a / (n - 1) > d * (1 + 1e-9):
+            n += 1
     spacing = a / (n - 1) if n > 1 else 0.0
     s = np.linspace(0.0, a, n) if n > 1 else np.zeros(1)
     if joints and n_elem > 1:

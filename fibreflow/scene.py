@@ -50,13 +50,13 @@ def _f(default, lo=-INF, hi=INF, doc="", lo_open=False, kind="float"):
 # The schema: section -> key -> Key. Top-level keys live in section "".
 SCHEMA: dict[str, dict[str, Key]] = {
     "": {
-        "name": Key("name", None, doc="run name: letters, digits, _ . -", required=True),
+        "name": Key("name", None, doc="run name", required=True),
         "scene": Key("str", "pour", choices=("pour", "bend", "torsion"), doc="what is simulated"),
         "engine": Key("str", "lammps", choices=("lammps", "reference"), doc="which engine runs it"),
-        "seed": Key("int", 1, 1, 2**31 - 1, doc="random seed (placement, velocities, sample grids)"),
+        "seed": Key("int", 1, 1, 2147483647, doc="random seed (placement, velocities, sample grids)"),
     },
     "fibre": {
-        "model": Key("str", "flexible", choices=("flexible", "rigid")),
+        "model": Key("str", "flexible", choices=("flexible", "rigid"), doc="rigid: the whole fibre one body"),
         "flex_mode": Key("str", "joints", choices=("joints", "beam"),
                          doc="joints: rigid sub-elements and compliant joints (the paper); beam: every bond a beam segment"),
         "diameter": _f(0.01, 1e-5, 1.0, "fibre diameter d, m", lo_open=False),
@@ -110,6 +110,10 @@ SCENE_SECTIONS = {"bend": "bend", "torsion": "torsion"}
 
 
 def _range_text(k: Key) -> str:
+    if k.kind == "name":
+        return "1-64 of letters, digits, '_', '.', '-'"
+    if k.kind == "bool":
+        return "true or false"
     if k.choices:
         return "one of " + ", ".join(repr(c) for c in k.choices)
     lo = "(" if k.lo_open else "["
@@ -121,7 +125,8 @@ def _range_text(k: Key) -> str:
         extra.append('or "paper"')
     if k.odd:
         extra.append("odd")
-    return "a number in " + parts + ("" if not extra else " " + " ".join(extra))
+    what = "an integer in " if k.kind == "int" else "a number in "
+    return what + parts + ("" if not extra else " " + " ".join(extra))
 
 
 def _where(section: str, key: str) -> str:
@@ -337,3 +342,27 @@ def base_case_toml(name: str = "base_case", scene: str = "bend") -> str:
     head = ("# fibreflow scene: the paper's base case (Langston et al. 2015, Table 3).\n"
             "# SI units. Each line says what the key means and the values allowed.\n")
     return head + dumps_toml(d, comments=True)
+
+
+def schema_markdown() -> str:
+    """The scene-key reference (docs/scene.md is this text; a test keeps them equal)."""
+    out = ["# Scene keys", "",
+           "A scene is a TOML file, SI units. Every key but `name` has a default: the paper's base case",
+           "(Langston et al. 2015, Table 3). `fibreflow init` writes them all with comments;",
+           "`fibreflow validate FILE` checks a file. Generated from `fibreflow/scene.py` (`schema_markdown`).", ""]
+    for section, keys in SCHEMA.items():
+        out.append(f"## {'top level' if not section else '[' + section + ']'}")
+        out.append("")
+        out.append("| key | default | allowed | meaning |")
+        out.append("|---|---|---|---|")
+        for name, k in keys.items():
+            default = "(required)" if k.required else f"`{_toml_value(k.default)}`"
+            out.append(f"| `{name}` | {default} | {_range_text(k)} | {k.doc} |")
+        out.append("")
+    out += ["## Rules across keys", "",
+            "- Poisson's ratio E/(2G) - 1 must lie in (-1, 0.5].",
+            "- `joints` mode needs at least 2 spheres per element (`sphere_spacing` small enough).",
+            "- `bend` and `torsion` need a flexible fibre; in `joints` mode n_elem >= 3 and the clamp is the first element.",
+            "- String values are choices from a fixed list, or (`name`) letters, digits, `_ . -` only: no value can",
+            "  carry a LAMMPS command into a deck.", ""]
+    return "\n".join(out)

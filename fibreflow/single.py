@@ -135,7 +135,7 @@ def bend_context(scene: Scene) -> tuple[dict, System, dict]:
     # viscous force -gamma v on every free sphere: settle_damping of critical on mode 1
     gamma = 2.0 * sec["settle_damping"] * (2 * math.pi / T) * model.mass[free].sum() / free.sum()
     ctx.update({
-        "clamp_ids": _ids(clamp), "integrate_group": "free", "tip_id": model.n_spheres,
+        "clamp_ids": _ids(clamp), "held_groups": "clamp", "integrate_group": "free", "tip_id": model.n_spheres,
         "gravity": mech.G_ACCEL * sec["gravity_scale"],
         "sample_every": max(1, int(T / dt / SAMPLES_PER_PERIOD)),
         "steps_dynamic": math.ceil(sec["periods"] * T / dt),
@@ -162,7 +162,8 @@ def torsion_context(scene: Scene) -> tuple[dict, System, dict]:
     gamma_rot = 2.0 * sec["settle_damping"] * (2 * math.pi / T_held) * sum(inert[:-1] or inert) / max(1, free_mask.sum())
     ctx = base_context(scene, model, system, dt, "torsion.lmp.j2")
     ctx.update({
-        "clamp_ids": _ids(clamp), "drive_ids": _ids(drive), "integrate_group": "free",
+        "clamp_ids": _ids(clamp), "drive_ids": _ids(drive), "held_groups": "clamp drive",
+        "integrate_group": "free",
         "axis_point": [0.0, 0.0, 0.0], "twist_axis": [1.0 if phi >= 0 else -1.0, 0.0, 0.0],
         "rotate_period": 2 * math.pi * steps_ramp * dt / abs(phi) if phi else 1e30,
         "steps_ramp": steps_ramp,

@@ -1,0 +1,70 @@
+"""The sphere chain of one fibre: geometry, mass shares and rigid-body inertia."""
+import numpy as np
+import pytest
+
+from fibreflow import mechanics as mech
+from fibreflow.build import fibre_model, place_fibres, rigid_infile_text
+from fibreflow.chain import chain_layout, element_body, fibre_body
+
+from .conftest import make_scene
+
+
+@pytest.mark.parametrize("lam", [10, 20, 30])
+@pytest.mark.parametrize("mode", ["joints", "beam"])
+@pytest.mark.parametrize("spacing", [0.25, 0.5, 1.0])
+def test_ends_at_fibre_ends_and_spacing_near_target(lam, mode, spacing):
+    s = make_scene(fibre={"aspect_ratio": lam, "flex_mode": mode, "sphere_spacing": spacing})
+    lay = chain_layout(s["fibre"])
+    d = 0.01
+    assert lay.s[0] == 0.0 and lay.s[-1] == pytest.approx((lam - 1) * d)
+    assert np.allclose(np.diff(lay.s), lay.spacing)
+    assert lay.spacing <= d * (1 + 1e-9)
+    # the nearest achievable spacing: one sphere more or fewer would be further from the target
+    n = lay.n_spheres
+    step = lay.n_elem if mode == "joints" else 1
+    a = (lam - 1) * d
+    for other in (n - step, n + step):
+        if other > 1 and a / (other - 1) <= d:
+            assert abs(a / (other - 1) - spacing * d) >= abs(lay.spacing - spacing * d) - 1e-12
+
+
+def test_joint_bonds_join_facing_end_spheres():
+    lay = chain_layout(make_scene(fibre={"n_elem": 5})["fibre"])
+    assert lay.per_elem * 5 == lay.n_spheres
+    for (i, j), xj in zip(lay.bonds, lay.joint_s):
+        assert lay.elem[j] == lay.elem[i] + 1
+        assert j == i + 1
+        assert xj == pytest.approx(0.5 * (lay.s[i] + lay.s[j]))
+
+
+@pytest.mark.parametrize("mode", ["joints", "beam"])
+def test_mass_is_the_real_spherocylinders(mode):
+    s = make_scene(fibre={"flex_mode": mode})
+    m = fibre_model(s)
+    assert m.mass.sum() == pytest.approx(fibre_body(s["fibre"]).mass, rel=1e-12)
+
+
+def test_element_spheres_carry_exact_transverse_inertia():
+    s = make_scene()
+    m = fibre_model(s)
+    lay = m.layout
+    e = element_body(s["fibre"])
+    idx = slice(0, lay.per_elem)
+    sl = lay.s[idx] - lay.s[idx].mean()
+    got = np.sum(m.mass[idx] * sl**2) + 0.4 * e.mass * 0.005**2
+    assert got == pytest.approx(e.i_transverse, rel=1e-9)
+    assert e.mass == pytest.approx(fibre_body(s["fibre"]).mass / 3)
+
+
+def test_rigid_infile_has_exact_inertia_for_any_axis():
+    s = make_scene(scene="pour", fibre={"model": "rigid"})
+    m = fibre_model(s)
+    u = np.array([[0.0, 0.6, 0.8]])
+    sys_ = place_fibres(m, [[0.1, 0.2, 0.3]], u, np.array([[-1, 1]] * 3))
+    line = rigid_infile_text(sys_).splitlines()[2].split()
+    vals = list(map(float, line[1:]))
+    assert vals[0] == pytest.approx(m.body.mass)
+    c = np.array([0.1, 0.2, 0.3]) + u[0] * m.layout.axis_length / 2
+    assert vals[1:4] == pytest.approx(list(c))
+    I = np.array([[vals[4], vals[7], vals[8]], [vals[7], vals[5], vals[9]], [vals[8], vals[9], vals[6]]])
+    assert np.allclose(I, mech.inertia_tensor(m.body, u[0]))

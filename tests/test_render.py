@@ -1,0 +1,106 @@
+"""Rendered decks: every template over a grid of scenes is read by LAMMPS (with -skiprun), the
+base-case deck matches its committed reference (volatile lines masked), and no template leaves
+a value undefined."""
+import itertools
+import os
+import re
+from pathlib import Path
+
+import jinja2
+import numpy as np
+import pytest
+
+from fibreflow import rundir as rd
+from fibreflow import single
+from fibreflow.build import data_file_text, fibre_model, rigid_infile_text
+from fibreflow.engines.lammps_lib import new_lammps
+from fibreflow.render import render, template_names
+from fibreflow.run import write_inputs
+
+from .conftest import make_scene
+
+REF = Path(__file__).parent / "reference"
+VOLATILE = re.compile(r"^# fibreflow \S+:")  # the version line
+
+
+def mask(text: str) -> str:
+    return "\n".join("# <masked>" if VOLATILE.match(l) else l for l in text.splitlines()) + "\n"
+
+
+def lammps_reads(deck_dir: Path, deck: str = rd.DECK):
+    lmp = new_lammps(["-log", "none", "-screen", "none", "-nocite", "-skiprun"])
+    cwd = os.getcwd()
+    try:
+        os.chdir(deck_dir)
+        lmp.file(deck)
+        return lmp.get_natoms(), lmp.extract_global("nbonds")
+    finally:
+        os.chdir(cwd)
+        lmp.close()
+
+
+GRID = list(itertools.product(["rigid", "joints", "beam"], [1, 3, 5], [10, 20, 30]))
+
+
+@pytest.mark.parametrize("model,n_elem,lam", GRID)
+def test_base_deck_of_every_fibre_model_is_read_by_lammps(tmp_path, model, n_elem, lam):
+    fib = {"model": "rigid"} if model == "rigid" else {"flex_mode": model}
+    s = make_scene(scene="pour", fibre={**fib, "n_elem": n_elem, "aspect_ratio": lam})
+    m = fibre_model(s)
+    system = single.single_system(m)
+    ctx = single.base_context(s, m, system, 1e-5, "base.lmp.j2")
+    ctx["integrate_group"] = "all"
+    (tmp_path / rd.DATA).write_text(data_file_text(system, "grid"))
+    if ctx["rigid"] == "fibre":
+        (tmp_path / rd.RIGID).write_text(rigid_infile_text(system))
+    (tmp_path / rd.DECK).write_text(render("base.lmp.j2", ctx))
+    natoms, nbonds = lammps_reads(tmp_path)
+    assert natoms == m.n_spheres
+    assert nbonds == len(m.layout.bonds)
+
+
+@pytest.mark.parametrize("kind,mode,n_elem,lam",
+                         [(k, m, n, l) for k in ("bend", "torsion") for m in ("joints", "beam")
+                          for n in (1, 3, 5) for l in (10, 20, 30) if not (m == "joints" and n == 1)])
+def test_scene_decks_are_read_by_lammps(tmp_path, kind, mode, n_elem, lam):
+    s = make_scene(scene=kind, fibre={"flex_mode": mode, "n_elem": n_elem, "aspect_ratio": lam})
+    write_inputs(s, tmp_path)
+    natoms, _ = lammps_reads(tmp_path)
+    assert natoms == fibre_model(s).n_spheres
+
+
+@pytest.mark.parametrize("kind", ["bend", "torsion"])
+def test_base_case_deck_matches_reference(tmp_path, kind):
+    s = make_scene(name="base_case", scene=kind)
+    write_inputs(s, tmp_path)
+    got = mask((tmp_path / rd.DECK).read_text())
+    ref = REF / f"{kind}_base_case.lmp"
+    if os.environ.get("FIBREFLOW_UPDATE_REFERENCE"):
+        ref.write_text(got)
+    assert got == ref.read_text(), f"rendered {kind} deck differs from {ref}; if intended, rerun with FIBREFLOW_UPDATE_REFERENCE=1"
+
+
+@pytest.mark.parametrize("template", template_names())
+def test_templates_refuse_missing_values(template):
+    with pytest.raises(jinja2.UndefinedError):
+        render(template, {})
+
+
+def test_each_lammps_command_is_written_once():
+    """A command keyword that starts a line appears in one template only (fix/compute ids aside)."""
+    from importlib.resources import files
+
+    seen = {}
+    for name in template_names():
+        text = re.sub(r"{#.*?#}", "", (files("fibreflow.templates") / name).read_text(), flags=re.S)
+        for line in text.splitlines():
+            words = line.split()
+            if not words or words[0].startswith(("#", "{")):
+                continue
+            if words[0] in ("fix", "compute", "variable", "unfix", "run", "group", "velocity"):
+                key = " ".join(words[:2])  # an id is defined in one place
+            else:
+                key = words[0]
+            seen.setdefault(key, set()).add(name)
+    repeated = {k: v for k, v in seen.items() if len(v) > 1 and not k.startswith(("unfix", "run"))}
+    assert not repeated, repeated

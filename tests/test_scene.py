@@ -1,0 +1,108 @@
+"""Scene validation: every bad value is refused with a message naming key, value and range."""
+import subprocess
+import sys
+
+import pytest
+
+from fibreflow.scene import SceneError, base_case_toml, load_scene, loads_scene
+
+GOOD = 'name = "ok"\nscene = "bend"\n'
+
+# (what is wrong, scene text, fragments the message must contain)
+BAD = [
+    ("missing name", 'scene = "bend"\n', ["name is missing"]),
+    ("unknown top-level key", GOOD + "colour = 1\n", ["colour is not a known key"]),
+    ("unknown section", GOOD + "[fibres]\nn_elem = 3\n", ["[fibres] is not a known section"]),
+    ("unknown key in a section", GOOD + "[fibre]\nlength = 0.2\n", ["fibre.length is not a known key"]),
+    ("wrong scene", 'name = "x"\nscene = "shake"\n', ["scene = 'shake'", "'pour', 'bend', 'torsion'"]),
+    ("string for a number", GOOD + '[fibre]\ndiameter = "big"\n', ["fibre.diameter = 'big'", "expected a number"]),
+    ("negative diameter", GOOD + "[fibre]\ndiameter = -0.01\n", ["fibre.diameter = -0.01", "out of range", "[1e-05, 1]"]),
+    ("even n_elem", GOOD + "[fibre]\nn_elem = 4\n", ["fibre.n_elem = 4", "odd"]),
+    ("float n_elem", GOOD + "[fibre]\nn_elem = 3.5\n", ["fibre.n_elem = 3.5", "integer"]),
+    ("bool for a number", GOOD + "[contact]\nfriction = true\n", ["contact.friction = True", "expected a number"]),
+    ("nan", GOOD + "[contact]\nfriction = nan\n", ["contact.friction = nan", "not a finite number"]),
+    ("inf", GOOD + "[run]\nmax_time = inf\n", ["run.max_time = inf", "not a finite number"]),
+    ("damping above 1", GOOD + "[contact]\ndamping = 1.5\n", ["contact.damping = 1.5", "[0, 0.99]"]),
+    ("bad stiffness word", GOOD + '[contact]\nstiffness = "soft"\n', ["contact.stiffness = 'soft'", '"paper"']),
+    ("zero stiffness", GOOD + "[contact]\nstiffness = 0.0\n", ["contact.stiffness = 0.0", "out of range"]),
+    ("bad timestep word", GOOD + '[run]\ntimestep = "fast"\n', ["run.timestep = 'fast'", '"auto"']),
+    ("timestep too large", GOOD + "[run]\ntimestep = 1.0\n", ["run.timestep = 1.0", "(0, 0.01]"]),
+    ("spacing too small", GOOD + "[fibre]\nsphere_spacing = 0.01\n", ["fibre.sphere_spacing = 0.01", "[0.1, 1]"]),
+    ("impossible Poisson ratio", GOOD + "[fibre]\nshear_modulus = 1e6\n", ["fibre.shear_modulus = 1000000.0", "Poisson"]),
+    ("command injection in name", 'name = "x\\nshell rm -rf /"\nscene = "bend"\n', ["name = ", "no value can reach LAMMPS"]),
+    ("injection via name with spaces", 'name = "a b"\nscene = "bend"\n', ["only letters, digits"]),
+    ("rigid fibre in bend", GOOD + '[fibre]\nmodel = "rigid"\n', ["fibre.model = 'rigid'", "flexible"]),
+    ("one element in joints bend", GOOD + "[fibre]\nn_elem = 1\n", ["fibre.n_elem = 1", ">= 3"]),
+    ("sphere clamp in joints mode", GOOD + '[bend]\nclamp = "first_sphere"\n', ["bend.clamp = 'first_sphere'"]),
+    ("too few spheres per element", GOOD + "[fibre]\naspect_ratio = 3.0\nn_elem = 5\nsphere_spacing = 1.0\n",
+     ["fibre.sphere_spacing", "at least 2 per element"]),
+    ("section not a table", GOOD.replace('scene = "bend"\n', 'scene = "bend"\nfibre = 3\n'), ["fibre"]),
+    ("not TOML", "name = \n", ["not valid TOML"]),
+    ("reference engine not yet there", GOOD + 'engine = "reference"\n', ["engine = 'reference'"]),
+    ("negative seed", GOOD + "seed = -4\n", ["seed = -4", "out of range"]),
+]
+
+
+@pytest.mark.parametrize("why,text,fragments", BAD, ids=[b[0] for b in BAD])
+def test_bad_scene_is_refused_with_a_clear_message(why, text, fragments):
+    with pytest.raises(SceneError) as e:
+        loads_scene(text)
+    msg = str(e.value)
+    for frag in fragments:
+        assert frag in msg, f"{why}: {frag!r} not in {msg!r}"
+
+
+def test_defaults_are_the_papers_base_case():
+    s = loads_scene(GOOD)
+    f, c = s["fibre"], s["contact"]
+    assert (f["aspect_ratio"], f["n_elem"], f["diameter"], f["density"]) == (20.0, 3, 0.01, 2700.0)
+    assert (f["young_modulus"], f["shear_modulus"]) == (2.8e7, 1.0e7)
+    assert (c["damping"], c["friction"], c["stiffness"]) == (0.1, 0.2, "paper")
+
+
+def test_init_writes_a_valid_commented_scene_that_round_trips(tmp_path):
+    p = tmp_path / "s.toml"
+    p.write_text(base_case_toml("s", "torsion"))
+    s = load_scene(p)
+    assert s.kind == "torsion"
+    assert "# " in p.read_text().splitlines()[0]
+    assert loads_scene(s.to_toml()).to_dict() == s.to_dict()
+
+
+def test_integers_for_floats_are_accepted():
+    s = loads_scene(GOOD + "[fibre]\naspect_ratio = 10\n")
+    assert s["fibre"]["aspect_ratio"] == 10.0 and isinstance(s["fibre"]["aspect_ratio"], float)
+
+
+def _cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "fibreflow.cli", *args], capture_output=True, text=True, cwd=cwd)
+
+
+def test_cli_validate_bad_file_exits_nonzero_without_traceback(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text(GOOD + "[fibre]\nn_elem = 2\n")
+    r = _cli("validate", str(p))
+    assert r.returncode == 2
+    assert "fibre.n_elem = 2" in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_cli_init_then_validate(tmp_path):
+    r = _cli("init", str(tmp_path / "base.toml"))
+    assert r.returncode == 0, r.stderr
+    r = _cli("validate", str(tmp_path / "base.toml"))
+    assert r.returncode == 0 and "ok" in r.stdout
+
+
+def test_cli_missing_file(tmp_path):
+    r = _cli("validate", str(tmp_path / "nope.toml"))
+    assert r.returncode == 2 and "cannot read scene file" in r.stderr
+
+
+def test_docs_scene_md_is_current():
+    from pathlib import Path
+
+    from fibreflow.scene import schema_markdown
+
+    doc = Path(__file__).parents[1] / "docs" / "scene.md"
+    assert doc.read_text() == schema_markdown(), "regenerate docs/scene.md from fibreflow.scene.schema_markdown()"

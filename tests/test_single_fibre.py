@@ -1,0 +1,78 @@
+"""Single-fibre bending and torsion on LAMMPS against beam theory (the paper's Figs 2 and 3).
+
+Tolerances: statics 1% (the issue's bound); periods 2% in joints mode and beam torsion (the
+model's own linearised modes), 1% for the beam cantilever against Euler-Bernoulli with the end
+cap as a tip mass.
+"""
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from fibreflow import rundir as rd
+from fibreflow.engines.lammps_lib import bin_dir
+from fibreflow.run import run_scene
+
+from .conftest import make_scene
+
+
+def run(tmp_path, **over):
+    s = make_scene(**over)
+    out = run_scene(s, tmp_path / "run")
+    assert out["status"] == "settled", out.get("reason")
+    return out
+
+
+@pytest.mark.parametrize("lam", [10, 20])
+def test_beam_cantilever_matches_timoshenko(tmp_path, lam):
+    out = run(tmp_path, scene="bend", fibre={"flex_mode": "beam", "aspect_ratio": lam}, bend={"gravity_scale": 0.05})
+    assert abs(out["relative_error"]) < 0.01, out
+    # the shear term is real: Euler-Bernoulli alone is further off for the stubbier fibre
+    assert abs(out["relative_error_euler_bernoulli"]) > abs(out["relative_error"])
+    assert abs(out["period_relative_error"]) < 0.01, out
+
+
+@pytest.mark.parametrize("n_elem", [3, 5])
+def test_joint_chain_matches_link_statics(tmp_path, n_elem):
+    out = run(tmp_path, scene="bend", fibre={"n_elem": n_elem}, bend={"gravity_scale": 0.05})
+    assert abs(out["relative_error"]) < 0.01, out
+    assert abs(out["period_relative_error"]) < 0.02, out
+
+
+@pytest.mark.parametrize("mode", ["joints", "beam"])
+def test_static_twist_matches_formula(tmp_path, mode):
+    out = run(tmp_path, scene="torsion", fibre={"flex_mode": mode})
+    assert abs(out["relative_error"]) < 0.01, out
+    assert out["torque_clamp"] == pytest.approx(-out["torque_drive"], rel=0.01)
+    assert abs(out["period_relative_error"]) < 0.02, out
+
+
+def test_beam_torsion_period_shows_sphere_inertia_deviation(tmp_path):
+    """Bonded spheres spin with 0.4 m r^2, a cylinder with 0.5 m r^2: the chain's free torsional
+    period is shorter than the real fibre's by about sqrt(0.4/0.5) - 1 (-11%), as stated."""
+    out = run(tmp_path, scene="torsion", fibre={"flex_mode": "beam"})
+    assert out["period_relative_error_real_fibre"] == pytest.approx(np.sqrt(0.4 / 0.5) - 1, abs=0.02)
+
+
+def test_summary_has_the_contract_keys(tmp_path):
+    out = run(tmp_path, scene="bend", bend={"gravity_scale": 0.05})
+    for k in ("measured", "theory", "relative_error", "theory_name", "period_measured", "period_theory",
+              "wall_time_s", "steps", "status", "n_atoms", "timestep", "timestep_governs", "versions"):
+        assert k in out
+    again = run_scene(make_scene(scene="bend", bend={"gravity_scale": 0.05}), tmp_path / "run")
+    assert again.get("_skipped"), "a finished run is not rerun"
+
+
+def test_rendered_deck_runs_with_bare_lmp_and_same_physics(tmp_path):
+    out = run(tmp_path, scene="bend", bend={"gravity_scale": 0.05})
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    for f in (rd.DECK, rd.DATA):
+        shutil.copy(tmp_path / "run" / f, bare / f)
+    lmp = bin_dir() / "lmp"
+    p = subprocess.run([str(lmp), "-in", rd.DECK, "-log", "log.bare"], cwd=bare, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
+    a = np.loadtxt(tmp_path / "run" / "bend_static.txt")
+    b = np.loadtxt(bare / "bend_static.txt")
+    assert np.allclose(a, b, rtol=1e-9, atol=1e-12)
