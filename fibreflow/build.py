@@ -131,6 +131,7 @@ class System:
     axes: np.ndarray  # (n_fibres, 3) unit axis of each fibre (first to last sphere)
     starts: np.ndarray  # (n_fibres, 3) first sphere centre of each fibre
     box: np.ndarray  # (3, 2)
+    v: np.ndarray | None = None  # (N, 3) initial velocities, or None for rest
 
     @property
     def n_atoms(self) -> int:
@@ -151,8 +152,10 @@ class System:
         return np.zeros_like(self.fibre)
 
 
-def place_fibres(model: FibreModel, starts: np.ndarray, axes: np.ndarray, box: np.ndarray) -> System:
-    """Copies of the fibre with their first sphere at ``starts`` and axes along ``axes``."""
+def place_fibres(model: FibreModel, starts: np.ndarray, axes: np.ndarray, box: np.ndarray,
+                 velocities: np.ndarray | None = None) -> System:
+    """Copies of the fibre with their first sphere at ``starts`` and axes along ``axes``;
+    ``velocities`` (one per fibre) are given to every sphere of that fibre."""
     starts = np.atleast_2d(np.asarray(starts, float))
     axes = np.atleast_2d(np.asarray(axes, float))
     axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
@@ -169,7 +172,8 @@ def place_fibres(model: FibreModel, starts: np.ndarray, axes: np.ndarray, box: n
         bonds = np.column_stack([types, pairs])
     else:
         bonds = np.zeros((0, 3), int)
-    return System(model, x, fibre, elem, mass, lay.d, bonds, axes, starts, np.asarray(box, float))
+    v = None if velocities is None else np.repeat(np.asarray(velocities, float), ns, axis=0)
+    return System(model, x, fibre, elem, mass, lay.d, bonds, axes, starts, np.asarray(box, float), v)
 
 
 def sphere_density(mass: np.ndarray, d: float) -> np.ndarray:
@@ -202,6 +206,10 @@ def data_file_text(sys_: System, title: str) -> str:
         out += ["", "Bonds", ""]
         for b, (t, i, j) in enumerate(sys_.bonds):
             out.append(f"{b + 1} {t} {i} {j}")
+    if sys_.v is not None:
+        out += ["", "Velocities", ""]
+        for i, (vx, vy, vz) in enumerate(sys_.v):
+            out.append(f"{i + 1} {_g(vx)} {_g(vy)} {_g(vz)} 0.0 0.0 0.0")
     out += ["", "Elements", ""] + [f"{i + 1} {v}" for i, v in enumerate(sys_.elem)]
     return "\n".join(out) + "\n"
 

@@ -23,7 +23,10 @@ def prepare(scene: Scene):
     if scene.kind == "torsion":
         ctx, system, meta = single.torsion_context(scene)
         return "torsion.lmp.j2", ctx, system, meta
-    raise SceneError(f"scene = {scene.kind!r}: not available in this version; allowed: 'bend', 'torsion'")
+    from .pour import pour_context
+
+    ctx, system, meta = pour_context(scene)
+    return "pour.lmp.j2", ctx, system, meta
 
 
 def write_inputs(scene: Scene, out: Path) -> tuple[str, dict, object, dict]:
@@ -54,8 +57,6 @@ def base_summary(scene: Scene, system, ctx: dict, meta: dict) -> dict:
 
 
 def run_scene(scene: Scene, out: Path, ranks: int = 1, force: bool = False) -> dict:
-    from . import single
-
     out = Path(out)
     done = rd.read_summary(out)
     if done and not force and done.get("status") != "failed" and done.get("resolved_scene") == scene.to_dict():
@@ -63,6 +64,11 @@ def run_scene(scene: Scene, out: Path, ranks: int = 1, force: bool = False) -> d
         return done
     template, ctx, system, meta = write_inputs(scene, out)
     summary = base_summary(scene, system, ctx, meta)
+    summary["ranks"] = ranks
+    if scene.kind == "pour":
+        return _run_pour(scene, out, ranks, ctx, system, meta, summary)
+    from . import single
+
     steps = sum(v for k, v in ctx.items() if k.startswith("steps_"))
     summary["steps"] = steps
     t0 = time.perf_counter()
@@ -79,5 +85,43 @@ def run_scene(scene: Scene, out: Path, ranks: int = 1, force: bool = False) -> d
         summary.update(single.measure_bend(out, meta))
     else:
         summary.update(single.measure_torsion(out, meta, scene))
+    rd.write_json(out / rd.SUMMARY, summary)
+    return summary
+
+
+def _run_pour(scene, out: Path, ranks: int, ctx: dict, system, meta: dict, summary: dict) -> dict:
+    import json
+
+    from tqdm import tqdm
+
+    plan = dict(meta["plan"], n_fibres=system.n_fibres, bonds=bool(len(system.bonds)),
+                bond_length=meta["model"].layout.spacing, max_bond_strain=scene["run"]["max_bond_strain"])
+    rd.write_json(out / "plan.json", plan)
+    (out / "result.json").unlink(missing_ok=True)
+    t_max = plan["max_steps"] * plan["timestep"]
+    bar = tqdm(total=round(t_max, 4), unit="s(sim)", desc=f"pour {scene.name}", leave=False,
+               bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3f}/{total:.3f} s [{elapsed}<{remaining}] {postfix}")
+
+    def progress(step, t, ke, vmax, ov):
+        bar.update(round(t - bar.n, 6))
+        bar.set_postfix_str(f"ke/fibre {ke:.2e} J, vmax {vmax:.2e} m/s, overlap {ov:.3f} d")
+
+    t0 = time.perf_counter()
+    try:
+        res = run_deck(out, rd.DECK, rd.LOG, ranks=ranks, plan="plan.json", progress=progress,
+                       timeout=max(600.0, 2e-5 * plan["max_steps"] * system.n_atoms / ranks))
+    except EngineError as e:
+        bar.close()
+        summary.update({"status": "failed", "reason": str(e), "wall_time_s": time.perf_counter() - t0})
+        rd.write_json(out / rd.SUMMARY, summary)
+        return summary
+    bar.close()
+    result = json.loads((out / "result.json").read_text())
+    summary.update(result)
+    summary["wall_time_s"] = res.wall_time_s
+    summary["simulated_time"] = result["steps"] * plan["timestep"]
+    summary["atom_steps_per_s"] = result["steps"] * system.n_atoms / res.wall_time_s
+    summary["warnings"] = res.warnings
+    summary["omega_limit"] = "not applied (not implemented in this version)"
     rd.write_json(out / rd.SUMMARY, summary)
     return summary

@@ -81,8 +81,29 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "timestep_safety": _f(0.5, 0.0, 1.0, "auto step = safety x min sqrt(m / sum k)", lo_open=True),
         "max_time": _f(15.0, 0.0, 1e4, "simulated-time limit, s", lo_open=True),
         "max_overlap": _f(0.1, 0.0, 1.0, "stop when an overlap exceeds this fraction of d", lo_open=True),
-        "max_bond_strain": _f(0.05, 0.0, 1.0, "stop when a bond stretches beyond this strain", lo_open=True),
+        "max_bond_strain": _f(0.25, 0.0, 1.0, "stop when a bond length changes by more than this fraction (a joint opens about 0.05 d, 0.1 of a d/2 bond, at the paper's design overlap)", lo_open=True),
         "thermo_interval": Key("int", 1000, 1, 10**9, doc="steps between log lines"),
+    },
+    "vessel": {
+        "diameter": _f(0.41, 1e-4, 100.0, "inner diameter of the cylindrical vessel, m"),
+        "height": _f(10.0, 1e-4, 1000.0, "height of the vessel wall, m (open top)"),
+    },
+    "pour": {
+        "count": Key("int", 1000, 1, 10**6, doc="number of fibres poured"),
+        "initial_speed": _f(0.40, 0.0, 100.0, "downward initial speed, m/s"),
+        "horizontal_speed": _f(0.02, 0.0, 100.0, "spread of the random horizontal velocity component, m/s"),
+        "layer_gap": _f(0.5, 0.0, 100.0, "vertical gap between layers of falling fibres, in fibre lengths"),
+        "tilt_deg": _f(2.0, 0.0, 30.0, "largest random tilt of a fibre from vertical, degrees"),
+    },
+    "settle": {
+        "ke_per_fibre": _f(1e-7, 0.0, 1e3, "kinetic energy per fibre below which the bed is at rest, J",
+                           lo_open=True),
+        "max_speed": _f(0.01, 0.0, 100.0, "largest sphere speed below which the bed is at rest, m/s", lo_open=True),
+        "hold_time": _f(0.1, 0.0, 100.0, "both bounds must hold this long, s"),
+        "check_interval": _f(0.01, 1e-6, 100.0, "simulated time between checks, s"),
+        "dump_interval": _f(0.5, 1e-6, 1e4, "simulated time between dump frames, s"),
+        "omega_limit_fill": _f(0.0, 0.0, 1e4, "angular-velocity limit while filling, rad/s (0 = off)"),
+        "omega_limit_settle": _f(0.0, 0.0, 1e4, "angular-velocity limit while settling, rad/s (0 = off)"),
     },
     "bend": {
         "gravity_scale": _f(1.0, 0.0, 100.0, "gravity as a multiple of 9.81 m/s^2", lo_open=True),
@@ -267,6 +288,15 @@ def check_consistency(s: Scene) -> None:
         if joints and f["n_elem"] < 3:
             raise SceneError(f"fibre.n_elem = {f['n_elem']}: the {s.kind} test in joints mode needs at least "
                              "two joints; allowed: odd n_elem >= 3")
+    if s.kind == "pour":
+        from .placement import check_pour
+
+        check_pour(s)
+        st = s["settle"]
+        for key in ("omega_limit_fill", "omega_limit_settle"):
+            if st[key] != 0.0:
+                raise SceneError(f"settle.{key} = {st[key]!r}: the angular-velocity limit is not implemented "
+                                 "in this version; allowed: 0 (off)")
     if s.data[""]["engine"] == "reference":
         raise SceneError("engine = 'reference': the reference spherocylinder engine is not available yet; "
                          "allowed: 'lammps'")

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from .lammps_lib import bin_dir
@@ -20,10 +21,11 @@ class DeckResult:
     wall_time_s: float
     returncode: int
     stderr: str
+    warnings: list = field(default_factory=list)
 
 
-def worker_command(deck: str, log: str, ranks: int = 1) -> list[str]:
-    cmd = [sys.executable, "-m", "fibreflow.engines.lammps_worker", deck, log]
+def worker_command(deck: str, log: str, ranks: int = 1, plan: str | None = None) -> list[str]:
+    cmd = [sys.executable, "-m", "fibreflow.engines.lammps_worker", deck, log] + ([plan] if plan else [])
     if ranks > 1:
         cmd = [str(bin_dir() / "mpiexec"), "-n", str(ranks)] + cmd
     return cmd
@@ -41,16 +43,34 @@ def last_error(log_path: Path) -> str:
     return ""
 
 
-def run_deck(rundir: Path, deck: str, log: str, ranks: int = 1, timeout: float = 3600.0) -> DeckResult:
-    """Run ``deck`` in ``rundir``; raise EngineError with LAMMPS's own message if it fails."""
+def run_deck(rundir: Path, deck: str, log: str, ranks: int = 1, timeout: float = 3600.0,
+             plan: str | None = None, progress=None) -> DeckResult:
+    """Run ``deck`` in ``rundir``; raise EngineError with LAMMPS's own message if it fails.
+
+    ``progress(step, time, ke_per_fibre, vmax, overlap)`` is called for every progress line.
+    """
     t0 = time.perf_counter()
+    p = subprocess.Popen(worker_command(deck, log, ranks, plan), cwd=rundir, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    killer = threading.Timer(timeout, p.kill)
+    killer.start()
+    warnings = []
     try:
-        p = subprocess.run(worker_command(deck, log, ranks), cwd=rundir, capture_output=True, text=True,
-                           timeout=timeout)
-    except subprocess.TimeoutExpired:
-        raise EngineError(f"LAMMPS did not finish within {timeout:.0f} s (killed)") from None
+        for line in p.stdout:
+            if line.startswith("PROGRESS") and progress:
+                _, step, t, ke, vmax, ov = line.split()
+                progress(int(step), float(t), float(ke), float(vmax), float(ov))
+            elif line.startswith("WARNING"):
+                warnings.append(line.strip())
+        stderr = p.stderr.read()
+        rc = p.wait()
+    finally:
+        timed_out = not killer.is_alive() and p.returncode not in (0, None) and time.perf_counter() - t0 >= timeout
+        killer.cancel()
     wall = time.perf_counter() - t0
-    if p.returncode != 0:
-        msg = last_error(Path(rundir) / log) or p.stderr.strip().splitlines()[-1:] or [f"exit code {p.returncode}"]
-        raise EngineError(msg if isinstance(msg, str) else msg[0])
-    return DeckResult(wall, p.returncode, p.stderr)
+    if timed_out:
+        raise EngineError(f"LAMMPS did not finish within {timeout:.0f} s (killed)")
+    if rc != 0:
+        msg = last_error(Path(rundir) / log) or (stderr.strip().splitlines() or [f"exit code {rc}"])[-1]
+        raise EngineError(msg)
+    return DeckResult(wall, rc, stderr, warnings)

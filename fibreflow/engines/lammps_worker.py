@@ -1,22 +1,93 @@
 """Runs one LAMMPS deck through the lammps Python module, in the current directory.
 
-Started as a subprocess (``python -m fibreflow.engines.lammps_worker in.lammps``), alone or
-under mpiexec, so that a LAMMPS error or abort can never take the caller down with it.
-Exit code 0 on success; on a LAMMPS error the message goes to stderr and the code is 3.
+Started as a subprocess (``python -m fibreflow.engines.lammps_worker in.lammps log [plan.json]``),
+alone or under mpiexec, so that a LAMMPS error or abort can never take the caller down with it.
+With a plan (the pour scene) the deck only sets the system up and this worker drives the run in
+chunks: settling and overlap checks, progress lines (``PROGRESS step time ke_per_fibre vmax
+overlap``) on stdout, the final dump, and ``result.json``. Exit code 0 on success; on a LAMMPS
+error the message goes to stderr and the code is 3.
 """
 from __future__ import annotations
 
+import json
+import math
 import sys
+
+
+def drive(lmp, plan: dict, rank: int) -> dict:
+    d, R = plan["d"], plan["R"]
+    step, held, worst, warned = 0, 0, 0.0, False
+    status, reason = "max_time", "max_time reached before the bed was at rest"
+    bonds = plan.get("bonds", False)
+    worst_strain = 0.0
+    first = True
+    while step < plan["max_steps"]:
+        n = min(plan["chunk_steps"], plan["max_steps"] - step)
+        lmp.command(f"run {n} pre {'yes' if first else 'no'} post no")
+        first = False
+        step += n
+        ke = lmp.extract_compute("ke", 0, 0) / plan["n_fibres"]
+        vmax = lmp.extract_compute("vmax", 0, 0)
+        dmin = lmp.extract_compute("dmin", 0, 0)
+        zmin = lmp.extract_variable("zmin")
+        rmax = lmp.extract_compute("rmax", 0, 0)
+        ov = max((d - dmin) / d if dmin > 0 else 0.0, (d / 2 - zmin) / d, (rmax + d / 2 - R) / d, 0.0)
+        worst = max(worst, ov)
+        if bonds:
+            r0 = plan["bond_length"]
+            bmax = lmp.extract_compute("bmax", 0, 0)
+            bmin = lmp.extract_compute("bmin", 0, 0)
+            strain = max(abs(bmax - r0), abs(r0 - bmin)) / r0
+            worst_strain = max(worst_strain, strain)
+        t = step * plan["timestep"]
+        if rank == 0:
+            print(f"PROGRESS {step} {t:.6g} {ke:.6g} {vmax:.6g} {ov:.6g}", flush=True)
+        if not (math.isfinite(ke) and math.isfinite(vmax)):
+            status, reason = "failed", f"non-finite kinetic energy or speed at step {step}"
+            break
+        if ov > plan["max_overlap"]:
+            status, reason = "failed", (f"overlap {ov:.3g} d at step {step} exceeds run.max_overlap = "
+                                        f"{plan['max_overlap']:g}")
+            break
+        if ov > plan["warn_overlap"] and not warned and rank == 0:
+            print(f"WARNING overlap {ov:.3g} d above the design value 0.05 d at step {step}", flush=True)
+            warned = True
+        if bonds and worst_strain > plan["max_bond_strain"]:
+            status, reason = "failed", (f"bond strain {worst_strain:.3g} at step {step} exceeds "
+                                        f"run.max_bond_strain = {plan['max_bond_strain']:g}")
+            break
+        settled = ke < plan["ke_per_fibre"] and vmax < plan["max_speed"]
+        held = held + n if settled else 0
+        if held >= plan["hold_steps"]:
+            status, reason = "settled", ""
+            break
+    return {"status": status, "reason": reason, "steps": step, "max_overlap_over_d": worst,
+            "max_bond_strain": worst_strain, "overlap_warning": warned}
 
 
 def main(argv: list[str]) -> int:
     deck = argv[0]
     log = argv[1] if len(argv) > 1 else "log.lammps"
+    plan = json.loads(open(argv[2]).read()) if len(argv) > 2 else None
     from fibreflow.engines.lammps_lib import new_lammps
 
     lmp = new_lammps(["-log", log, "-screen", "none", "-nocite"])
+    rank = 0
     try:
+        try:
+            from mpi4py import MPI  # noqa: F401  (optional)
+        except ImportError:
+            pass
         lmp.file(deck)
+        if plan is not None:
+            rank = lmp.extract_setting("world_rank")
+            res = drive(lmp, plan, rank)
+            lmp.command("write_dump all custom final.dump id mol type i_elem x y z vx vy vz radius "
+                        "modify sort id colname i_elem elem")
+            if rank == 0:
+                from fibreflow.rundir import write_json
+
+                write_json(__import__("pathlib").Path("result.json"), res)
     except Exception as e:  # the lammps module raises a plain Exception carrying LAMMPS's message
         print(f"LAMMPS error: {e}", file=sys.stderr, flush=True)
         return 3

@@ -1,0 +1,45 @@
+"""The pour-and-settle scene: what the deck is given and how the run is driven."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import mechanics as mech
+from .build import fibre_model, place_fibres
+from .placement import layout, place
+from .scene import Scene
+from .single import base_context
+from .timestep import choose_timestep
+
+
+def pour_context(scene: Scene) -> tuple[dict, object, dict]:
+    model = fibre_model(scene)
+    lay = model.layout
+    starts, axes, vel = place(scene, lay.axis_length)
+    pl = layout(scene)
+    R, d = pl["R"], lay.d
+    box = np.array([[-R - d, R + d], [-R - d, R + d], [-2 * d, pl["top"] + lay.length + 2 * d]])
+    system = place_fibres(model, starts, axes, box, vel)
+    # contacts: a body may touch the floor, the wall and several neighbours; assume 4 at once
+    dt, governs, limits = choose_timestep(scene["run"], model, contacts_per_body=4)
+    c = scene["contact"]
+    ctx = base_context(scene, model, system, dt, "pour.lmp.j2")
+    st = scene["settle"]
+    ctx.update({
+        "integrate_group": "all", "n_fibres": system.n_fibres,
+        "k_n": model.contact_k, "k_t": model.contact_k, "restitution": mech.restitution(c["damping"]),
+        "friction": c["friction"], "wall_friction": c["wall_friction"],
+        "vessel_radius": R, "vessel_height": scene["vessel"]["height"], "gravity": mech.G_ACCEL,
+        "dump_every": max(1, round(st["dump_interval"] / dt)),
+    })
+    plan = {
+        "chunk_steps": max(1, round(st["check_interval"] / dt)),
+        "max_steps": math.ceil(scene["run"]["max_time"] / dt),
+        "hold_steps": math.ceil(st["hold_time"] / dt),
+        "ke_per_fibre": st["ke_per_fibre"], "max_speed": st["max_speed"],
+        "d": d, "R": R, "max_overlap": scene["run"]["max_overlap"], "warn_overlap": 0.05,
+        "timestep": dt,
+    }
+    meta = {"model": model, "timestep_governs": governs, "timestep_limits": limits, "plan": plan}
+    return ctx, system, meta
