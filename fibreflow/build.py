@@ -223,6 +223,6 @@ def rigid_infile_text(sys_: System) -> str:
     for f in range(sys_.n_fibres):
         c = sys_.starts[f] + half * sys_.axes[f]
         I = mech.inertia_tensor(m.body, sys_.axes[f])
-        vals = [m.body.mass, *c, I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2], 0, 0, 0, 0, 0, 0, 0, 0, 0]
-        lines.append(f"{f + 1} " + " ".join(_g(v) for v in vals))
+        vals = [m.body.mass, *c, I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2], 0, 0, 0, 0, 0, 0]
+        lines.append(f"{f + 1} " + " ".join(_g(v) for v in vals) + " 0 0 0")  # image flags are integers
     return "\n".join(lines) + "\n"

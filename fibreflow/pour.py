@@ -43,3 +43,30 @@ def pour_context(scene: Scene) -> tuple[dict, object, dict]:
     }
     meta = {"model": model, "timestep_governs": governs, "timestep_limits": limits, "plan": plan}
     return ctx, system, meta
+
+
+def read_dump_frame(path) -> tuple[list[str], np.ndarray]:
+    """Columns and rows of a single-frame LAMMPS ``dump custom`` file (the final state)."""
+    with open(path) as fh:
+        lines = fh.read().splitlines()
+    head = next(i for i, l in enumerate(lines) if l.startswith("ITEM: ATOMS"))
+    cols = lines[head].split()[2:]
+    data = np.loadtxt(lines[head + 1:], ndmin=2)
+    return cols, data
+
+
+def fibre_centres(path) -> np.ndarray:
+    """Centre (mean sphere position) of every fibre in a dump frame, ordered by fibre id."""
+    cols, data = read_dump_frame(path)
+    mol = data[:, cols.index("mol")].astype(int)
+    xyz = data[:, [cols.index(c) for c in ("x", "y", "z")]]
+    ids = np.unique(mol)
+    sums = np.zeros((ids.max() + 1, 3))
+    np.add.at(sums, mol, xyz)
+    counts = np.bincount(mol, minlength=ids.max() + 1)
+    return sums[ids] / counts[ids, None]
+
+
+def bed_height(path) -> float:
+    """Height of the highest fibre centre above the floor (the paper's whole-bed measure)."""
+    return float(fibre_centres(path)[:, 2].max())

@@ -123,5 +123,8 @@ def _run_pour(scene, out: Path, ranks: int, ctx: dict, system, meta: dict, summa
     summary["atom_steps_per_s"] = result["steps"] * system.n_atoms / res.wall_time_s
     summary["warnings"] = res.warnings
     summary["omega_limit"] = "not applied (not implemented in this version)"
+    from .pour import bed_height
+
+    summary["bed_height"] = bed_height(out / "final.dump")
     rd.write_json(out / rd.SUMMARY, summary)
     return summary

@@ -119,6 +119,7 @@ def base_context(scene: Scene, model: FibreModel, system: System, dt: float, tem
         "bond_types": [bond_coeff_values(bt) for bt in model.bond_types],
         "rigid": rigid, "comm_cutoff": max(reach, 2.0 * lay.spacing + lay.d, 2 * lay.d),
         "skin": 0.2 * lay.d, "timestep": dt, "thermo_interval": scene["run"]["thermo_interval"],
+        "contacts": scene.kind == "pour", "gravity": 0.0, "thermo_columns": " v_ke_fibre c_vmax v_zmax" if scene.kind == "pour" else "",
     }
 
 

@@ -63,6 +63,7 @@ def test_rigid_infile_has_exact_inertia_for_any_axis():
     sys_ = place_fibres(m, [[0.1, 0.2, 0.3]], u, np.array([[-1, 1]] * 3))
     line = rigid_infile_text(sys_).splitlines()[2].split()
     vals = list(map(float, line[1:]))
+    assert line[-3:] == ["0", "0", "0"]
     assert vals[0] == pytest.approx(m.body.mass)
     c = np.array([0.1, 0.2, 0.3]) + u[0] * m.layout.axis_length / 2
     assert vals[1:4] == pytest.approx(list(c))

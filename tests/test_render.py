@@ -43,20 +43,15 @@ GRID = list(itertools.product(["rigid", "joints", "beam"], [1, 3, 5], [10, 20, 3
 
 
 @pytest.mark.parametrize("model,n_elem,lam", GRID)
-def test_base_deck_of_every_fibre_model_is_read_by_lammps(tmp_path, model, n_elem, lam):
+def test_pour_deck_of_every_fibre_model_is_read_by_lammps(tmp_path, model, n_elem, lam):
     fib = {"model": "rigid"} if model == "rigid" else {"flex_mode": model}
-    s = make_scene(scene="pour", fibre={**fib, "n_elem": n_elem, "aspect_ratio": lam})
-    m = fibre_model(s)
-    system = single.single_system(m)
-    ctx = single.base_context(s, m, system, 1e-5, "base.lmp.j2")
-    ctx["integrate_group"] = "all"
-    (tmp_path / rd.DATA).write_text(data_file_text(system, "grid"))
-    if ctx["rigid"] == "fibre":
-        (tmp_path / rd.RIGID).write_text(rigid_infile_text(system))
-    (tmp_path / rd.DECK).write_text(render("base.lmp.j2", ctx))
+    s = make_scene(scene="pour", fibre={**fib, "n_elem": n_elem, "aspect_ratio": lam},
+                   vessel={"diameter": 0.61, "height": 2.0}, pour={"count": 5})
+    write_inputs(s, tmp_path)
     natoms, nbonds = lammps_reads(tmp_path)
-    assert natoms == m.n_spheres
-    assert nbonds == len(m.layout.bonds)
+    m = fibre_model(s)
+    assert natoms == 5 * m.n_spheres
+    assert nbonds == 5 * len(m.layout.bonds)
 
 
 @pytest.mark.parametrize("kind,mode,n_elem,lam",
@@ -69,7 +64,7 @@ def test_scene_decks_are_read_by_lammps(tmp_path, kind, mode, n_elem, lam):
     assert natoms == fibre_model(s).n_spheres
 
 
-@pytest.mark.parametrize("kind", ["bend", "torsion"])
+@pytest.mark.parametrize("kind", ["bend", "torsion", "pour"])
 def test_base_case_deck_matches_reference(tmp_path, kind):
     s = make_scene(name="base_case", scene=kind)
     write_inputs(s, tmp_path)

@@ -106,3 +106,12 @@ def test_docs_scene_md_is_current():
 
     doc = Path(__file__).parents[1] / "docs" / "scene.md"
     assert doc.read_text() == schema_markdown(), "regenerate docs/scene.md from fibreflow.scene.schema_markdown()"
+
+
+def test_every_shipped_scene_file_is_valid():
+    from pathlib import Path
+
+    files = sorted((Path(__file__).parents[1] / "runs").glob("*.toml"))
+    assert len(files) >= 10
+    for f in files:
+        load_scene(f)
