@@ -41,6 +41,9 @@ def _cmd_run(a) -> int:
               f"({s['theory_name']}), relative error {s['relative_error']:+.3%}")
         print(f"period: measured {s['period_measured']:.6g} s, theory {s['period_theory']:.6g} s "
               f"({s['period_theory_name']}), relative error {s['period_relative_error']:+.2%}")
+    if "bed_height" in s:
+        print(f"pour: {s['n_fibres']} fibres, bed height {s['bed_height']:.4g} m after {s['simulated_time']:.3g} s "
+              f"simulated; worst overlap {s['max_overlap_over_d']:.3g} d")
     print(f"status {s['status']}, {s['steps']} steps in {s['wall_time_s']:.1f} s; results in {out}/summary.json")
     return 0
 

@@ -91,3 +91,15 @@ def test_refuses_the_angular_velocity_limit_it_does_not_have():
     with pytest.raises(SceneError) as e:
         resolve({"name": "x", "scene": "pour", "settle": {"omega_limit_fill": 12.566}})
     assert "settle.omega_limit_fill = 12.566" in str(e.value) and "not implemented" in str(e.value)
+
+
+def test_two_ranks_settle_to_a_bed_in_the_same_bounds(tmp_path):
+    s = pour_scene(count=30)
+    one = run_scene(s, tmp_path / "one")
+    two = run_scene(s, tmp_path / "two", ranks=2)
+    assert two["status"] == "settled" and two["ranks"] == 2, two.get("reason")
+    assert "2 by 1 by 1 MPI processor grid" in (tmp_path / "two" / "log.lammps").read_text()
+    vol = 30 * fibre_body(s["fibre"]).volume
+    area = math.pi * R * R
+    assert vol / area < two["bed_height"] < vol / (0.1 * area) + 0.1
+    assert two["bed_height"] == pytest.approx(one["bed_height"], rel=0.1)
