@@ -98,7 +98,10 @@ def test_two_ranks_settle_to_a_bed_in_the_same_bounds(tmp_path):
     one = run_scene(s, tmp_path / "one")
     two = run_scene(s, tmp_path / "two", ranks=2)
     assert two["status"] == "settled" and two["ranks"] == 2, two.get("reason")
-    assert "2 by 1 by 1 MPI processor grid" in (tmp_path / "two" / "log.lammps").read_text()
+    import re
+
+    grid = re.search(r"(\d+) by (\d+) by (\d+) MPI processor grid", (tmp_path / "two" / "log.lammps").read_text())
+    assert grid and int(grid[3]) == 1 and int(grid[1]) * int(grid[2]) == 2  # never split along the tall axis
     vol = 30 * fibre_body(s["fibre"]).volume
     area = math.pi * R * R
     assert vol / area < two["bed_height"] < vol / (0.1 * area) + 0.1
