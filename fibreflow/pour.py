@@ -24,7 +24,7 @@ def pour_context(scene: Scene) -> tuple[dict, object, dict]:
     # contacts: a body may touch the floor, the wall and several neighbours; assume 4 at once
     dt, governs, limits = choose_timestep(scene["run"], model, contacts_per_body=4)
     c = scene["contact"]
-    ctx = base_context(scene, model, system, dt, "pour.lmp.j2")
+    ctx = base_context(scene, model, system, dt, "pour.lmp.j2", governs)
     st = scene["settle"]
     ctx.update({
         "integrate_group": "all", "n_fibres": system.n_fibres,

@@ -104,7 +104,8 @@ def torsion_length(model: FibreModel, clamp: np.ndarray) -> float:
 
 
 # ------------------------------------------------------------------ deck context
-def base_context(scene: Scene, model: FibreModel, system: System, dt: float, template: str) -> dict:
+def base_context(scene: Scene, model: FibreModel, system: System, dt: float, template: str,
+                 governs: str = "set in the scene") -> dict:
     from . import __version__
 
     lay = model.layout
@@ -118,7 +119,9 @@ def base_context(scene: Scene, model: FibreModel, system: System, dt: float, tem
         "boundary": "f f f", "n_elem": lay.n_elem,
         "bond_types": [bond_coeff_values(bt) for bt in model.bond_types],
         "rigid": rigid, "comm_cutoff": max(reach, 2.0 * lay.spacing + lay.d, 2 * lay.d),
-        "skin": 0.2 * lay.d, "timestep": dt, "thermo_interval": scene["run"]["thermo_interval"],
+        "skin": 0.2 * lay.d, "timestep": dt,
+        "timestep_note": ("set in the scene" if governs == "set in the scene" else
+                          f"auto: {scene['run']['timestep_safety']:g} x the {governs} limit"), "thermo_interval": scene["run"]["thermo_interval"],
         "contacts": scene.kind == "pour", "gravity": 0.0, "thermo_columns": " v_ke_fibre c_vmax v_zmax" if scene.kind == "pour" else "",
     }
 
@@ -131,7 +134,7 @@ def bend_context(scene: Scene) -> tuple[dict, System, dict]:
     theory = bend_theory(scene, model, clamp)
     dt, governs, limits = choose_timestep(scene["run"], model)
     T = theory["period_theory"]
-    ctx = base_context(scene, model, system, dt, "bend.lmp.j2")
+    ctx = base_context(scene, model, system, dt, "bend.lmp.j2", governs)
     free = ~clamp
     # viscous force -gamma v on every free sphere: settle_damping of critical on mode 1
     gamma = 2.0 * sec["settle_damping"] * (2 * math.pi / T) * model.mass[free].sum() / free.sum()
@@ -161,7 +164,7 @@ def torsion_context(scene: Scene) -> tuple[dict, System, dict]:
     steps_ramp = math.ceil(sec["ramp_periods"] * T_held / dt)
     free_mask = ~(clamp | drive)
     gamma_rot = 2.0 * sec["settle_damping"] * (2 * math.pi / T_held) * sum(inert[:-1] or inert) / max(1, free_mask.sum())
-    ctx = base_context(scene, model, system, dt, "torsion.lmp.j2")
+    ctx = base_context(scene, model, system, dt, "torsion.lmp.j2", governs)
     ctx.update({
         "clamp_ids": _ids(clamp), "drive_ids": _ids(drive), "held_groups": "clamp drive",
         "integrate_group": "free",
