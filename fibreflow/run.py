@@ -41,7 +41,7 @@ def write_inputs(scene: Scene, out: Path) -> tuple[str, dict, object, dict]:
     return template, ctx, system, meta
 
 
-def base_summary(scene: Scene, system, ctx: dict, meta: dict) -> dict:
+def base_summary(scene: Scene, system, ctx: dict, meta: dict, ranks: int) -> dict:
     return {
         "name": scene.name, "scene": scene.kind, "engine": "lammps",
         "fibre_model": meta["model"].kind,
@@ -50,7 +50,7 @@ def base_summary(scene: Scene, system, ctx: dict, meta: dict) -> dict:
         "timestep_limits": meta["timestep_limits"],
         "contact_stiffness": meta["model"].contact_k,
         "model_notes": meta["model"].notes,
-        "ranks": 1,
+        "ranks": ranks,
         "versions": {"fibreflow": __version__, "lammps": lammps_version(), "python": platform.python_version()},
         "resolved_scene": scene.to_dict(),
     }
@@ -63,8 +63,7 @@ def run_scene(scene: Scene, out: Path, ranks: int = 1, force: bool = False) -> d
         done["_skipped"] = True
         return done
     template, ctx, system, meta = write_inputs(scene, out)
-    summary = base_summary(scene, system, ctx, meta)
-    summary["ranks"] = ranks
+    summary = base_summary(scene, system, ctx, meta, ranks)
     if scene.kind == "pour":
         return _run_pour(scene, out, ranks, ctx, system, meta, summary)
     from . import single
@@ -75,9 +74,7 @@ def run_scene(scene: Scene, out: Path, ranks: int = 1, force: bool = False) -> d
     try:
         res = run_deck(out, rd.DECK, rd.LOG, ranks=ranks, timeout=max(600.0, 1e-5 * steps * system.n_atoms))
     except EngineError as e:
-        summary.update({"status": "failed", "reason": str(e), "wall_time_s": time.perf_counter() - t0})
-        rd.write_json(out / rd.SUMMARY, summary)
-        return summary
+        return _failed(out, summary, e, t0)
     summary["wall_time_s"] = res.wall_time_s
     summary["atom_steps_per_s"] = steps * system.n_atoms / res.wall_time_s
     summary["simulated_time"] = steps * ctx["timestep"]
@@ -85,6 +82,13 @@ def run_scene(scene: Scene, out: Path, ranks: int = 1, force: bool = False) -> d
         summary.update(single.measure_bend(out, meta))
     else:
         summary.update(single.measure_torsion(out, meta, scene))
+    rd.write_json(out / rd.SUMMARY, summary)
+    return summary
+
+
+def _failed(out: Path, summary: dict, error: Exception, t0: float) -> dict:
+    """A failed run still leaves its summary, with LAMMPS's reason."""
+    summary.update({"status": "failed", "reason": str(error), "wall_time_s": time.perf_counter() - t0})
     rd.write_json(out / rd.SUMMARY, summary)
     return summary
 
@@ -111,11 +115,9 @@ def _run_pour(scene, out: Path, ranks: int, ctx: dict, system, meta: dict, summa
         res = run_deck(out, rd.DECK, rd.LOG, ranks=ranks, plan="plan.json", progress=progress,
                        timeout=max(600.0, 2e-5 * plan["max_steps"] * system.n_atoms / ranks))
     except EngineError as e:
+        return _failed(out, summary, e, t0)
+    finally:
         bar.close()
-        summary.update({"status": "failed", "reason": str(e), "wall_time_s": time.perf_counter() - t0})
-        rd.write_json(out / rd.SUMMARY, summary)
-        return summary
-    bar.close()
     result = json.loads((out / "result.json").read_text())
     summary.update(result)
     summary["wall_time_s"] = res.wall_time_s

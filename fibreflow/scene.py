@@ -126,9 +126,6 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
 }
 
-# Sections that only make sense for one kind of scene (others may still be present).
-SCENE_SECTIONS = {"bend": "bend", "torsion": "torsion"}
-
 
 def _range_text(k: Key) -> str:
     if k.kind == "name":

@@ -194,7 +194,6 @@ def read_series(path) -> np.ndarray:
 
 def period_from_crossings(t: np.ndarray, y: np.ndarray) -> float:
     """Mean spacing of the upward zero crossings of y(t) (linear interpolation)."""
-    y = y - 0.0
     idx = np.flatnonzero((y[:-1] < 0) & (y[1:] >= 0))
     if len(idx) < 2:
         return float("nan")

@@ -52,7 +52,13 @@ def run_deck(rundir: Path, deck: str, log: str, ranks: int = 1, timeout: float =
     t0 = time.perf_counter()
     p = subprocess.Popen(worker_command(deck, log, ranks, plan), cwd=rundir, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
-    killer = threading.Timer(timeout, p.kill)
+    killed = threading.Event()
+
+    def kill():
+        killed.set()
+        p.kill()
+
+    killer = threading.Timer(timeout, kill)
     killer.start()
     warnings = []
     try:
@@ -65,10 +71,9 @@ def run_deck(rundir: Path, deck: str, log: str, ranks: int = 1, timeout: float =
         stderr = p.stderr.read()
         rc = p.wait()
     finally:
-        timed_out = not killer.is_alive() and p.returncode not in (0, None) and time.perf_counter() - t0 >= timeout
         killer.cancel()
     wall = time.perf_counter() - t0
-    if timed_out:
+    if killed.is_set():
         raise EngineError(f"LAMMPS did not finish within {timeout:.0f} s (killed)")
     if rc != 0:
         msg = last_error(Path(rundir) / log) or (stderr.strip().splitlines() or [f"exit code {rc}"])[-1]

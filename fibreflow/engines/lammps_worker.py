@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+from pathlib import Path
 
 
 def drive(lmp, plan: dict, rank: int) -> dict:
@@ -74,10 +75,6 @@ def main(argv: list[str]) -> int:
     lmp = new_lammps(["-log", log, "-screen", "none", "-nocite"])
     rank = 0
     try:
-        try:
-            from mpi4py import MPI  # noqa: F401  (optional)
-        except ImportError:
-            pass
         lmp.file(deck)
         if plan is not None:
             rank = lmp.extract_setting("world_rank")
@@ -87,7 +84,7 @@ def main(argv: list[str]) -> int:
             if rank == 0:
                 from fibreflow.rundir import write_json
 
-                write_json(__import__("pathlib").Path("result.json"), res)
+                write_json(Path("result.json"), res)
     except Exception as e:  # the lammps module raises a plain Exception carrying LAMMPS's message
         print(f"LAMMPS error: {e}", file=sys.stderr, flush=True)
         return 3
