@@ -216,13 +216,16 @@ def data_file_text(sys_: System, title: str) -> str:
 
 def rigid_infile_text(sys_: System) -> str:
     """fix rigid/small infile: exact spherocylinder mass and inertia of each rigid fibre.
-    Columns: id mass xcm ycm zcm ixx iyy izz ixy ixz iyz vxcm vycm vzcm lx ly lz ixcm iycm izcm."""
+    Columns: id mass xcm ycm zcm ixx iyy izz ixy ixz iyz vxcm vycm vzcm lx ly lz ixcm iycm izcm
+    (angular momentum zero: fibres start without spin)."""
     m = sys_.model
     half = m.layout.axis_length / 2.0
     lines = ["# fibreflow rigid bodies: exact spherocylinder mass properties", str(sys_.n_fibres)]
     for f in range(sys_.n_fibres):
         c = sys_.starts[f] + half * sys_.axes[f]
         I = mech.inertia_tensor(m.body, sys_.axes[f])
-        vals = [m.body.mass, *c, I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2], 0, 0, 0, 0, 0, 0]
+        # the infile's body velocity overrides the atoms': give the fibre its initial velocity here
+        v = sys_.v[f * m.layout.n_spheres] if sys_.v is not None else np.zeros(3)
+        vals = [m.body.mass, *c, I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2], *v, 0, 0, 0]
         lines.append(f"{f + 1} " + " ".join(_g(v) for v in vals) + " 0 0 0")  # image flags are integers
     return "\n".join(lines) + "\n"

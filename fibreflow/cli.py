@@ -28,9 +28,18 @@ def _cmd_validate(a) -> int:
 def _cmd_run(a) -> int:
     from .run import run_scene
 
-    scene = load_scene(a.scene)
-    out = Path(a.out) if a.out else Path("runs") / "out" / scene.name
+    target = Path(a.scene)
+    if target.is_dir():  # a run directory: finish (or resume) the run it holds
+        scene = load_scene(target / "scene.toml")
+        out = Path(a.out) if a.out else target
+    else:
+        scene = load_scene(target)
+        out = Path(a.out) if a.out else Path("runs") / "out" / scene.name
+    if a.np < 1:
+        raise SceneError(f"--np = {a.np}: allowed: an integer >= 1")
     s = run_scene(scene, out, ranks=a.np, force=a.force)
+    if "resumed_from_step" in s:
+        print(f"{out}: resumed from the checkpoint at step {s['resumed_from_step']}")
     if s.get("_skipped"):
         print(f"{out}: already finished ({s['status']}); use --force to run again")
     if s["status"] == "failed":
@@ -59,8 +68,8 @@ def build_parser() -> argparse.ArgumentParser:
     q = sub.add_parser("validate", help="check scene files")
     q.add_argument("scenes", nargs="+")
     q.set_defaults(func=_cmd_validate)
-    q = sub.add_parser("run", help="run a scene into a directory")
-    q.add_argument("scene")
+    q = sub.add_parser("run", help="run a scene into a directory, or finish the run a directory holds")
+    q.add_argument("scene", help="a scene file, or a run directory (resumes an interrupted pour)")
     q.add_argument("--out", help="run directory (default runs/out/NAME)")
     q.add_argument("--np", type=int, default=1, help="MPI ranks")
     q.add_argument("--force", action="store_true", help="rerun a finished run")

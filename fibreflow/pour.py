@@ -13,6 +13,13 @@ from .single import base_context
 from .timestep import choose_timestep
 
 
+FILL_END_FRACTION = 0.02
+CAP_FRACTION = 0.05
+# across the fibre the drag is ten times gentler: at 0.05 per step it pumped energy into a resting
+# bed of 30 rigid fibres (they never settled; cause not found), at 0.005 the same bed settles
+CAP_FRACTION_ACROSS = 0.005
+
+
 def pour_context(scene: Scene) -> tuple[dict, object, dict]:
     model = fibre_model(scene)
     lay = model.layout
@@ -25,16 +32,33 @@ def pour_context(scene: Scene) -> tuple[dict, object, dict]:
     dt, governs, limits = choose_timestep(scene["run"], model, contacts_per_body=4)
     c = scene["contact"]
     ctx = base_context(scene, model, system, dt, "pour.lmp.j2", governs)
-    st = scene["settle"]
+    st, run = scene["settle"], scene["run"]
     ctx.update({
         "integrate_group": "all", "n_fibres": system.n_fibres,
         "k_n": model.contact_k, "k_t": model.contact_k, "restitution": mech.restitution(c["damping"]),
         "friction": c["friction"], "wall_friction": c["wall_friction"],
         "vessel_radius": R, "vessel_height": scene["vessel"]["height"], "gravity": mech.G_ACCEL,
-        "dump_every": max(1, round(st["dump_interval"] / dt)),
+        "dump_every": max(1, round(run["dump_interval"] / dt)),
+    })
+    # the angular-velocity limit acts on rigid bodies (fibres or elements); a beam chain has none
+    w_fill, w_settle = run["omega_limit_fill"], run["omega_limit_settle"]
+    cap = ctx["rigid"] != "none" and (w_fill > 0 or w_settle > 0)
+    i_axial = model.body.i_axial if model.kind == "rigid" else 0.4 * model.element.mass * (d / 2) ** 2
+    per_body = lay.n_spheres if model.kind == "rigid" else max(lay.per_elem, 1)
+    ctx.update({
+        "omega_cap": cap, "omega_fill": w_fill if w_fill > 0 else 1e30,
+        # drags that take CAP_FRACTION of the spin per step: about the axis (torque on the spheres,
+        # from the body's axial inertia) and across it (forces against the spheres' rotation)
+        "cap_gamma": CAP_FRACTION * i_axial / (per_body * dt),
+        "cap_beta": CAP_FRACTION_ACROSS / dt,
     })
     plan = {
-        "chunk_steps": max(1, round(st["check_interval"] / dt)),
+        # the fill ends when the kinetic energy per fibre has fallen to FILL_END_FRACTION of its peak:
+        # the last layer has landed
+        "omega_cap": cap, "omega_settle": w_settle if w_settle > 0 else 1e30, "fill_end_fraction": FILL_END_FRACTION,
+        "chunk_steps": (chunk := max(1, round(run["check_interval"] / dt))),
+        # restart files at whole chunks, so that a resumed run checks where the first one did
+        "checkpoint_chunks": max(1, round(run["checkpoint_interval"] / dt / chunk)),
         "max_steps": math.ceil(scene["run"]["max_time"] / dt),
         "hold_steps": math.ceil(st["hold_time"] / dt),
         "ke_per_fibre": st["ke_per_fibre"], "max_speed": st["max_speed"],
@@ -70,3 +94,30 @@ def fibre_centres(path) -> np.ndarray:
 def bed_height(path) -> float:
     """Height of the highest fibre centre above the floor (the paper's whole-bed measure)."""
     return float(fibre_centres(path)[:, 2].max())
+
+
+def truncate_dump(path, before_step: int) -> int:
+    """Keep only the complete frames of a dump file with timestep < ``before_step`` (a resumed run
+    writes the rest again). Rewrites the file atomically; returns the number of frames kept."""
+    from pathlib import Path
+
+    from .rundir import atomic_write
+
+    path = Path(path)
+    if not path.exists():
+        return 0
+    lines = path.read_text().splitlines(keepends=True)
+    keep, i, frames = 0, 0, 0
+    while i < len(lines) and lines[i].startswith("ITEM: TIMESTEP"):
+        try:
+            step = int(lines[i + 1])
+            n = int(lines[i + 3])
+        except (IndexError, ValueError):
+            break
+        end = i + 9 + n
+        if step >= before_step or end > len(lines) or not lines[end - 1].endswith("\n"):
+            break
+        i = keep = end
+        frames += 1
+    atomic_write(path, "".join(lines[:keep]))
+    return frames

@@ -1,6 +1,7 @@
 """``fibreflow run``: a scene into a run directory (docs/files.md, docs/summary.md)."""
 from __future__ import annotations
 
+import json
 import platform
 import time
 from pathlib import Path
@@ -57,15 +58,24 @@ def base_summary(scene: Scene, system, ctx: dict, meta: dict, ranks: int) -> dic
 
 
 def run_scene(scene: Scene, out: Path, ranks: int = 1, force: bool = False) -> dict:
+    """Run ``scene`` into ``out``. A finished run (any status but ``failed``) of the same scene is
+    not rerun; a pour that was interrupted resumes from its last checkpoint; ``force`` starts over."""
     out = Path(out)
     done = rd.read_summary(out)
     if done and not force and done.get("status") != "failed" and done.get("resolved_scene") == scene.to_dict():
         done["_skipped"] = True
         return done
+    if scene.kind == "pour" and not force:  # interrupted, or failed: go on from the last checkpoint
+        state = resumable(out, scene)
+        if state:
+            return _resume_pour(scene, out, ranks, state)
     template, ctx, system, meta = write_inputs(scene, out)
     summary = base_summary(scene, system, ctx, meta, ranks)
     if scene.kind == "pour":
-        return _run_pour(scene, out, ranks, ctx, system, meta, summary)
+        for stale in (rd.CHECKPOINT, rd.DUMP, rd.FINAL_DUMP, rd.RESULT, "restart.a", "restart.b",
+                      "restart.a.rigid", "restart.b.rigid"):
+            (out / stale).unlink(missing_ok=True)
+        return _run_pour(scene, out, ranks, ctx, system, meta, summary, rd.DECK, rd.LOG)
     from . import single
 
     steps = sum(v for k, v in ctx.items() if k.startswith("steps_"))
@@ -86,6 +96,34 @@ def run_scene(scene: Scene, out: Path, ranks: int = 1, force: bool = False) -> d
     return summary
 
 
+def resumable(out: Path, scene: Scene) -> dict | None:
+    """The checkpoint of an interrupted pour of this very scene, or None."""
+    ck = out / rd.CHECKPOINT
+    if not ck.exists() or not (out / rd.SCENE).exists() or (out / rd.SCENE).read_text() != scene.to_toml():
+        return None
+    state = json.loads(ck.read_text())
+    needed = [state["file"]] + ([state["file"] + ".rigid"] if scene["fibre"]["model"] == "rigid" else [])
+    return state if all((out / f).exists() for f in needed) else None
+
+
+def _resume_pour(scene: Scene, out: Path, ranks: int, state: dict) -> dict:
+    from .pour import truncate_dump
+
+    template, ctx, system, meta = prepare(scene)
+    ctx["restart_file"] = state["file"]
+    if ctx["rigid"] == "fibre":
+        # write_restart left, beside the restart, the bodies' exact mass properties where they are
+        # now (LAMMPS's FILE.rigid): the original infile would put them back where they started
+        ctx["rigid_file"] = state["file"] + ".rigid"
+    n = 1 + sum(1 for _ in out.glob("log.resume*.lammps"))
+    deck, log = f"resume{n}.lammps", f"log.resume{n}.lammps"
+    rd.atomic_write(out / deck, render(template, ctx))
+    truncate_dump(out / rd.DUMP, state["step"])  # frames from the checkpoint on are written again
+    summary = base_summary(scene, system, ctx, meta, ranks)
+    summary["resumed_from_step"] = state["step"]
+    return _run_pour(scene, out, ranks, ctx, system, meta, summary, deck, log, resume=state)
+
+
 def _failed(out: Path, summary: dict, error: Exception, t0: float) -> dict:
     """A failed run still leaves its summary, with LAMMPS's reason."""
     summary.update({"status": "failed", "reason": str(error), "wall_time_s": time.perf_counter() - t0})
@@ -93,17 +131,21 @@ def _failed(out: Path, summary: dict, error: Exception, t0: float) -> dict:
     return summary
 
 
-def _run_pour(scene, out: Path, ranks: int, ctx: dict, system, meta: dict, summary: dict) -> dict:
-    import json
-
+def _run_pour(scene, out: Path, ranks: int, ctx: dict, system, meta: dict, summary: dict, deck: str, log: str,
+              resume: dict | None = None) -> dict:
     from tqdm import tqdm
 
+    from .pour import bed_height
+
     plan = dict(meta["plan"], n_fibres=system.n_fibres, bonds=bool(len(system.bonds)),
-                bond_length=meta["model"].layout.spacing, max_bond_strain=scene["run"]["max_bond_strain"])
-    rd.write_json(out / "plan.json", plan)
-    (out / "result.json").unlink(missing_ok=True)
+                bond_length=meta["model"].layout.spacing, max_bond_strain=scene["run"]["max_bond_strain"],
+                resume=resume)
+    rd.write_json(out / rd.PLAN, plan)
+    (out / rd.RESULT).unlink(missing_ok=True)
+    first_step = resume["step"] if resume else 0
     t_max = plan["max_steps"] * plan["timestep"]
-    bar = tqdm(total=round(t_max, 4), unit="s(sim)", desc=f"pour {scene.name}", leave=False,
+    bar = tqdm(total=round(t_max, 4), initial=round(first_step * plan["timestep"], 4), unit="s(sim)",
+               desc=f"pour {scene.name}", leave=False,
                bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3f}/{total:.3f} s [{elapsed}<{remaining}] {postfix}")
 
     def progress(step, t, ke, vmax, ov):
@@ -112,21 +154,27 @@ def _run_pour(scene, out: Path, ranks: int, ctx: dict, system, meta: dict, summa
 
     t0 = time.perf_counter()
     try:
-        res = run_deck(out, rd.DECK, rd.LOG, ranks=ranks, plan="plan.json", progress=progress,
-                       timeout=max(600.0, 2e-5 * plan["max_steps"] * system.n_atoms / ranks))
+        res = run_deck(out, deck, log, ranks=ranks, plan=rd.PLAN, progress=progress,
+                       timeout=max(600.0, 2e-5 * (plan["max_steps"] - first_step) * system.n_atoms / ranks))
     except EngineError as e:
         return _failed(out, summary, e, t0)
     finally:
         bar.close()
-    result = json.loads((out / "result.json").read_text())
+    result = json.loads((out / rd.RESULT).read_text())
     summary.update(result)
     summary["wall_time_s"] = res.wall_time_s
     summary["simulated_time"] = result["steps"] * plan["timestep"]
-    summary["atom_steps_per_s"] = result["steps"] * system.n_atoms / res.wall_time_s
+    # steps run by this process (after a resume, those since the checkpoint)
+    summary["atom_steps_per_s"] = (result["steps"] - first_step) * system.n_atoms / res.wall_time_s
     summary["warnings"] = res.warnings
-    summary["omega_limit"] = "not applied (not implemented in this version)"
-    from .pour import bed_height
-
-    summary["bed_height"] = bed_height(out / "final.dump")
+    r = scene["run"]
+    if r["omega_limit_fill"] == 0 and r["omega_limit_settle"] == 0:
+        summary["omega_limit"] = "off"
+    elif plan["omega_cap"]:
+        summary["omega_limit"] = (f"{r['omega_limit_fill']:g} rad/s while filling, {r['omega_limit_settle']:g} rad/s "
+                                  "after (0 = off), on each rigid body's spin")
+    else:
+        summary["omega_limit"] = "not applied: a beam chain has no rigid elements to limit"
+    summary["bed_height"] = bed_height(out / rd.FINAL_DUMP)
     rd.write_json(out / rd.SUMMARY, summary)
     return summary

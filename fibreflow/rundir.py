@@ -16,6 +16,11 @@ RIGID = "rigid_bodies.txt"
 LOG = "log.lammps"
 SCENE = "scene.toml"
 SUMMARY = "summary.json"
+PLAN = "plan.json"
+RESULT = "result.json"
+CHECKPOINT = "checkpoint.json"
+DUMP = "dump.lammpstrj"
+FINAL_DUMP = "final.dump"
 
 
 def atomic_write(path: Path, text: str) -> None:

@@ -83,6 +83,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "max_overlap": _f(0.1, 0.0, 1.0, "stop when an overlap exceeds this fraction of d", lo_open=True),
         "max_bond_strain": _f(0.25, 0.0, 1.0, "stop when a bond length changes by more than this fraction (a joint opens about 0.05 d, 0.1 of a d/2 bond, at the paper's design overlap)", lo_open=True),
         "thermo_interval": Key("int", 1000, 1, 10**9, doc="steps between log lines"),
+        "check_interval": _f(0.01, 1e-6, 100.0, "pour: simulated time between settling and overlap checks, s"),
+        "dump_interval": _f(0.5, 1e-6, 1e4, "pour: simulated time between dump frames, s"),
+        "checkpoint_interval": _f(0.25, 1e-6, 1e4, "pour: simulated time between restart files, s"),
+        "omega_limit_fill": _f(0.0, 0.0, 1e4, "pour: angular-velocity limit while filling, rad/s (0 = off)"),
+        "omega_limit_settle": _f(0.0, 0.0, 1e4, "pour: angular-velocity limit while settling, rad/s (0 = off)"),
     },
     "vessel": {
         "diameter": _f(0.41, 1e-4, 100.0, "inner diameter of the cylindrical vessel, m"),
@@ -100,10 +105,6 @@ SCHEMA: dict[str, dict[str, Key]] = {
                            lo_open=True),
         "max_speed": _f(0.01, 0.0, 100.0, "largest sphere speed below which the bed is at rest, m/s", lo_open=True),
         "hold_time": _f(0.1, 0.0, 100.0, "both bounds must hold this long, s"),
-        "check_interval": _f(0.01, 1e-6, 100.0, "simulated time between checks, s"),
-        "dump_interval": _f(0.5, 1e-6, 1e4, "simulated time between dump frames, s"),
-        "omega_limit_fill": _f(0.0, 0.0, 1e4, "angular-velocity limit while filling, rad/s (0 = off)"),
-        "omega_limit_settle": _f(0.0, 0.0, 1e4, "angular-velocity limit while settling, rad/s (0 = off)"),
     },
     "bend": {
         "gravity_scale": _f(1.0, 0.0, 100.0, "gravity as a multiple of 9.81 m/s^2", lo_open=True),
@@ -289,11 +290,6 @@ def check_consistency(s: Scene) -> None:
         from .placement import check_pour
 
         check_pour(s)
-        st = s["settle"]
-        for key in ("omega_limit_fill", "omega_limit_settle"):
-            if st[key] != 0.0:
-                raise SceneError(f"settle.{key} = {st[key]!r}: the angular-velocity limit is not implemented "
-                                 "in this version; allowed: 0 (off)")
     if s.data[""]["engine"] == "reference":
         raise SceneError("engine = 'reference': the reference spherocylinder engine is not available yet; "
                          "allowed: 'lammps'")

@@ -115,7 +115,7 @@ def base_context(scene: Scene, model: FibreModel, system: System, dt: float, tem
 
     return {
         "version": __version__, "name": scene.name, "kind": scene.kind, "model": model.kind,
-        "template": template, "data_file": "data.fibres", "rigid_file": "rigid_bodies.txt",
+        "template": template, "data_file": "data.fibres", "rigid_file": "rigid_bodies.txt", "restart_file": "",
         "boundary": "f f f", "n_elem": lay.n_elem,
         "bond_types": [bond_coeff_values(bt) for bt in model.bond_types],
         "rigid": rigid, "comm_cutoff": max(reach, 2.0 * lay.spacing + lay.d, 2 * lay.d),

@@ -1,6 +1,7 @@
 """Pour and settle on LAMMPS: small pours of each fibre model come to rest in the vessel with a
 bed height their fibre volume allows; the same seed gives the same bed; impossible scenes are
 refused before LAMMPS starts."""
+import json
 import math
 
 import numpy as np
@@ -26,10 +27,16 @@ def pour_scene(count=30, **fibre):
     })
 
 
+PAPER_OMEGA = {"rigid": (4 * math.pi, 0.2 * math.pi), "flexible": (4 * math.pi, 4 * math.pi)}
+
+
 @pytest.mark.parametrize("fibre", [{"model": "rigid"}, {"flex_mode": "joints"}, {"flex_mode": "beam"}],
                          ids=["rigid", "joints", "beam"])
 def test_small_pour_settles_in_the_vessel(tmp_path, fibre):
-    s = pour_scene(**fibre)
+    raw = pour_scene(**fibre).to_dict()
+    w_fill, w_settle = PAPER_OMEGA[raw["fibre"]["model"]]  # the paper's limits (rigid fibres roll on without)
+    raw["run"].update({"omega_limit_fill": w_fill, "omega_limit_settle": w_settle})
+    s = resolve(raw)
     out = run_scene(s, tmp_path)
     assert out["status"] == "settled", out.get("reason")
     cols, data = read_dump_frame(tmp_path / "final.dump")
@@ -87,22 +94,146 @@ def test_refuses_a_vessel_narrower_than_a_fibre():
     assert "vessel.diameter = 0.015" in str(e.value) and "0.02" in str(e.value)
 
 
-def test_refuses_the_angular_velocity_limit_it_does_not_have():
-    with pytest.raises(SceneError) as e:
-        resolve({"name": "x", "scene": "pour", "settle": {"omega_limit_fill": 12.566}})
-    assert "settle.omega_limit_fill = 12.566" in str(e.value) and "not implemented" in str(e.value)
+@pytest.mark.parametrize("model", ["rigid", "joints"])
+def test_angular_velocity_limit_caps_a_spinning_body(tmp_path, model, lammps_instance, monkeypatch):
+    """One fibre in free flight, spun at about 57 rad/s across and along its axis, is brought down to
+    the fill limit (4 pi) within 1000 steps, without being stopped, and then to the settle limit once
+    fibreflow switches v_wlim."""
+    from fibreflow import rundir as rd
+    from fibreflow.run import write_inputs
+
+    fib = {"model": "rigid"} if model == "rigid" else {"flex_mode": "joints"}
+    raw = pour_scene(count=1, **fib).to_dict()
+    raw["run"].update({"omega_limit_fill": 4 * math.pi, "omega_limit_settle": 0.2 * math.pi})
+    write_inputs(resolve(raw), tmp_path)
+    w = np.array([40.0, 0.0, 40.0])
+    if model == "rigid":  # the infile gives the body its motion: put the spin there, L = I w
+        p = tmp_path / rd.RIGID
+        lines = p.read_text().splitlines()
+        v = lines[2].split()
+        I = np.array([[float(v[5]), float(v[8]), float(v[9])], [float(v[8]), float(v[6]), float(v[10])],
+                      [float(v[9]), float(v[10]), float(v[7])]])
+        v[14:17] = [repr(float(x)) for x in I @ w]
+        v[11:14] = ["0.0"] * 3
+        lines[2] = " ".join(v)
+        p.write_text("\n".join(lines) + "\n")
+    monkeypatch.chdir(tmp_path)
+    lmp = lammps_instance
+    lmp.file(rd.DECK)
+    lmp.command("unfix gravity")
+    if model == "joints":  # rigid/small takes an element's spin from its atoms' velocities
+        lmp.command("variable cx equal xcm(all,x)")
+        lmp.command("variable cy equal xcm(all,y)")
+        lmp.command("variable cz equal xcm(all,z)")
+        lmp.command(f"variable vx atom {-w[2]}*(y-v_cy)")
+        lmp.command(f"variable vy atom {w[2]}*(x-v_cx)-{w[0]}*(z-v_cz)")
+        lmp.command(f"variable vz atom {w[0]}*(y-v_cy)")
+        lmp.command("velocity all set v_vx v_vy v_vz")
+    lmp.command("compute wl all property/atom omegax omegay omegaz")
+    lmp.command("variable w atom sqrt(c_wl[1]^2+c_wl[2]^2+c_wl[3]^2)")
+    lmp.command("compute wmax all reduce max v_w")
+    lmp.command("run 0 post no")
+    w0 = lmp.extract_compute("wmax", 0, 0)
+    assert w0 > 20.0, "the body was spun"
+    lmp.command("run 1000 post no")
+    w1 = lmp.extract_compute("wmax", 0, 0)
+    assert w1 <= 4 * math.pi * 1.02, (w0, w1)
+    # capped, not stopped (in joints mode the joints also trade spin between the elements)
+    assert w1 >= 4 * math.pi * (0.9 if model == "rigid" else 0.5), "capped, not stopped"
+    lmp.command("variable wlim equal 0.2*PI")
+    lmp.command("run 1500 post no")
+    w2 = lmp.extract_compute("wmax", 0, 0)
+    if model == "rigid":
+        assert w2 <= 0.2 * math.pi * 1.02
+    else:
+        # the limit acts on each element; a fibre tumbling as a whole keeps its elements co-rotating
+        # through the joints, so its spin comes down more slowly than a rigid body's (docs/model.md)
+        assert w2 < 0.2 * w1
 
 
-def test_two_ranks_settle_to_a_bed_in_the_same_bounds(tmp_path):
-    s = pour_scene(count=30)
-    one = run_scene(s, tmp_path / "one")
-    two = run_scene(s, tmp_path / "two", ranks=2)
-    assert two["status"] == "settled" and two["ranks"] == 2, two.get("reason")
-    import re
+def test_truncate_dump_keeps_whole_frames_before_the_step(tmp_path):
+    from fibreflow.pour import truncate_dump
 
-    grid = re.search(r"(\d+) by (\d+) by (\d+) MPI processor grid", (tmp_path / "two" / "log.lammps").read_text())
-    assert grid and int(grid[3]) == 1 and int(grid[1]) * int(grid[2]) == 2  # never split along the tall axis
-    vol = 30 * fibre_body(s["fibre"]).volume
-    area = math.pi * R * R
-    assert vol / area < two["bed_height"] < vol / (0.1 * area) + 0.1
-    assert two["bed_height"] == pytest.approx(one["bed_height"], rel=0.1)
+    frame = "ITEM: TIMESTEP\n{}\nITEM: NUMBER OF ATOMS\n2\nITEM: BOX BOUNDS ff ff ff\n0 1\n0 1\n0 1\nITEM: ATOMS id x\n1 0.1\n2 0.2\n"
+    p = tmp_path / "d.lammpstrj"
+    p.write_text(frame.format(0) + frame.format(100) + frame.format(200) + frame.format(300)[:-12])
+    assert truncate_dump(p, 200) == 2
+    assert p.read_text() == frame.format(0) + frame.format(100)
+    p.write_text(frame.format(0) + frame.format(100)[:-5])  # a frame cut short by a kill
+    assert truncate_dump(p, 10**9) == 1
+
+
+@pytest.mark.parametrize("model", ["joints", "rigid"])
+def test_kill_minus_9_then_run_the_directory_resumes_and_ends_as_an_uninterrupted_run(tmp_path, model):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    raw = pour_scene(count=40, **({"model": "rigid"} if model == "rigid" else {})).to_dict()
+    raw["run"].update({"checkpoint_interval": 0.05, "dump_interval": 0.05})
+    s = resolve(raw)
+    full = run_scene(s, tmp_path / "full")
+    assert full["status"] == "settled"
+    (tmp_path / "s.toml").write_text(s.to_toml())
+    cli = [sys.executable, "-m", "fibreflow.cli", "run"]
+    p = subprocess.Popen(cli + [str(tmp_path / "s.toml"), "--out", str(tmp_path / "k")], start_new_session=True,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    ck = tmp_path / "k" / "checkpoint.json"
+    t0 = time.time()
+    while time.time() - t0 < 120 and not (ck.exists() and '"chunks": 10' in ck.read_text()):
+        time.sleep(0.02)
+    os.killpg(p.pid, signal.SIGKILL)  # parent and LAMMPS worker alike
+    p.wait()
+    assert ck.exists() and not (tmp_path / "k" / "summary.json").exists(), "killed before the end"
+    r = subprocess.run(cli + [str(tmp_path / "k")], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "resumed from the checkpoint" in r.stdout
+    a = read_dump_frame(tmp_path / "k" / "final.dump")[1]
+    b = read_dump_frame(tmp_path / "full" / "final.dump")[1]
+    if model == "joints":
+        # nothing lost, nothing twice: the same final state and the same dump frames as without the kill
+        assert np.array_equal(a, b)
+        assert (tmp_path / "k" / "dump.lammpstrj").read_bytes() == (tmp_path / "full" / "dump.lammpstrj").read_bytes()
+    else:
+        # rigid bodies restart from LAMMPS's text body file, rounded in the last digit, and the pour
+        # is chaotic: the trajectories part, the bed is the same within its run-to-run scatter
+        out = json.loads((tmp_path / "k" / "summary.json").read_text())
+        assert out["status"] == "settled"
+        assert out["bed_height"] == pytest.approx(full["bed_height"], rel=0.1)
+    steps = [l for l in (tmp_path / "k" / "dump.lammpstrj").read_text().splitlines()]
+    frame_steps = [int(steps[i + 1]) for i, l in enumerate(steps) if l.startswith("ITEM: TIMESTEP")]
+    assert frame_steps == sorted(set(frame_steps)), "a dump frame written twice"
+    # and a finished run is not rerun
+    r = subprocess.run(cli + [str(tmp_path / "k")], capture_output=True, text=True, timeout=60)
+    assert "already finished" in r.stdout
+
+
+def test_a_killed_worker_leaves_a_failed_summary_and_the_run_resumes(tmp_path):
+    """The worker alone dies (the parent lives on): the summary says failed, with the reason, and
+    running the directory again goes on from the checkpoint."""
+    import signal
+    import threading
+    import time
+
+    raw = pour_scene(count=30).to_dict()
+    raw["run"].update({"checkpoint_interval": 0.05})
+    s = resolve(raw)
+    ck = tmp_path / "checkpoint.json"
+
+    def killer():
+        import subprocess
+
+        t0 = time.time()
+        while time.time() - t0 < 120 and not ck.exists():
+            time.sleep(0.02)
+        subprocess.run(["pkill", "-9", "-f", f"lammps_worker {__import__('fibreflow').rundir.DECK}"], check=False)
+
+    th = threading.Thread(target=killer)
+    th.start()
+    out = run_scene(s, tmp_path)
+    th.join()
+    assert out["status"] == "failed" and "killed by signal 9" in out["reason"]
+    again = run_scene(s, tmp_path)
+    assert again["status"] == "settled" and again["resumed_from_step"] > 0

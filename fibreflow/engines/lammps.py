@@ -75,6 +75,8 @@ def run_deck(rundir: Path, deck: str, log: str, ranks: int = 1, timeout: float =
     wall = time.perf_counter() - t0
     if killed.is_set():
         raise EngineError(f"LAMMPS did not finish within {timeout:.0f} s (killed)")
+    if rc < 0:
+        raise EngineError(f"the LAMMPS worker was killed by signal {-rc}; the last checkpoint, if any, is kept")
     if rc != 0:
         msg = last_error(Path(rundir) / log) or (stderr.strip().splitlines() or [f"exit code {rc}"])[-1]
         raise EngineError(msg)

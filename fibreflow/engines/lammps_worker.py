@@ -16,17 +16,31 @@ from pathlib import Path
 
 
 def drive(lmp, plan: dict, rank: int) -> dict:
+    """Run in chunks until settled, failed or max_steps. Every ``checkpoint_chunks`` chunks a
+    restart file is written, alternately restart.a and restart.b, and only then checkpoint.json
+    (atomically) names it: a kill at any moment leaves one good checkpoint. The chunk after a
+    checkpoint starts with a full setup, as a resumed run does, so a resumed run repeats the
+    uninterrupted one."""
+    from fibreflow.rundir import CHECKPOINT, write_json
+
     d, R = plan["d"], plan["R"]
-    step, held, worst, warned = 0, 0, 0.0, False
+    st = plan.get("resume") or {}
+    step = int(lmp.extract_global("ntimestep"))
+    held, worst = st.get("held", 0), st.get("worst", 0.0)
+    worst_strain, warned = st.get("worst_strain", 0.0), st.get("warned", False)
+    chunks, which = st.get("chunks", 0), st.get("next_file", "a")
+    fill_end, ke_peak = st.get("fill_end_step"), st.get("ke_peak", 0.0)
+    if fill_end is not None and plan.get("omega_cap"):
+        lmp.command(f"variable wlim equal {plan['omega_settle']!r}")
     status, reason = "max_time", "max_time reached before the bed was at rest"
     bonds = plan.get("bonds", False)
-    worst_strain = 0.0
-    first = True
+    setup = True
     while step < plan["max_steps"]:
         n = min(plan["chunk_steps"], plan["max_steps"] - step)
-        lmp.command(f"run {n} pre {'yes' if first else 'no'} post no")
-        first = False
+        lmp.command(f"run {n} pre {'yes' if setup else 'no'} post no")
+        setup = False
         step += n
+        chunks += 1
         ke = lmp.extract_compute("ke", 0, 0) / plan["n_fibres"]
         vmax = lmp.extract_compute("vmax", 0, 0)
         dmin = lmp.extract_compute("dmin", 0, 0)
@@ -38,8 +52,7 @@ def drive(lmp, plan: dict, rank: int) -> dict:
             r0 = plan["bond_length"]
             bmax = lmp.extract_compute("bmax", 0, 0)
             bmin = lmp.extract_compute("bmin", 0, 0)
-            strain = max(abs(bmax - r0), abs(r0 - bmin)) / r0
-            worst_strain = max(worst_strain, strain)
+            worst_strain = max(worst_strain, abs(bmax - r0) / r0, abs(r0 - bmin) / r0)
         t = step * plan["timestep"]
         if rank == 0:
             print(f"PROGRESS {step} {t:.6g} {ke:.6g} {vmax:.6g} {ov:.6g}", flush=True)
@@ -50,20 +63,37 @@ def drive(lmp, plan: dict, rank: int) -> dict:
             status, reason = "failed", (f"overlap {ov:.3g} d at step {step} exceeds run.max_overlap = "
                                         f"{plan['max_overlap']:g}")
             break
-        if ov > plan["warn_overlap"] and not warned and rank == 0:
-            print(f"WARNING overlap {ov:.3g} d above the design value 0.05 d at step {step}", flush=True)
+        if ov > plan["warn_overlap"] and not warned:
+            if rank == 0:
+                print(f"WARNING overlap {ov:.3g} d above the design value 0.05 d at step {step}", flush=True)
             warned = True
         if bonds and worst_strain > plan["max_bond_strain"]:
             status, reason = "failed", (f"bond strain {worst_strain:.3g} at step {step} exceeds "
                                         f"run.max_bond_strain = {plan['max_bond_strain']:g}")
             break
+        ke_peak = max(ke_peak, ke)
+        if fill_end is None and ke < plan["fill_end_fraction"] * ke_peak:
+            fill_end = step  # the fill is over: from now on the settle limit
+            if plan.get("omega_cap"):
+                lmp.command(f"variable wlim equal {plan['omega_settle']!r}")
         settled = ke < plan["ke_per_fibre"] and vmax < plan["max_speed"]
         held = held + n if settled else 0
         if held >= plan["hold_steps"]:
             status, reason = "settled", ""
             break
+        if chunks % plan["checkpoint_chunks"] == 0 and step < plan["max_steps"]:
+            name = f"restart.{which}"
+            lmp.command(f"write_restart {name}")
+            which = "b" if which == "a" else "a"
+            if rank == 0:
+                write_json(Path(CHECKPOINT), {
+                    "file": name, "step": step, "held": held, "worst": worst, "worst_strain": worst_strain,
+                    "warned": warned, "chunks": chunks, "next_file": which, "fill_end_step": fill_end,
+                    "ke_peak": ke_peak})
+            setup = True
     return {"status": status, "reason": reason, "steps": step, "max_overlap_over_d": worst,
-            "max_bond_strain": worst_strain, "overlap_warning": warned}
+            "max_bond_strain": worst_strain, "overlap_warning": warned,
+            "fill_end_time": None if fill_end is None else fill_end * plan["timestep"]}
 
 
 def main(argv: list[str]) -> int:
@@ -79,12 +109,12 @@ def main(argv: list[str]) -> int:
         if plan is not None:
             rank = lmp.extract_setting("world_rank")
             res = drive(lmp, plan, rank)
-            lmp.command("write_dump all custom final.dump id mol type i_elem x y z vx vy vz radius "
+            from fibreflow.rundir import FINAL_DUMP, RESULT, write_json
+
+            lmp.command(f"write_dump all custom {FINAL_DUMP} id mol type i_elem x y z vx vy vz radius "
                         "modify sort id colname i_elem elem")
             if rank == 0:
-                from fibreflow.rundir import write_json
-
-                write_json(Path("result.json"), res)
+                write_json(Path(RESULT), res)
     except Exception as e:  # the lammps module raises a plain Exception carrying LAMMPS's message
         print(f"LAMMPS error: {e}", file=sys.stderr, flush=True)
         return 3
