@@ -132,6 +132,7 @@ class System:
     starts: np.ndarray  # (n_fibres, 3) first sphere centre of each fibre
     box: np.ndarray  # (3, 2)
     v: np.ndarray | None = None  # (N, 3) initial velocities, or None for rest
+    v_release: np.ndarray | None = None  # (N, 3) velocities given when a parked fibre is released (pour)
 
     @property
     def n_atoms(self) -> int:
@@ -210,22 +211,30 @@ def data_file_text(sys_: System, title: str) -> str:
         out += ["", "Velocities", ""]
         for i, (vx, vy, vz) in enumerate(sys_.v):
             out.append(f"{i + 1} {_g(vx)} {_g(vy)} {_g(vz)} 0.0 0.0 0.0")
-    out += ["", "Elements", ""] + [f"{i + 1} {v}" for i, v in enumerate(sys_.elem)]
+    if sys_.v_release is None:
+        out += ["", "Elements", ""] + [f"{i + 1} {v}" for i, v in enumerate(sys_.elem)]
+    else:  # i_elem and the release velocity d_vx0 d_vy0 d_vz0
+        out += ["", "Elements", ""] + [f"{i + 1} {e} {_g(vx)} {_g(vy)} {_g(vz)}"
+                                       for i, (e, (vx, vy, vz)) in enumerate(zip(sys_.elem, sys_.v_release))]
     return "\n".join(out) + "\n"
 
 
-def rigid_infile_text(sys_: System) -> str:
+def rigid_infile_text(sys_: System, fibres=None, velocities: np.ndarray | None = None) -> str:
     """fix rigid/small infile: exact spherocylinder mass and inertia of each rigid fibre.
+    ``fibres``: the (0-based) fibres to list, all by default; ``velocities``: per atom, the system's own
+    by default.
     Columns: id mass xcm ycm zcm ixx iyy izz ixy ixz iyz vxcm vycm vzcm lx ly lz ixcm iycm izcm
     (angular momentum zero: fibres start without spin)."""
     m = sys_.model
     half = m.layout.axis_length / 2.0
-    lines = ["# fibreflow rigid bodies: exact spherocylinder mass properties", str(sys_.n_fibres)]
-    for f in range(sys_.n_fibres):
+    fibres = range(sys_.n_fibres) if fibres is None else fibres
+    lines = ["# fibreflow rigid bodies: exact spherocylinder mass properties", str(len(fibres))]
+    for f in fibres:
         c = sys_.starts[f] + half * sys_.axes[f]
         I = mech.inertia_tensor(m.body, sys_.axes[f])
         # the infile's body velocity overrides the atoms': give the fibre its initial velocity here
-        v = sys_.v[f * m.layout.n_spheres] if sys_.v is not None else np.zeros(3)
+        vel = sys_.v if velocities is None else velocities
+        v = vel[f * m.layout.n_spheres] if vel is not None else np.zeros(3)
         vals = [m.body.mass, *c, I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2], *v, 0, 0, 0]
         lines.append(f"{f + 1} " + " ".join(_g(v) for v in vals) + " 0 0 0")  # image flags are integers
     return "\n".join(lines) + "\n"

@@ -23,18 +23,30 @@ CAP_FRACTION_ACROSS = 0.005
 def pour_context(scene: Scene) -> tuple[dict, object, dict]:
     model = fibre_model(scene)
     lay = model.layout
-    starts, axes, vel = place(scene, lay.axis_length)
+    starts, axes, vel, layer_of = place(scene, lay.axis_length)
     pl = layout(scene)
     R, d = pl["R"], lay.d
-    box = np.array([[-R - d, R + d], [-R - d, R + d], [-2 * d, pl["top"] + lay.length + 2 * d]])
-    system = place_fibres(model, starts, axes, box, vel)
+    box = np.array([[-R - d, R + d], [-R - d, R + d], [-2 * d, pl["top"]]])
+    moving = np.where((layer_of == 0)[:, None], vel, 0.0)  # parked fibres wait at rest
+    system = place_fibres(model, starts, axes, box, moving)
+    system.v_release = np.repeat(vel, lay.n_spheres, axis=0)
+    # atoms of a layer are contiguous (fibres are ordered by layer): id ranges, lowest centres
+    ns = lay.n_spheres
+    layers = []
+    for k in range(pl["layers"]):
+        fib = np.flatnonzero(layer_of == k)
+        first, last = fib[0] * ns, (fib[-1] + 1) * ns  # atom index range [first, last)
+        layers.append({"ids": f"{first + 1}:{last}", "fibres": [int(fib[0]), int(fib[-1]) + 1],
+                       "n_fibres": int(len(fib)), "zmin": float(system.x[first:last, 2].min())})
     # contacts: a body may touch the floor, the wall and several neighbours; assume 4 at once
     dt, governs, limits = choose_timestep(scene["run"], model, contacts_per_body=4)
     c = scene["contact"]
     ctx = base_context(scene, model, system, dt, "pour.lmp.j2", governs)
     st, run = scene["settle"], scene["run"]
     ctx.update({
-        "integrate_group": "all", "n_fibres": system.n_fibres,
+        # rigid bodies: every fibre, parked ones at rest; a beam chain: the released spheres only
+        "integrate_group": "released" if model.kind == "beam" else "all", "moving_group": "released",
+        "n_fibres": system.n_fibres, "layers": layers,
         "k_n": model.contact_k, "k_t": model.contact_k, "restitution": mech.restitution(c["damping"]),
         "friction": c["friction"], "wall_friction": c["wall_friction"],
         "vessel_radius": R, "vessel_height": scene["vessel"]["height"], "gravity": mech.G_ACCEL,
@@ -52,7 +64,12 @@ def pour_context(scene: Scene) -> tuple[dict, object, dict]:
         "cap_gamma": CAP_FRACTION * i_axial / (per_body * dt),
         "cap_beta": CAP_FRACTION_ACROSS / dt,
     })
+    u0 = scene["pour"]["initial_speed"]
+    ke_impact = 0.5 * model.body.mass * (u0 * u0 + 2 * mech.G_ACCEL * pl["drop"])
     plan = {
+        "layers": layers, "drop": pl["drop"],
+        "release_ke": scene["pour"]["release_fraction"] * ke_impact,
+        "model_kind": model.kind, "rigid_parked": "rigid_parked.txt",
         # the fill ends when the kinetic energy per fibre has fallen to FILL_END_FRACTION of its peak:
         # the last layer has landed
         "omega_cap": cap, "omega_settle": w_settle if w_settle > 0 else 1e30, "fill_end_fraction": FILL_END_FRACTION,

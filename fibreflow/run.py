@@ -38,6 +38,8 @@ def write_inputs(scene: Scene, out: Path) -> tuple[str, dict, object, dict]:
     rd.atomic_write(out / rd.DATA, data_file_text(system, f"fibreflow {__version__} scene {scene.name}"))
     if ctx["rigid"] == "fibre":
         rd.atomic_write(out / rd.RIGID, rigid_infile_text(system))
+        if scene.kind == "pour":  # every fibre where it is parked, with the velocity it is released with
+            rd.atomic_write(out / meta["plan"]["rigid_parked"], rigid_infile_text(system, velocities=system.v_release))
     rd.atomic_write(out / rd.DECK, render(template, ctx))
     return template, ctx, system, meta
 

@@ -97,8 +97,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "count": Key("int", 1000, 1, 10**6, doc="number of fibres poured"),
         "initial_speed": _f(0.40, 0.0, 100.0, "downward initial speed, m/s"),
         "horizontal_speed": _f(0.02, 0.0, 100.0, "spread of the random horizontal velocity component, m/s"),
-        "layer_gap": _f(0.5, 0.0, 100.0, "vertical gap between layers of falling fibres, in fibre lengths"),
-        "tilt_deg": _f(2.0, 0.0, 30.0, "largest random tilt of a fibre from vertical, degrees"),
+        "pitch": _f(0.25, 0.0, 100.0, "least horizontal centre spacing of the falling fibres, in fibre lengths"),
+        "drop_height": _f(0.2, 0.0, 100.0, "height above the bed at which each layer is released, in fibre lengths"),
+        "release_fraction": _f(0.1, 0.0, 1.0, "the next layer is released when the kinetic energy per released "
+                               "fibre is below this fraction of a fibre's energy at impact", lo_open=True),
+        "tilt_deg": _f(5.0, 0.0, 30.0, "largest random tilt of a fibre from vertical, degrees"),
     },
     "settle": {
         "ke_per_fibre": _f(1e-7, 0.0, 1e3, "kinetic energy per fibre below which the bed is at rest, J",
@@ -351,10 +354,20 @@ def _line(section: str, key: str, value: Any, comments: bool) -> str:
     return s
 
 
+# the sections a scene of each kind uses (others are allowed, and ignored)
+SECTIONS_OF = {
+    "pour": ("", "fibre", "contact", "vessel", "pour", "settle", "run"),
+    "bend": ("", "fibre", "contact", "run", "bend"),
+    "torsion": ("", "fibre", "contact", "run", "torsion"),
+}
+
+
 def base_case_toml(name: str = "base_case", scene: str = "bend") -> str:
-    """A commented scene with every key at its default (the paper's base case)."""
+    """A commented scene with every key its kind uses at its default (the paper's base case)."""
     d: dict[str, Any] = {}
     for section, keys in SCHEMA.items():
+        if section not in SECTIONS_OF[scene]:
+            continue
         vals = {k: key.default for k, key in keys.items()}
         if section == "":
             vals["name"] = name

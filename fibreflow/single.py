@@ -139,7 +139,8 @@ def bend_context(scene: Scene) -> tuple[dict, System, dict]:
     # viscous force -gamma v on every free sphere: settle_damping of critical on mode 1
     gamma = 2.0 * sec["settle_damping"] * (2 * math.pi / T) * model.mass[free].sum() / free.sum()
     ctx.update({
-        "clamp_ids": _ids(clamp), "held_groups": "clamp", "integrate_group": "free", "tip_id": model.n_spheres,
+        "clamp_ids": _ids(clamp), "held_groups": "clamp", "integrate_group": "free", "moving_group": "free",
+        "tip_id": model.n_spheres,
         "gravity": mech.G_ACCEL * sec["gravity_scale"],
         "sample_every": max(1, int(T / dt / SAMPLES_PER_PERIOD)),
         "steps_dynamic": math.ceil(sec["periods"] * T / dt),
@@ -167,7 +168,7 @@ def torsion_context(scene: Scene) -> tuple[dict, System, dict]:
     ctx = base_context(scene, model, system, dt, "torsion.lmp.j2", governs)
     ctx.update({
         "clamp_ids": _ids(clamp), "drive_ids": _ids(drive), "held_groups": "clamp drive",
-        "integrate_group": "free",
+        "integrate_group": "free", "moving_group": "free",
         "axis_point": [0.0, 0.0, 0.0], "twist_axis": [1.0 if phi >= 0 else -1.0, 0.0, 0.0],
         "rotate_period": 2 * math.pi * steps_ramp * dt / abs(phi) if phi else 1e30,
         "steps_ramp": steps_ramp,

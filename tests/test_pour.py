@@ -22,7 +22,7 @@ def pour_scene(count=30, **fibre):
         "name": "small", "scene": "pour", "seed": 3,
         "fibre": {"aspect_ratio": 10.0, **fibre},
         "vessel": {"diameter": 2 * R, "height": 2.0},
-        "pour": {"count": count, "layer_gap": 0.2},
+        "pour": {"count": count},
         "run": {"max_time": 3.0},
     })
 
@@ -62,8 +62,14 @@ def test_same_seed_same_bed(tmp_path):
 def test_initial_fibres_do_not_touch_each_other_or_the_wall():
     s = pour_scene(count=200)
     m = fibre_model(s)
-    starts, axes, v = place(s, m.layout.axis_length)
+    starts, axes, v, layer = place(s, m.layout.axis_length)
     pts = (starts[:, None, :] + m.layout.s[None, :, None] * axes[:, None, :])
+    # layer 1 starts drop_height above the floor; the others wait parked above the vessel
+    low = pts[:, :, 2].min(axis=1)
+    L, d = 0.1, 0.01
+    assert np.allclose(low[layer == 0], s["pour"]["drop_height"] * L + d)
+    assert np.all(low[layer > 0] > s["vessel"]["height"])
+    assert layer.max() >= 1 and np.all(np.diff(layer) >= 0)
     from scipy.spatial import cKDTree
 
     flat = pts.reshape(-1, 3)
@@ -85,7 +91,8 @@ def test_refuses_more_fibres_than_the_fill_region_holds():
         resolve({"name": "x", "scene": "pour", "fibre": {"aspect_ratio": 10.0},
                  "vessel": {"diameter": 0.21, "height": 0.5}, "pour": {"count": 2000}})
     msg = str(e.value)
-    assert "pour.count = 2000" in msg and "fibres fit in one layer" in msg and "vessel.height = 0.5" in msg
+    assert "pour.count = 2000" in msg and "makes a bed up to" in msg and "vessel.height = 0.5" in msg
+    assert "allowed: count <=" in msg
 
 
 def test_refuses_a_vessel_narrower_than_a_fibre():

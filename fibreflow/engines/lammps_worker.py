@@ -15,6 +15,36 @@ import sys
 from pathlib import Path
 
 
+def release(lmp, plan: dict, k: int, rank: int) -> int:
+    """Move parked layer k (0-based) down to just above the bed and let it go; returns the number
+    of fibres released so far. Parked fibres are bodies at rest like any other (no gravity, no
+    contact), so only their place and velocity change. Joints-mode elements are re-derived from
+    their atoms at the next setup; rigid fibres are made anew from LAMMPS's own record of every
+    body (FILE.rigid beside a restart file) with the released layer's lines moved and set going."""
+    layer = plan["layers"][k]
+    shift = lmp.extract_variable("zmax") + plan["d"] + plan["drop"] - layer["zmin"]
+    lmp.command(f"displace_atoms layer{k + 1} move 0.0 0.0 {shift!r} units box")
+    lmp.command(f"velocity layer{k + 1} set v_vx0 v_vy0 v_vz0")
+    lmp.command(f"group released union released layer{k + 1}")
+    n_rel = sum(l["n_fibres"] for l in plan["layers"][: k + 1])
+    lmp.command(f"variable nreleased equal {n_rel}")
+    if plan["model_kind"] == "rigid":
+        lmp.command("write_restart release.tmp")
+        if rank == 0:
+            lines = [l for l in Path("release.tmp.rigid").read_text().splitlines() if l.strip() and l[0] != "#"]
+            bodies = {int(l.split()[0]): l for l in lines[1:]}
+            parked = Path(plan["rigid_parked"]).read_text().splitlines()[2:]
+            for line in parked[layer["fibres"][0]:layer["fibres"][1]]:
+                v = line.split()
+                v[4] = repr(float(v[4]) + shift)  # zcm moved with the atoms; velocity as parked file says
+                bodies[int(v[0])] = " ".join(v)
+            Path("release_bodies.txt").write_text("# fibreflow: rigid bodies at a release\n"
+                                                  f"{len(bodies)}\n" + "\n".join(bodies[i] for i in sorted(bodies)) + "\n")
+        lmp.command("unfix integrate")
+        lmp.command("fix integrate all rigid/small molecule infile release_bodies.txt reinit no")
+    return n_rel
+
+
 def drive(lmp, plan: dict, rank: int) -> dict:
     """Run in chunks until settled, failed or max_steps. Every ``checkpoint_chunks`` chunks a
     restart file is written, alternately restart.a and restart.b, and only then checkpoint.json
@@ -30,6 +60,9 @@ def drive(lmp, plan: dict, rank: int) -> dict:
     worst_strain, warned = st.get("worst_strain", 0.0), st.get("warned", False)
     chunks, which = st.get("chunks", 0), st.get("next_file", "a")
     fill_end, ke_peak = st.get("fill_end_step"), st.get("ke_peak", 0.0)
+    n_layers, done_layers = len(plan["layers"]), st.get("layers_released", 1)
+    n_rel = sum(l["n_fibres"] for l in plan["layers"][:done_layers])
+    lmp.command(f"variable nreleased equal {n_rel}")
     if fill_end is not None and plan.get("omega_cap"):
         lmp.command(f"variable wlim equal {plan['omega_settle']!r}")
     status, reason = "max_time", "max_time reached before the bed was at rest"
@@ -41,7 +74,7 @@ def drive(lmp, plan: dict, rank: int) -> dict:
         setup = False
         step += n
         chunks += 1
-        ke = lmp.extract_compute("ke", 0, 0) / plan["n_fibres"]
+        ke = lmp.extract_compute("ke", 0, 0) / n_rel
         vmax = lmp.extract_compute("vmax", 0, 0)
         dmin = lmp.extract_compute("dmin", 0, 0)
         zmin = lmp.extract_variable("zmin")
@@ -71,12 +104,21 @@ def drive(lmp, plan: dict, rank: int) -> dict:
             status, reason = "failed", (f"bond strain {worst_strain:.3g} at step {step} exceeds "
                                         f"run.max_bond_strain = {plan['max_bond_strain']:g}")
             break
+        if done_layers < n_layers:
+            if ke < plan["release_ke"]:  # the last layer has landed: the next one
+                n_rel = release(lmp, plan, done_layers, rank)
+                done_layers += 1
+                ke_peak = 0.0
+                setup = True
+            continue_fill = True
+        else:
+            continue_fill = False
         ke_peak = max(ke_peak, ke)
-        if fill_end is None and ke < plan["fill_end_fraction"] * ke_peak:
+        if fill_end is None and not continue_fill and ke < plan["fill_end_fraction"] * ke_peak:
             fill_end = step  # the fill is over: from now on the settle limit
             if plan.get("omega_cap"):
                 lmp.command(f"variable wlim equal {plan['omega_settle']!r}")
-        settled = ke < plan["ke_per_fibre"] and vmax < plan["max_speed"]
+        settled = not continue_fill and ke < plan["ke_per_fibre"] and vmax < plan["max_speed"]
         held = held + n if settled else 0
         if held >= plan["hold_steps"]:
             status, reason = "settled", ""
@@ -89,11 +131,12 @@ def drive(lmp, plan: dict, rank: int) -> dict:
                 write_json(Path(CHECKPOINT), {
                     "file": name, "step": step, "held": held, "worst": worst, "worst_strain": worst_strain,
                     "warned": warned, "chunks": chunks, "next_file": which, "fill_end_step": fill_end,
-                    "ke_peak": ke_peak})
+                    "ke_peak": ke_peak, "layers_released": done_layers})
             setup = True
     return {"status": status, "reason": reason, "steps": step, "max_overlap_over_d": worst,
             "max_bond_strain": worst_strain, "overlap_warning": warned,
-            "fill_end_time": None if fill_end is None else fill_end * plan["timestep"]}
+            "fill_end_time": None if fill_end is None else fill_end * plan["timestep"],
+            "layers_released": done_layers, "layers": n_layers}
 
 
 def main(argv: list[str]) -> int:
@@ -111,8 +154,8 @@ def main(argv: list[str]) -> int:
             res = drive(lmp, plan, rank)
             from fibreflow.rundir import FINAL_DUMP, RESULT, write_json
 
-            lmp.command(f"write_dump all custom {FINAL_DUMP} id mol type i_elem x y z vx vy vz radius "
-                        "modify sort id colname i_elem elem")
+            lmp.command(f"write_dump all custom {FINAL_DUMP} id mol type i_elem x y z vx vy vz radius v_rel "
+                        "modify sort id colname i_elem elem colname v_rel released")
             if rank == 0:
                 write_json(Path(RESULT), res)
     except Exception as e:  # the lammps module raises a plain Exception carrying LAMMPS's message
