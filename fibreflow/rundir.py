@@ -21,6 +21,8 @@ RESULT = "result.json"
 CHECKPOINT = "checkpoint.json"
 DUMP = "dump.lammpstrj"
 FINAL_DUMP = "final.dump"
+SNAPSHOT_JPG = "snapshot.jpg"
+SNAPSHOT = "snapshot.png"
 
 
 def atomic_write(path: Path, text: str) -> None:

@@ -152,10 +152,19 @@ def main(argv: list[str]) -> int:
         if plan is not None:
             rank = lmp.extract_setting("world_rank")
             res = drive(lmp, plan, rank)
-            from fibreflow.rundir import FINAL_DUMP, RESULT, write_json
+            from fibreflow.rundir import FINAL_DUMP, RESULT, SNAPSHOT_JPG, write_json
 
             lmp.command(f"write_dump all custom {FINAL_DUMP} id mol type i_elem x y z vx vy vz radius v_rel "
                         "modify sort id colname i_elem elem colname v_rel released")
+            # a picture of the bed (LAMMPS writes JPEG; fibreflow converts it); one colour per fibre
+            # centred on the bed and zoomed to it: the box also holds the (empty) parking space above
+            lo, hi = lmp.extract_box()[:2]
+            top = max(lmp.extract_variable("zmax"), 2 * plan["R"])
+            zc = (0.5 * top - lo[2]) / (hi[2] - lo[2])
+            zoom = 0.8 * (hi[2] - lo[2]) / (1.3 * top)
+            lmp.command(f"write_dump all image {SNAPSHOT_JPG} mol type adiam {plan['d']!r} size 800 800 "
+                        f"view 75 -30 center s 0.5 0.5 {zc!r} zoom {zoom!r} bond none none box no 0.0 "
+                        "modify backcolor white amap min max cf 0.0 2 min blue max red")
             if rank == 0:
                 write_json(Path(RESULT), res)
     except Exception as e:  # the lammps module raises a plain Exception carrying LAMMPS's message
