@@ -48,6 +48,9 @@ def test_small_pour_settles_in_the_vessel(tmp_path, fibre):
     area = math.pi * R * R
     assert vol / area < out["bed_height"] < vol / (0.1 * area) + 0.1
     assert out["max_overlap_over_d"] < s["run"]["max_overlap"]
+    from PIL import Image
+
+    assert Image.open(tmp_path / out["snapshot"]).size == (800, 800)
 
 
 def test_same_seed_same_bed(tmp_path):

@@ -163,7 +163,8 @@ def main(argv: list[str]) -> int:
             zc = (0.5 * top - lo[2]) / (hi[2] - lo[2])
             zoom = 0.8 * (hi[2] - lo[2]) / (1.3 * top)
             lmp.command(f"write_dump all image {SNAPSHOT_JPG} mol type adiam {plan['d']!r} size 800 800 "
-                        f"view 75 -30 center s 0.5 0.5 {zc!r} zoom {zoom!r} bond none none box no 0.0 "
+                        f"view 75 -30 center s 0.5 0.5 {zc!r} zoom {zoom!r} box no 0.0 "
+                        + ("bond none none " if plan.get("bonds") else "") +
                         "modify backcolor white amap min max cf 0.0 2 min blue max red")
             if rank == 0:
                 write_json(Path(RESULT), res)
