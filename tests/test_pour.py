@@ -233,12 +233,18 @@ def test_a_killed_worker_leaves_a_failed_summary_and_the_run_resumes(tmp_path):
     ck = tmp_path / "checkpoint.json"
 
     def killer():
-        import subprocess
+        import os
 
         t0 = time.time()
         while time.time() - t0 < 120 and not ck.exists():
             time.sleep(0.02)
-        subprocess.run(["pkill", "-9", "-f", f"lammps_worker {__import__('fibreflow').rundir.DECK}"], check=False)
+        for pid in os.listdir("/proc"):  # only this run's worker: its working directory is tmp_path
+            try:
+                cmd = open(f"/proc/{pid}/cmdline", "rb").read()
+                if b"lammps_worker" in cmd and os.readlink(f"/proc/{pid}/cwd") == str(tmp_path):
+                    os.kill(int(pid), signal.SIGKILL)
+            except (OSError, ValueError):
+                pass
 
     th = threading.Thread(target=killer)
     th.start()
