@@ -1,0 +1,37 @@
+"""Benchmark: the paper's base case (Table 3: 1000 flexible fibres, lambda = 20, 3 elements, 0.41 m
+vessel) from pour to rest, on N MPI ranks. Prints wall time, simulated time and atom-steps per
+second, measured in this one run; the aim is at most 10 minutes on 2 cores.
+
+    .venv/bin/python benchmarks/pour_base_case.py [--np 2] [--out DIR] [--scene runs/table3_flexible_l20.toml]
+
+A killed benchmark resumes from its checkpoint when run again with the same --out.
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from fibreflow.run import run_scene
+from fibreflow.scene import load_scene
+
+
+def main() -> None:
+    a = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    a.add_argument("--np", type=int, default=2)
+    a.add_argument("--out", default="runs/out/bench_pour_base_case")
+    a.add_argument("--scene", default=str(Path(__file__).parents[1] / "runs" / "table3_flexible_l20.toml"))
+    args = a.parse_args()
+    s = run_scene(load_scene(args.scene), Path(args.out), ranks=args.np)
+    print(f"scene {args.scene}: {s['n_fibres']} fibres, {s['n_atoms']} atoms, {s['n_bonds']} bonds, {args.np} rank(s)")
+    print(f"status {s['status']} {s.get('reason', '')}")
+    print(f"simulated {s.get('simulated_time', float('nan')):.3f} s in {s['steps'] if 'steps' in s else '?'} steps "
+          f"of {s['timestep']:.3g} s")
+    print(f"wall time {s['wall_time_s']:.1f} s ({s['wall_time_s'] / 60:.1f} min)"
+          + (f", resumed from step {s['resumed_from_step']}" if "resumed_from_step" in s else ""))
+    if "atom_steps_per_s" in s:
+        print(f"atom-steps per second {s['atom_steps_per_s']:.3g}; aim: 600 s on 2 cores, "
+              f"ratio to aim {s['wall_time_s'] / 600:.2f}")
+
+
+if __name__ == "__main__":
+    main()
