@@ -159,12 +159,12 @@ def _run_pour(scene, out: Path, ranks: int, ctx: dict, system, meta: dict, summa
     (out / rd.RESULT).unlink(missing_ok=True)
     first_step = resume["step"] if resume else 0
     t_max = plan["max_steps"] * plan["timestep"]
-    bar = tqdm(total=round(t_max, 4), initial=round(first_step * plan["timestep"], 4), unit="s(sim)",
+    bar = tqdm(total=t_max, initial=first_step * plan["timestep"], unit="s(sim)",
                desc=f"pour {scene.name}", leave=False,
                bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3f}/{total:.3f} s [{elapsed}<{remaining}] {postfix}")
 
     def progress(step, t, ke, vmax, ov):
-        bar.update(round(t - bar.n, 6))
+        bar.update(max(0.0, min(t, bar.total) - bar.n))
         bar.set_postfix_str(f"ke/fibre {ke:.2e} J, vmax {vmax:.2e} m/s, overlap {ov:.3f} d")
 
     t0 = time.perf_counter()

@@ -253,3 +253,20 @@ def test_a_killed_worker_leaves_a_failed_summary_and_the_run_resumes(tmp_path):
     assert out["status"] == "failed" and "killed by signal 9" in out["reason"]
     again = run_scene(s, tmp_path)
     assert again["status"] == "settled" and again["resumed_from_step"] > 0
+
+
+def test_two_ranks_follow_the_one_rank_trajectory_over_the_first_steps(tmp_path):
+    """Domain decomposition changes only the order of floating-point sums: over the first 0.08 s
+    (about 1400 steps, through the first impacts on the floor) the spheres stay within 1 um of
+    where one rank puts them."""
+    raw = pour_scene(count=30).to_dict()
+    raw["run"].update({"max_time": 0.08, "check_interval": 0.01})
+    s = resolve(raw)
+    a = run_scene(s, tmp_path / "one")
+    b = run_scene(s, tmp_path / "two", ranks=2)
+    assert a["status"] == b["status"] == "max_time" and a["steps"] == b["steps"]
+    xa = read_dump_frame(tmp_path / "one" / "final.dump")[1][:, 4:7]
+    xb = read_dump_frame(tmp_path / "two" / "final.dump")[1][:, 4:7]
+    vz = read_dump_frame(tmp_path / "one" / "final.dump")[1][:, 9]
+    assert vz.max() > 0.1, "the fibres have hit the floor and bounced"
+    assert np.abs(xa - xb).max() < 1e-6
