@@ -53,7 +53,29 @@ def _cmd_run(a) -> int:
     if "bed_height" in s:
         print(f"pour: {s['n_fibres']} fibres, bed height {s['bed_height']:.4g} m after {s['simulated_time']:.3g} s "
               f"simulated; worst overlap {s['max_overlap_over_d']:.3g} d")
+    if "vf_sensor" in s:
+        _print_packing(s)
     print(f"status {s['status']}, {s['steps']} steps in {s['wall_time_s']:.1f} s; results in {out}/summary.json")
+    return 0
+
+
+def _print_packing(s: dict) -> None:
+    print(f"packing fraction: sensor cell {s['vf_sensor']:.4f} +- {s['vf_sensor_err']:.4f} (sampling), "
+          f"whole bed {s['vf_bed']:.4f}; order parameter S = {s['s2']:+.3f}, mean angle to horizontal "
+          f"{s['mean_angle_deg']:.1f} deg, {s['contacts_per_fibre']:.2f} contacts per fibre")
+
+
+def _cmd_analyse(a) -> int:
+    from .analysis.analyse import analyse
+
+    for d in a.dirs:
+        try:
+            s = analyse(Path(d), every_frame=not a.last)
+        except (OSError, ValueError) as e:
+            raise SceneError(str(e)) from None
+        print(f"{d}:")
+        _print_packing(s)
+        print(f"results in {Path(d) / 'results.h5'}")
     return 0
 
 
@@ -74,6 +96,10 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--np", type=int, default=1, help="MPI ranks")
     q.add_argument("--force", action="store_true", help="rerun a finished run")
     q.set_defaults(func=_cmd_run)
+    q = sub.add_parser("analyse", help="packing fraction, profiles and orientation of run directories")
+    q.add_argument("dirs", nargs="+")
+    q.add_argument("--last", action="store_true", help="the final state only, not every dump frame")
+    q.set_defaults(func=_cmd_analyse)
     return p
 
 

@@ -193,4 +193,8 @@ def _run_pour(scene, out: Path, ranks: int, ctx: dict, system, meta: dict, summa
     summary["bed_height"] = bed_height(out / rd.FINAL_DUMP)
     summary["snapshot"] = _png(out / rd.SNAPSHOT_JPG, out / rd.SNAPSHOT)
     rd.write_json(out / rd.SUMMARY, summary)
+    if summary["status"] != "failed":
+        from .analysis.analyse import analyse
+
+        summary.update(analyse(out))
     return summary

@@ -109,6 +109,16 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "max_speed": _f(0.01, 0.0, 100.0, "largest sphere speed below which the bed is at rest, m/s", lo_open=True),
         "hold_time": _f(0.1, 0.0, 100.0, "both bounds must hold this long, s"),
     },
+    "analysis": {
+        "cell_radius_fraction": _f(0.5, 0.0, 1.0, "sensor cell radius over the vessel radius", lo_open=True),
+        "cell_z_fractions": Key("pair", [0.25, 0.75], 0.0, 1.0,
+                                doc="sensor cell from z = a H to z = b H, H the bed height ([0.25, 0.75]: the paper's cell; "
+                                    "[0.125, 0.875] doubles its height)"),
+        "grid_spacing": _f(0.01, 1e-4, 1.0, "sample point spacing, in fibre lengths (the paper: about 0.01)"),
+        "grids": Key("int", 5, 2, 100, doc="jittered sample grids; their scatter gives the uncertainty"),
+        "profile_bins": Key("int", 20, 2, 1000, doc="bins of the vertical and radial packing profiles"),
+        "contact_gap": _f(0.02, 0.0, 1.0, "spheres of two fibres closer than (1 + this) d are in contact"),
+    },
     "bend": {
         "gravity_scale": _f(1.0, 0.0, 100.0, "gravity as a multiple of 9.81 m/s^2", lo_open=True),
         "clamp": Key("str", "auto", choices=("auto", "first_sphere", "first_element"),
@@ -136,6 +146,8 @@ def _range_text(k: Key) -> str:
         return "1-64 of letters, digits, '_', '.', '-'"
     if k.kind == "bool":
         return "true or false"
+    if k.kind == "pair":
+        return f"two numbers a < b in [{k.lo:g}, {k.hi:g}]"
     if k.choices:
         return "one of " + ", ".join(repr(c) for c in k.choices)
     lo = "(" if k.lo_open else "["
@@ -176,6 +188,14 @@ def _check_value(section: str, name: str, k: Key, value: Any) -> Any:
         if not isinstance(value, bool):
             raise bad(f"expected true or false, got {type(value).__name__}")
         return value
+    if k.kind == "pair":
+        if (not isinstance(value, list) or len(value) != 2
+                or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in value)):
+            raise bad("expected a list of two numbers")
+        a, b = float(value[0]), float(value[1])
+        if not (math.isfinite(a) and math.isfinite(b)) or not (k.lo <= a < b <= k.hi):
+            raise bad("out of range or not increasing")
+        return [a, b]
     if isinstance(value, str):
         word = {"float|auto": "auto", "float|paper": "paper"}.get(k.kind)
         if word and value == word:
@@ -356,7 +376,7 @@ def _line(section: str, key: str, value: Any, comments: bool) -> str:
 
 # the sections a scene of each kind uses (others are allowed, and ignored)
 SECTIONS_OF = {
-    "pour": ("", "fibre", "contact", "vessel", "pour", "settle", "run"),
+    "pour": ("", "fibre", "contact", "vessel", "pour", "settle", "run", "analysis"),
     "bend": ("", "fibre", "contact", "run", "bend"),
     "torsion": ("", "fibre", "contact", "run", "torsion"),
 }

@@ -51,6 +51,16 @@ def test_small_pour_settles_in_the_vessel(tmp_path, fibre):
     from PIL import Image
 
     assert Image.open(tmp_path / out["snapshot"]).size == (800, 800)
+    # the run is analysed at its end: results.h5 and the headline numbers
+    assert 0.0 < out["vf_sensor"] < 0.9 and 0.0 < out["vf_bed"] < 0.9 and out["vf_sensor_err"] >= 0
+    assert -0.5 <= out["s2"] <= 1.0 and 0 <= out["mean_angle_deg"] <= 90 and out["contacts_per_fibre"] > 0
+    import h5py
+
+    with h5py.File(tmp_path / "results.h5") as h5:
+        assert h5["final"].attrs["vf_sensor"] == out["vf_sensor"]
+        assert len(h5["series/vf_sensor"]) == len(h5["series/time"]) >= 2
+        assert h5["orientation/angles_deg"].shape == (30,)
+        assert h5["profiles/vf_z"].shape == (s["analysis"]["profile_bins"],)
 
 
 def test_same_seed_same_bed(tmp_path):

@@ -1,0 +1,104 @@
+"""``fibreflow analyse DIR``: every analysis of a run directory into results.h5 (docs/results.md),
+and the headline numbers into summary.json."""
+from __future__ import annotations
+
+import os
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__, rundir as rd
+from ..scene import load_scene
+from .orientation import contacts_per_fibre, orientation
+from .packing import PackingFraction, bed_height, box_lower, frame_fibres, profiles
+
+RESULTS = "results.h5"
+
+
+def universe(path: Path, dt: float):
+    """A Universe over a fibreflow dump: mol is the residue (fibre), elem and released extra
+    columns. Its units are not MDAnalysis's: positions are metres, time steps of ``dt`` seconds."""
+    import MDAnalysis as mda
+
+    with warnings.catch_warnings():  # masses are guessed as 1: fibreflow never uses them
+        warnings.simplefilter("ignore")
+        return mda.Universe(str(path), format="LAMMPSDUMP", additional_columns=["elem", "released"], dt=dt)
+
+
+def analyse(rundir: Path, every_frame: bool = True) -> dict:
+    rundir = Path(rundir)
+    scene = load_scene(rundir / rd.SCENE)
+    if scene.kind != "pour":
+        raise ValueError(f"{rundir}: analysis is for pour runs; this is a {scene.kind} run")
+    if not (rundir / rd.FINAL_DUMP).exists():
+        raise FileNotFoundError(f"{rundir}: no {rd.FINAL_DUMP}; run the scene first")
+    f, an = scene["fibre"], scene["analysis"]
+    d, L = f["diameter"], f["aspect_ratio"] * f["diameter"]
+    R = scene["vessel"]["diameter"] / 2.0
+    n_elem = 1 if f["model"] == "rigid" else f["n_elem"]
+    opts = dict(d=d, n_elem=n_elem, R=R, spacing=an["grid_spacing"] * L,
+                cell_radius_fraction=an["cell_radius_fraction"], cell_z=tuple(an["cell_z_fractions"]),
+                grids=an["grids"], seed=scene.data[""]["seed"])
+    summary = rd.read_summary(rundir) or {}
+    dt = summary.get("timestep", 1.0)
+
+    opts["lower"] = box_lower(rundir / rd.FINAL_DUMP)
+    last_u = universe(rundir / rd.FINAL_DUMP, dt)
+    last = PackingFraction(last_u, **opts).run()
+    ff = frame_fibres(last_u.atoms, last_u.trajectory.ts, d, n_elem, opts["lower"])
+    H = bed_height(ff)
+    prof = profiles(ff, R, H, 2 * opts["spacing"], an["profile_bins"], last.offsets[0])
+    ori = orientation(ff)
+    cpf = contacts_per_fibre(ff, an["contact_gap"])
+
+    series = None
+    if every_frame and (rundir / rd.DUMP).exists() and (rundir / rd.DUMP).stat().st_size:
+        su = universe(rundir / rd.DUMP, dt)
+        series = PackingFraction(su, **opts).run()
+        steps = np.array([ts.data["step"] for ts in su.trajectory])
+
+    import h5py
+
+    tmp = rundir / (RESULTS + ".tmp")
+    with h5py.File(tmp, "w") as h5:
+        h5.attrs.update({"fibreflow": __version__, "lammps": summary.get("versions", {}).get("lammps", ""),
+                         "scene_toml": (rundir / rd.SCENE).read_text(), "units": "SI"})
+        g = h5.create_group("final")
+        for k, unit in (("bed_height", "m"), ("vf_bed", "1"), ("vf_sensor", "1"), ("vf_sensor_err", "1")):
+            g.attrs[k] = float(last.results[k][0])
+            g.attrs[k + "_unit"] = unit
+        g.create_dataset("vf_sensor_grids", data=last.results.vf_sensor_grids[0])
+        g.attrs.update({"n_points_per_grid": last.results.n_points, "grid_spacing_m": opts["spacing"],
+                        "cell_radius_m": opts["cell_radius_fraction"] * R,
+                        "cell_z_fractions": list(opts["cell_z"]), "grids": opts["grids"]})
+        if series is not None:
+            t = h5.create_group("series")
+            t.create_dataset("step", data=steps)
+            t.create_dataset("time", data=steps * dt).attrs["unit"] = "s"
+            for k in ("bed_height", "vf_bed", "vf_sensor", "vf_sensor_err"):
+                t.create_dataset(k, data=series.results[k]).attrs["unit"] = "m" if k == "bed_height" else "1"
+        p = h5.create_group("profiles")
+        for k, unit in (("z_edges", "m"), ("vf_z", "1"), ("r_edges", "m"), ("vf_r", "1")):
+            p.create_dataset(k, data=prof[k]).attrs["unit"] = unit
+        p.attrs["n_points"] = prof["n_points"]
+        o = h5.create_group("orientation")
+        for k, unit in (("angles_deg", "deg"), ("hist_edges_deg", "deg"), ("hist_density", "1/deg"),
+                        ("orientation_tensor", "1"), ("end_to_end_over_contour", "1")):
+            o.create_dataset(k, data=ori[k]).attrs["unit"] = unit
+        o.attrs.update({"s2": ori["s2"], "mean_angle_deg": ori["mean_angle_deg"],
+                        "contacts_per_fibre": cpf})
+        perf = h5.create_group("performance")
+        for k in ("wall_time_s", "atom_steps_per_s", "steps", "timestep", "simulated_time", "ranks", "n_atoms",
+                  "n_fibres", "status"):
+            if k in summary:
+                perf.attrs[k] = summary[k]
+    os.replace(tmp, rundir / RESULTS)
+
+    headline = {"vf_sensor": float(last.results.vf_sensor[0]), "vf_sensor_err": float(last.results.vf_sensor_err[0]),
+                "vf_bed": float(last.results.vf_bed[0]), "bed_height": H, "s2": ori["s2"],
+                "mean_angle_deg": ori["mean_angle_deg"], "contacts_per_fibre": cpf}
+    if summary:
+        summary.update(headline)
+        rd.write_json(rundir / rd.SUMMARY, summary)
+    return headline

@@ -1,0 +1,66 @@
+"""Fibres of one dump frame as the analysis sees them: each a chain of spherocylinder segments of
+radius d/2 through its sphere centres (the solid fibre, not the union of its spheres)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..geometry import unit
+
+
+@dataclass
+class FibreFrame:
+    x: np.ndarray  # (N, 3) sphere centres, m (float64)
+    fibre: np.ndarray  # (N,) fibre id of each sphere
+    elem: np.ndarray  # (N,) element index of each sphere
+    d: float
+    n_elem: int
+
+    @classmethod
+    def from_arrays(cls, ids, fibre, elem, x, released, d, n_elem) -> "FibreFrame":
+        """Spheres sorted by (fibre, id); parked (unreleased) fibres left out."""
+        keep = np.asarray(released, float) > 0.5
+        order = np.lexsort((np.asarray(ids)[keep], np.asarray(fibre)[keep]))
+        return cls(np.asarray(x, float)[keep][order], np.asarray(fibre)[keep][order].astype(int),
+                   np.asarray(elem)[keep][order].astype(int), float(d), int(n_elem))
+
+    @property
+    def fibre_ids(self) -> np.ndarray:
+        return np.unique(self.fibre)
+
+    def segments(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(a, b, fibre) of every segment joining consecutive spheres of one fibre."""
+        same = self.fibre[1:] == self.fibre[:-1]
+        return self.x[:-1][same], self.x[1:][same], self.fibre[:-1][same]
+
+    def centres(self) -> np.ndarray:
+        """Centre of each fibre (mean of its sphere centres), in fibre-id order."""
+        ids, inv = np.unique(self.fibre, return_inverse=True)
+        s = np.zeros((len(ids), 3))
+        np.add.at(s, inv, self.x)
+        return s / np.bincount(inv)[:, None]
+
+    def _ends(self, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """First and last sphere centre of each fibre among the spheres in ``mask``."""
+        ids = self.fibre[mask]
+        x = self.x[mask]
+        first = np.r_[True, ids[1:] != ids[:-1]]
+        last = np.r_[ids[1:] != ids[:-1], True]
+        return x[first], x[last]
+
+    def end_to_end(self) -> np.ndarray:
+        a, b = self._ends(np.ones(len(self.x), bool))
+        return b - a
+
+    def contour_length(self) -> np.ndarray:
+        a, b, f = self.segments()
+        ids, inv = np.unique(f, return_inverse=True)
+        return np.bincount(inv, weights=np.linalg.norm(b - a, axis=1))
+
+    def central_axes(self) -> np.ndarray:
+        """Axis of each fibre's central element (element (n_elem + 1) / 2), first to last of its
+        spheres: the whole fibre when n_elem = 1 (a rigid fibre)."""
+        mid = (self.n_elem + 1) // 2
+        a, b = self._ends(self.elem == mid)
+        return unit(b - a)

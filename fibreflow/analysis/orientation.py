@@ -1,0 +1,40 @@
+"""Orientation of the fibres (the paper's Figs 10 and 16) and their contacts, in one frame."""
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..geometry import angle_to_horizontal
+from .fibres import FibreFrame
+
+BIN_DEG = 5.0
+
+
+def orientation(ff: FibreFrame) -> dict:
+    """Angle of each fibre's central element to the horizontal, its distribution in 5-degree bins
+    (a probability density per degree), the order parameter S = <P2(cos phi)> about the vertical
+    (phi the angle to vertical: 0 isotropic, -0.5 all horizontal, 1 all vertical), the orientation
+    tensor <u u>, and end-to-end over contour length."""
+    u = ff.central_axes()
+    ang = np.degrees(angle_to_horizontal(u))
+    edges = np.arange(0.0, 90.0 + BIN_DEG, BIN_DEG)
+    hist, _ = np.histogram(ang, bins=edges, density=True)
+    cos_phi = np.abs(u[:, 2])
+    S = float(np.mean(1.5 * cos_phi**2 - 0.5)) if len(u) else float("nan")
+    Q = np.einsum("ni,nj->ij", u, u) / max(len(u), 1)
+    ee = np.linalg.norm(ff.end_to_end(), axis=1) / np.maximum(ff.contour_length(), 1e-15)
+    return {"angles_deg": ang, "hist_edges_deg": edges, "hist_density": hist, "s2": S,
+            "orientation_tensor": Q, "mean_angle_deg": float(ang.mean()) if len(ang) else float("nan"),
+            "end_to_end_over_contour": ee}
+
+
+def contacts_per_fibre(ff: FibreFrame, gap: float) -> float:
+    """Mean number of other fibres a fibre touches: two fibres touch where spheres of theirs are
+    closer than (1 + gap) d."""
+    if len(ff.x) == 0:
+        return float("nan")
+    pairs = cKDTree(ff.x).query_pairs(ff.d * (1.0 + gap), output_type="ndarray")
+    fa, fb = ff.fibre[pairs[:, 0]], ff.fibre[pairs[:, 1]]
+    other = fa != fb
+    fp = np.unique(np.sort(np.column_stack([fa[other], fb[other]]), axis=1), axis=0)
+    return float(2.0 * len(fp) / len(ff.fibre_ids))

@@ -1,0 +1,117 @@
+"""Packing fraction in the sensor cell and over the whole bed, and its profiles (the paper's
+Section 3.3 and Fig. 8), as MDAnalysis analyses over a LAMMPS dump Universe."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from MDAnalysis.analysis.base import AnalysisBase
+
+from .fibres import FibreFrame
+from .sampling import cylinder_grid, fraction_inside, occupancy
+
+
+def box_lower(path) -> np.ndarray:
+    """Lower box bounds of a LAMMPS dump (its first frame): MDAnalysis moves the box origin to 0,
+    fibreflow's positions are relative to the vessel axis and floor."""
+    with open(path) as fh:
+        for line in fh:
+            if line.startswith("ITEM: BOX BOUNDS"):
+                return np.array([float(next(fh).split()[0]) for _ in range(3)])
+    raise ValueError(f"{path}: no ITEM: BOX BOUNDS")
+
+
+def frame_fibres(atoms, ts, d: float, n_elem: int, lower=np.zeros(3)) -> FibreFrame:
+    released = ts.data.get("released", np.ones(atoms.n_atoms))
+    return FibreFrame.from_arrays(atoms.ids, atoms.resids, ts.data["elem"], atoms.positions.astype(float) + lower,
+                                  released, d, n_elem)
+
+
+def bed_height(ff: FibreFrame) -> float:
+    """H: the highest fibre centre above the floor (the paper's whole-bed measure)."""
+    return float(ff.centres()[:, 2].max()) if len(ff.x) else 0.0
+
+
+def bed_fraction(ff: FibreFrame, R: float, H: float) -> float:
+    """Fibre volume below H over pi R^2 H. A fibre crossing H counts with the part of its volume
+    below H: each segment's cylinder by the share of its axis below H, each end cap if its centre is."""
+    if H <= 0:
+        return 0.0
+    r = ff.d / 2.0
+    a, b, _ = ff.segments()
+    za, zb = a[:, 2], b[:, 2]
+    lo, hi = np.minimum(za, zb), np.maximum(za, zb)
+    share = np.where(hi - lo > 1e-15, np.clip((H - lo) / np.maximum(hi - lo, 1e-15), 0.0, 1.0),
+                     (lo <= H).astype(float))
+    vol = np.sum(math.pi * r * r * np.linalg.norm(b - a, axis=1) * share)
+    first = np.r_[True, ff.fibre[1:] != ff.fibre[:-1]]
+    last = np.r_[ff.fibre[1:] != ff.fibre[:-1], True]
+    caps = (ff.x[first, 2] <= H).sum() + (ff.x[last, 2] <= H).sum()
+    vol += caps * (2.0 / 3.0) * math.pi * r**3
+    return float(vol / (math.pi * R * R * H))
+
+
+class PackingFraction(AnalysisBase):
+    """Per frame: bed height H, whole-bed fraction, and the sensor-cell fraction as the share of
+    grid points (spacing ``spacing``, ``grids`` grids with offsets jittered from ``seed``) inside any
+    fibre, with the scatter of the grids as its uncertainty (standard error of their mean).
+
+    results: bed_height, vf_bed, vf_sensor, vf_sensor_err, vf_sensor_grids (frames x grids),
+    n_points (per grid, last frame)."""
+
+    def __init__(self, universe, *, d, n_elem, R, spacing, cell_radius_fraction=0.5, cell_z=(0.25, 0.75),
+                 grids=5, seed=1, lower=np.zeros(3), **kwargs):
+        super().__init__(universe.trajectory, **kwargs)
+        self.lower = np.asarray(lower, float)
+        self.atoms = universe.atoms
+        self.d, self.n_elem, self.R, self.h = d, n_elem, R, spacing
+        self.fr, self.cell_z, self.grids = cell_radius_fraction, cell_z, grids
+        self.rng = np.random.default_rng(seed)
+
+    def _prepare(self):
+        self.offsets = self.rng.uniform(0.0, self.h, (self.grids, 3))  # the same jitter for every frame
+        self._H, self._bed, self._cell = [], [], []
+        self.results.n_points = 0
+
+    def _single_frame(self):
+        ff = frame_fibres(self.atoms, self._ts, self.d, self.n_elem, self.lower)
+        H = bed_height(ff)
+        a, b, _ = ff.segments()
+        vals, counts = [], []
+        for off in self.offsets:
+            v, n = fraction_inside(a, b, self.d / 2.0, self.fr * self.R, self.cell_z[0] * H, self.cell_z[1] * H,
+                                   self.h, off)
+            vals.append(v)
+            counts.append(n)
+        self._H.append(H)
+        self._bed.append(bed_fraction(ff, self.R, H))
+        self._cell.append(vals)
+        self.results.n_points = int(np.mean(counts))
+
+    def _conclude(self):
+        cell = np.array(self._cell)
+        self.results.bed_height = np.array(self._H)
+        self.results.vf_bed = np.array(self._bed)
+        self.results.vf_sensor_grids = cell
+        self.results.vf_sensor = cell.mean(axis=1)
+        self.results.vf_sensor_err = cell.std(axis=1, ddof=1) / math.sqrt(cell.shape[1])
+        self.results.times = np.array(self.times)
+
+
+def profiles(ff: FibreFrame, R: float, H: float, spacing: float, bins: int, offset: np.ndarray) -> dict:
+    """Vertical (over 0..H, the whole cross-section) and radial (over 0..R, for H/4 < z < 3H/4)
+    packing-fraction profiles from one grid of sample points."""
+    a, b, _ = ff.segments()
+    origin, n, mask, (x, y, z) = cylinder_grid(R, 0.0, H, spacing, offset)
+    occ = occupancy(a, b, ff.d / 2.0, origin, spacing, n) & mask
+    zb = np.linspace(0.0, H, bins + 1)
+    iz = np.clip(np.digitize(z, zb) - 1, 0, bins - 1)
+    vz = (np.bincount(iz, weights=occ.sum(axis=(0, 1)), minlength=bins)
+          / np.maximum(np.bincount(iz, weights=mask.sum(axis=(0, 1)), minlength=bins), 1))
+    rb = np.linspace(0.0, R, bins + 1)
+    mid = (z > H / 4) & (z < 3 * H / 4)
+    rr = np.hypot(x[:, None], y[None, :])
+    ir = np.clip(np.digitize(rr, rb) - 1, 0, bins - 1)
+    vr = (np.bincount(ir.ravel(), weights=occ[:, :, mid].sum(axis=2).ravel(), minlength=bins)
+          / np.maximum(np.bincount(ir.ravel(), weights=mask[:, :, mid].sum(axis=2).ravel(), minlength=bins), 1))
+    return {"z_edges": zb, "vf_z": vz, "r_edges": rb, "vf_r": vr, "n_points": int(mask.sum())}
