@@ -79,6 +79,17 @@ def _cmd_analyse(a) -> int:
     return 0
 
 
+def _cmd_plot(a) -> int:
+    from .plots import plot
+
+    for d in a.dirs:
+        if not (Path(d) / "results.h5").exists():
+            raise SceneError(f"{d}: no results.h5; run 'fibreflow analyse {d}' first")
+        for p in plot(Path(d)):
+            print(p)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="fibreflow", description="Packing of rigid and flexible fibres (LAMMPS)")
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -100,6 +111,9 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("dirs", nargs="+")
     q.add_argument("--last", action="store_true", help="the final state only, not every dump frame")
     q.set_defaults(func=_cmd_analyse)
+    q = sub.add_parser("plot", help="PNG figures of analysed run directories")
+    q.add_argument("dirs", nargs="+")
+    q.set_defaults(func=_cmd_plot)
     return p
 
 

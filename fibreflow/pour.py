@@ -97,8 +97,10 @@ def read_dump_frame(path) -> tuple[list[str], np.ndarray]:
 
 
 def fibre_centres(path) -> np.ndarray:
-    """Centre (mean sphere position) of every fibre in a dump frame, ordered by fibre id."""
+    """Centre (mean sphere position) of every released fibre in a dump frame, ordered by fibre id."""
     cols, data = read_dump_frame(path)
+    if "released" in cols:
+        data = data[data[:, cols.index("released")] > 0.5]
     mol = data[:, cols.index("mol")].astype(int)
     xyz = data[:, [cols.index(c) for c in ("x", "y", "z")]]
     ids = np.unique(mol)

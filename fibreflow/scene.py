@@ -81,7 +81,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "timestep_safety": _f(0.5, 0.0, 1.0, "auto step = safety x min sqrt(m / sum k)", lo_open=True),
         "max_time": _f(15.0, 0.0, 1e4, "simulated-time limit, s", lo_open=True),
         "max_overlap": _f(0.25, 0.0, 1.0, "stop when an overlap exceeds this fraction of d (the paper designs for 0.05 d; an end-on impact of a whole fibre reaches 0.13 d at the paper's stiffness)", lo_open=True),
-        "max_bond_strain": _f(0.25, 0.0, 1.0, "stop when a bond length changes by more than this fraction (a joint opens about 0.05 d, 0.1 of a d/2 bond, at the paper's design overlap)", lo_open=True),
+        "max_bond_strain": _f(0.5, 0.0, 1.0, "stop when a bond length changes by more than this fraction (a joint's stretch stiffness is the contact stiffness: it opens as far as contacts overlap, 0.13 d = 0.26 of a d/2 bond in the base case)", lo_open=True),
         "thermo_interval": Key("int", 1000, 1, 10**9, doc="steps between log lines"),
         "check_interval": _f(0.01, 1e-6, 100.0, "pour: simulated time between settling and overlap checks, s"),
         "dump_interval": _f(0.5, 1e-6, 1e4, "pour: simulated time between dump frames, s"),

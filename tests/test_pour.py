@@ -61,6 +61,11 @@ def test_small_pour_settles_in_the_vessel(tmp_path, fibre):
         assert len(h5["series/vf_sensor"]) == len(h5["series/time"]) >= 2
         assert h5["orientation/angles_deg"].shape == (30,)
         assert h5["profiles/vf_z"].shape == (s["analysis"]["profile_bins"],)
+    from fibreflow.plots import plot
+
+    names = sorted(p.name for p in plot(tmp_path))
+    assert names == ["bed_side.png", "orientation.png", "packing_vs_time.png", "profiles.png"]
+    assert all(Image.open(tmp_path / n).size[0] > 300 for n in names)
 
 
 def test_same_seed_same_bed(tmp_path):
