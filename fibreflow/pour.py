@@ -96,23 +96,16 @@ def read_dump_frame(path) -> tuple[list[str], np.ndarray]:
     return cols, data
 
 
-def fibre_centres(path) -> np.ndarray:
-    """Centre (mean sphere position) of every released fibre in a dump frame, ordered by fibre id."""
+def final_bed_height(path) -> float:
+    """Bed height of a dump frame, with the analysis's definition (highest released fibre centre)."""
+    from .analysis.fibres import FibreFrame
+    from .analysis.packing import bed_height
+
     cols, data = read_dump_frame(path)
-    if "released" in cols:
-        data = data[data[:, cols.index("released")] > 0.5]
-    mol = data[:, cols.index("mol")].astype(int)
-    xyz = data[:, [cols.index(c) for c in ("x", "y", "z")]]
-    ids = np.unique(mol)
-    sums = np.zeros((ids.max() + 1, 3))
-    np.add.at(sums, mol, xyz)
-    counts = np.bincount(mol, minlength=ids.max() + 1)
-    return sums[ids] / counts[ids, None]
-
-
-def bed_height(path) -> float:
-    """Height of the highest fibre centre above the floor (the paper's whole-bed measure)."""
-    return float(fibre_centres(path)[:, 2].max())
+    col = {c: data[:, i] for i, c in enumerate(cols)}
+    ff = FibreFrame.from_arrays(col["id"], col["mol"], col["elem"], data[:, [cols.index(c) for c in "xyz"]],
+                                col.get("released", np.ones(len(data))), 2 * float(col["radius"][0]), 1)
+    return bed_height(ff)
 
 
 def truncate_dump(path, before_step: int) -> int:

@@ -150,7 +150,7 @@ def _run_pour(scene, out: Path, ranks: int, ctx: dict, system, meta: dict, summa
               resume: dict | None = None) -> dict:
     from tqdm import tqdm
 
-    from .pour import bed_height
+    from .pour import final_bed_height
 
     plan = dict(meta["plan"], n_fibres=system.n_fibres, bonds=bool(len(system.bonds)),
                 bond_length=meta["model"].layout.spacing, max_bond_strain=scene["run"]["max_bond_strain"],
@@ -190,7 +190,7 @@ def _run_pour(scene, out: Path, ranks: int, ctx: dict, system, meta: dict, summa
                                   "after (0 = off), on each rigid body's spin")
     else:
         summary["omega_limit"] = "not applied: a beam chain has no rigid elements to limit"
-    summary["bed_height"] = bed_height(out / rd.FINAL_DUMP)
+    summary["bed_height"] = final_bed_height(out / rd.FINAL_DUMP)
     summary["snapshot"] = _png(out / rd.SNAPSHOT_JPG, out / rd.SNAPSHOT)
     rd.write_json(out / rd.SUMMARY, summary)
     if summary["status"] != "failed":
