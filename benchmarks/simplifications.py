@@ -1,0 +1,78 @@
+"""What the pour's simplifications change and save: variants of one scene over several seeds, run
+two at a time, with the packing fraction, orientation and wall time of each, and their means and
+scatter per variant. Prints a markdown table (and writes it with --report).
+
+    .venv/bin/python benchmarks/simplifications.py [--scene runs/pour_small.toml] [--seeds 1 2 3]
+        [--out runs/out/simplifications] [--report FILE]
+
+Finished runs are kept and not rerun, so an interrupted study goes on where it stopped.
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+from fibreflow.run import run_scene
+from fibreflow.scene import load_scene, resolve
+
+# name: (what it changes, scene overrides)
+VARIANTS = {
+    "shipped": ("layers released 0.2 L above the bed, the paper's 4 pi limit", {}),
+    "no_limit": ("no angular-velocity limit", {"run": {"omega_limit_fill": 0.0, "omega_limit_settle": 0.0}}),
+    "drop_1L": ("layers released 1 L above the bed (faster impacts)", {"pour": {"drop_height": 1.0}}),
+    "tilt_30": ("fibres start tilted up to 30 degrees, not 5", {"pour": {"tilt_deg": 30.0}}),
+}
+
+
+def variant_scene(base: dict, over: dict, seed: int, name: str):
+    raw = {k: (dict(v) if isinstance(v, dict) else v) for k, v in base.items()}
+    for sec, vals in over.items():
+        raw[sec] = {**raw.get(sec, {}), **vals}
+    raw["seed"] = seed
+    raw["name"] = f"{base['name']}_{name}_s{seed}"
+    return resolve(raw)
+
+
+def main() -> None:
+    a = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    a.add_argument("--scene", default=str(Path(__file__).parents[1] / "runs" / "pour_small.toml"))
+    a.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
+    a.add_argument("--variants", nargs="+", default=list(VARIANTS))
+    a.add_argument("--out", default="runs/out/simplifications")
+    a.add_argument("--report")
+    args = a.parse_args()
+    base = load_scene(args.scene).to_dict()
+    jobs = [(v, s) for v in args.variants for s in args.seeds]
+
+    def one(job):
+        v, seed = job
+        sc = variant_scene(base, VARIANTS[v][1], seed, v)
+        return v, seed, run_scene(sc, Path(args.out) / sc.name)
+
+    with ThreadPoolExecutor(max_workers=2) as pool:  # each run is its own LAMMPS process
+        results = list(pool.map(one, jobs))
+    lines = ["| variant | what | seeds settled | vf sensor (mean ± sd over seeds) | vf bed | S | wall time per run (median, s) |",
+             "|---|---|---|---|---|---|---|"]
+    for v in args.variants:
+        rs = [r for (vv, _, r) in results if vv == v]
+        ok = [r for r in rs if r.get("status") == "settled" and "vf_sensor" in r]
+
+        def ms(key):
+            xs = [r[key] for r in ok]
+            if not xs:
+                return "-"
+            return f"{statistics.mean(xs):.3f} ± {statistics.stdev(xs):.3f}" if len(xs) > 1 else f"{xs[0]:.3f}"
+
+        wall = statistics.median([r["wall_time_s"] for r in rs]) if rs else float("nan")
+        lines.append(f"| {v} | {VARIANTS[v][0]} | {len(ok)}/{len(rs)} | {ms('vf_sensor')} | {ms('vf_bed')} | "
+                     f"{ms('s2')} | {wall:.0f} |")
+    text = "\n".join(lines)
+    print(text)
+    if args.report:
+        Path(args.report).write_text(text + "\n")
+
+
+if __name__ == "__main__":
+    main()
