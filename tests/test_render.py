@@ -99,3 +99,16 @@ def test_each_lammps_command_is_written_once():
             seen.setdefault(key, set()).add(name)
     repeated = {k: v for k, v in seen.items() if len(v) > 1 and not k.startswith(("unfix", "run"))}
     assert not repeated, repeated
+
+
+def test_pour_deck_defines_few_groups_whatever_the_number_of_layers(tmp_path):
+    """LAMMPS allows 32 groups: layers are not groups of their own."""
+    s = make_scene(scene="pour", fibre={"aspect_ratio": 10.0}, vessel={"diameter": 0.05, "height": 10.0},
+                   pour={"count": 60, "pitch": 1.0})
+    from fibreflow.placement import layout
+
+    assert layout(s)["layers"] > 32
+    write_inputs(s, tmp_path)
+    deck = (tmp_path / rd.DECK).read_text()
+    assert sum(1 for l in deck.splitlines() if l.startswith("group ")) <= 3
+    lammps_reads(tmp_path)

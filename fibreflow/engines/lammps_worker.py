@@ -23,9 +23,12 @@ def release(lmp, plan: dict, k: int, rank: int) -> int:
     body (FILE.rigid beside a restart file) with the released layer's lines moved and set going."""
     layer = plan["layers"][k]
     shift = lmp.extract_variable("zmax") + plan["d"] + plan["drop"] - layer["zmin"]
-    lmp.command(f"displace_atoms layer{k + 1} move 0.0 0.0 {shift!r} units box")
-    lmp.command(f"velocity layer{k + 1} set v_vx0 v_vy0 v_vz0")
-    lmp.command(f"group released union released layer{k + 1}")
+    # one short-lived group per release: LAMMPS allows 32 groups, a pour may have more layers
+    lmp.command(f"group layer id {layer['ids']}")
+    lmp.command(f"displace_atoms layer move 0.0 0.0 {shift!r} units box")
+    lmp.command("velocity layer set v_vx0 v_vy0 v_vz0")
+    lmp.command("group released union released layer")
+    lmp.command("group layer delete")
     n_rel = sum(l["n_fibres"] for l in plan["layers"][: k + 1])
     lmp.command(f"variable nreleased equal {n_rel}")
     if plan["model_kind"] == "rigid":
