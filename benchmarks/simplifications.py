@@ -23,6 +23,11 @@ VARIANTS = {
     "no_limit": ("no angular-velocity limit", {"run": {"omega_limit_fill": 0.0, "omega_limit_settle": 0.0}}),
     "drop_1L": ("layers released 1 L above the bed (faster impacts)", {"pour": {"drop_height": 1.0}}),
     "tilt_30": ("fibres start tilted up to 30 degrees, not 5", {"pour": {"tilt_deg": 30.0}}),
+    # a taller pour against a release near the bed at the same impact speed, sqrt(u0^2 + 2 g h)
+    "tall_5L": ("layers released 5 L above the bed (3.2 m/s impacts at lambda 10)", {"pour": {"drop_height": 5.0}}),
+    "near_fast": ("released 0.2 L above the bed at 3.13 m/s: tall_5L's impact speed at lambda 10",
+                  {"pour": {"initial_speed": 3.13}}),
+    "dumps_rare": ("one dump frame per 5 s of simulated time instead of per 0.5 s", {"run": {"dump_interval": 5.0}}),
 }
 
 
@@ -42,6 +47,7 @@ def main() -> None:
     a.add_argument("--variants", nargs="+", default=list(VARIANTS))
     a.add_argument("--out", default="runs/out/simplifications")
     a.add_argument("--report")
+    a.add_argument("--workers", type=int, default=2, help="runs at once (each one LAMMPS process)")
     args = a.parse_args()
     base = load_scene(args.scene).to_dict()
     jobs = [(v, s) for v in args.variants for s in args.seeds]
@@ -51,7 +57,7 @@ def main() -> None:
         sc = variant_scene(base, VARIANTS[v][1], seed, v)
         return v, seed, run_scene(sc, Path(args.out) / sc.name)
 
-    with ThreadPoolExecutor(max_workers=2) as pool:  # each run is its own LAMMPS process
+    with ThreadPoolExecutor(max_workers=args.workers) as pool:  # each run is its own LAMMPS process
         results = list(pool.map(one, jobs))
     lines = ["| variant | what | seeds settled | vf sensor (mean ± sd over seeds) | vf bed | S | wall time per run (median, s) |",
              "|---|---|---|---|---|---|---|"]

@@ -67,3 +67,63 @@ def angle_to_horizontal(u: np.ndarray) -> np.ndarray:
 
 def spherocylinder_volume(r: float, axis_length: float) -> float:
     return np.pi * r * r * axis_length + 4.0 / 3.0 * np.pi * r**3
+
+
+# ---------------------------------------------------------------- compiled, one pair at a time
+# The reference engine calls these inside its numba loops; vectors are 3-tuples (no allocation).
+from numba import njit  # noqa: E402
+
+PARALLEL_SIN2 = 1e-10  # sin^2 of the angle below which two segments are treated as parallel
+
+
+@njit(cache=True)
+def closest_params(p1, q1, p2, q2):
+    """(s, t) of the closest points p1 + s (q1 - p1) and p2 + t (q2 - p2) of two segments.
+
+    Parallel and near-parallel segments (sin^2 of their angle below PARALLEL_SIN2) that overlap
+    along their common direction take the middle of the overlap: the line contact's centre, so a
+    contact force there has the right lever arm, and the choice does not jump between the ends as
+    the angle changes sign. Otherwise as Ericson, Real-Time Collision Detection, 5.1.9."""
+    d1 = (q1[0] - p1[0], q1[1] - p1[1], q1[2] - p1[2])
+    d2 = (q2[0] - p2[0], q2[1] - p2[1], q2[2] - p2[2])
+    r = (p1[0] - p2[0], p1[1] - p2[1], p1[2] - p2[2])
+    a = d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2]
+    e = d2[0] * d2[0] + d2[1] * d2[1] + d2[2] * d2[2]
+    f = d2[0] * r[0] + d2[1] * r[1] + d2[2] * r[2]
+    if a <= EPS and e <= EPS:
+        return 0.0, 0.0
+    if a <= EPS:
+        return 0.0, min(max(f / e, 0.0), 1.0)
+    c = d1[0] * r[0] + d1[1] * r[1] + d1[2] * r[2]
+    if e <= EPS:
+        return min(max(-c / a, 0.0), 1.0), 0.0
+    b = d1[0] * d2[0] + d1[1] * d2[1] + d1[2] * d2[2]
+    denom = a * e - b * b
+    if denom <= PARALLEL_SIN2 * a * e:
+        # s of p2 and q2 projected on the first segment's line; their overlap with [0, 1]
+        s0 = -c / a
+        s1 = (b - c) / a
+        lo, hi = min(s0, s1), max(s0, s1)
+        lo, hi = max(lo, 0.0), min(hi, 1.0)
+        if lo <= hi:
+            s = 0.5 * (lo + hi)
+        else:
+            s = 0.0 if max(s0, s1) < 0.0 else 1.0
+    else:
+        s = min(max((b * f - c * e) / denom, 0.0), 1.0)
+    t = (b * s + f) / e
+    if t < 0.0:
+        t = 0.0
+        s = min(max(-c / a, 0.0), 1.0)
+    elif t > 1.0:
+        t = 1.0
+        s = min(max((b - c) / a, 0.0), 1.0)
+    return s, t
+
+
+@njit(cache=True)
+def contact_kind(s: float, t: float) -> int:
+    """The paper's Section 2.3 cases from where the closest points lie: 0 cylinder-cylinder (both
+    inside their segments), 1 cylinder-hemisphere (one at an end), 2 hemisphere-hemisphere."""
+    ends = (s <= 0.0 or s >= 1.0) + (t <= 0.0 or t >= 1.0)
+    return ends

@@ -103,6 +103,11 @@ def final_bed_height(path) -> float:
 
     cols, data = read_dump_frame(path)
     col = {c: data[:, i] for i, c in enumerate(cols)}
+    if "ax" in col:  # reference engine: element end points
+        ff = FibreFrame.from_elements(col["id"], col["mol"], col["elem"], data[:, [cols.index(c) for c in ("ax", "ay", "az")]],
+                                      data[:, [cols.index(c) for c in ("bx", "by", "bz")]],
+                                      col.get("released", np.ones(len(data))), 2 * float(col["radius"][0]), 1)
+        return bed_height(ff)
     ff = FibreFrame.from_arrays(col["id"], col["mol"], col["elem"], data[:, [cols.index(c) for c in "xyz"]],
                                 col.get("released", np.ones(len(data))), 2 * float(col["radius"][0]), 1)
     return bed_height(ff)

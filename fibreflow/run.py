@@ -67,6 +67,10 @@ def run_scene(scene: Scene, out: Path, ranks: int = 1, force: bool = False) -> d
     if done and not force and done.get("status") != "failed" and done.get("resolved_scene") == scene.to_dict():
         done["_skipped"] = True
         return done
+    if scene.data[""]["engine"] == "reference":
+        from .engines.reference.run import run_reference
+
+        return run_reference(scene, out, force)
     if scene.kind == "pour" and not force:  # interrupted, or failed: go on from the last checkpoint
         state = resumable(out, scene)
         if state:

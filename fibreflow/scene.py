@@ -81,7 +81,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "timestep_safety": _f(0.5, 0.0, 1.0, "auto step = safety x min sqrt(m / sum k)", lo_open=True),
         "max_time": _f(15.0, 0.0, 1e4, "simulated-time limit, s", lo_open=True),
         "max_overlap": _f(0.25, 0.0, 1.0, "stop when an overlap exceeds this fraction of d (the paper designs for 0.05 d; an end-on impact of a whole fibre reaches 0.13 d at the paper's stiffness)", lo_open=True),
-        "max_bond_strain": _f(0.5, 0.0, 1.0, "stop when a bond length changes by more than this fraction (a joint's stretch stiffness is the contact stiffness: it opens as far as contacts overlap, 0.13 d = 0.26 of a d/2 bond in the base case)", lo_open=True),
+        "max_bond_strain": _f(0.5, 0.0, 1.0, "stop when a bond length changes by more than this fraction (a joint's stretch stiffness is the contact stiffness: it opens as far as contacts overlap, 0.13 d = 0.26 of a d/2 bond in the base case); the reference engine's joints have no length: there, the opening of a joint over d/2", lo_open=True),
+        "warn_joint_bend_deg": _f(60.0, 0.0, 180.0, "reference engine: warn (the paper's user-set bound) when a joint bends past this, deg", lo_open=True),
+        "warn_joint_twist_deg": _f(60.0, 0.0, 180.0, "reference engine: warn when a joint twists past this, deg", lo_open=True),
         "thermo_interval": Key("int", 1000, 1, 10**9, doc="steps between log lines"),
         "check_interval": _f(0.01, 1e-6, 100.0, "pour: simulated time between settling and overlap checks, s"),
         "dump_interval": _f(0.5, 1e-6, 1e4, "pour: simulated time between dump frames, s"),
@@ -313,9 +315,9 @@ def check_consistency(s: Scene) -> None:
         from .placement import check_pour
 
         check_pour(s)
-    if s.data[""]["engine"] == "reference":
-        raise SceneError("engine = 'reference': the reference spherocylinder engine is not available yet; "
-                         "allowed: 'lammps'")
+    if s.data[""]["engine"] == "reference" and f["model"] == "flexible" and f["flex_mode"] == "beam":
+        raise SceneError("fibre.flex_mode = 'beam': the reference engine models a flexible fibre as jointed "
+                         "spherocylinders (the paper's Section 2.4); allowed with engine = 'reference': 'joints'")
 
 
 def load_scene(path: str | Path) -> Scene:

@@ -21,9 +21,21 @@ def universe(path: Path, dt: float):
     columns. Its units are not MDAnalysis's: positions are metres, time steps of ``dt`` seconds."""
     import MDAnalysis as mda
 
+    extra = ["elem", "released"] + [c for c in ENDS if c in dump_columns(path)]
     with warnings.catch_warnings():  # masses are guessed as 1: fibreflow never uses them
         warnings.simplefilter("ignore")
-        return mda.Universe(str(path), format="LAMMPSDUMP", additional_columns=["elem", "released"], dt=dt)
+        return mda.Universe(str(path), format="LAMMPSDUMP", additional_columns=extra, dt=dt)
+
+
+ENDS = ("ax", "ay", "az", "bx", "by", "bz")  # the reference engine's element end points
+
+
+def dump_columns(path: Path) -> list[str]:
+    with open(path) as fh:
+        for line in fh:
+            if line.startswith("ITEM: ATOMS"):
+                return line.split()[2:]
+    raise ValueError(f"{path}: no ITEM: ATOMS line")
 
 
 def analyse(rundir: Path, every_frame: bool = True) -> dict:
@@ -62,7 +74,8 @@ def analyse(rundir: Path, every_frame: bool = True) -> dict:
 
     tmp = rundir / (RESULTS + ".tmp")
     with h5py.File(tmp, "w") as h5:
-        h5.attrs.update({"fibreflow": __version__, "lammps": summary.get("versions", {}).get("lammps", ""),
+        h5.attrs.update({"fibreflow": __version__, "lammps": summary.get("versions", {}).get("lammps") or "",
+                         "engine": summary.get("engine", "lammps"),
                          "scene_toml": (rundir / rd.SCENE).read_text(), "units": "SI"})
         g = h5.create_group("final")
         for k, unit in (("bed_height", "m"), ("vf_bed", "1"), ("vf_sensor", "1"), ("vf_sensor_err", "1")):

@@ -25,6 +25,16 @@ class FibreFrame:
         return cls(np.asarray(x, float)[keep][order], np.asarray(fibre)[keep][order].astype(int),
                    np.asarray(elem)[keep][order].astype(int), float(d), int(n_elem))
 
+    @classmethod
+    def from_elements(cls, ids, fibre, elem, a, b, released, d, n_elem) -> "FibreFrame":
+        """The reference engine's dump: one row per element with its axis end points a and b. Each
+        element becomes the two sphere centres a and b (a joint's gap is a segment of its own)."""
+        ids = np.asarray(ids)
+        two = lambda v: np.repeat(np.asarray(v), 2, axis=0)  # noqa: E731
+        pts = np.stack([np.asarray(a, float), np.asarray(b, float)], axis=1).reshape(-1, 3)
+        pid = (2 * ids[:, None] + np.array([-1, 0])[None, :]).reshape(-1)
+        return cls.from_arrays(pid, two(fibre), two(elem), pts, two(released), d, n_elem)
+
     @property
     def fibre_ids(self) -> np.ndarray:
         return np.unique(self.fibre)

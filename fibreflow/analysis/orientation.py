@@ -29,12 +29,23 @@ def orientation(ff: FibreFrame) -> dict:
 
 
 def contacts_per_fibre(ff: FibreFrame, gap: float) -> float:
-    """Mean number of other fibres a fibre touches: two fibres touch where spheres of theirs are
-    closer than (1 + gap) d."""
+    """Mean number of other fibres a fibre touches: two fibres touch where their solid surfaces
+    (segments of radius d/2) are closer than gap d, i.e. axis segments closer than (1 + gap) d. The
+    same test for sphere chains and for spherocylinder elements."""
+    from ..geometry import segment_segment_closest
+
     if len(ff.x) == 0:
         return float("nan")
-    pairs = cKDTree(ff.x).query_pairs(ff.d * (1.0 + gap), output_type="ndarray")
-    fa, fb = ff.fibre[pairs[:, 0]], ff.fibre[pairs[:, 1]]
-    other = fa != fb
-    fp = np.unique(np.sort(np.column_stack([fa[other], fb[other]]), axis=1), axis=0)
+    a, b, f = ff.segments()
+    keep = np.ones(len(a), bool)
+    cut = ff.d * (1.0 + gap)
+    mid = 0.5 * (a + b)
+    half = 0.5 * np.linalg.norm(b - a, axis=1)
+    # candidates: midpoints closer than both half lengths plus the cut-off, then the exact distance
+    pairs = cKDTree(mid[keep]).query_pairs(2 * float(half.max(initial=0.0)) + cut, output_type="ndarray")
+    pairs = pairs[f[pairs[:, 0]] != f[pairs[:, 1]]]
+    if len(pairs):
+        dist = segment_segment_closest(a[pairs[:, 0]], b[pairs[:, 0]], a[pairs[:, 1]], b[pairs[:, 1]])[4]
+        pairs = pairs[dist < cut]
+    fp = np.unique(np.sort(np.column_stack([f[pairs[:, 0]], f[pairs[:, 1]]]), axis=1), axis=0)
     return float(2.0 * len(fp) / len(ff.fibre_ids))

@@ -23,6 +23,10 @@ def box_lower(path) -> np.ndarray:
 
 def frame_fibres(atoms, ts, d: float, n_elem: int, lower=np.zeros(3)) -> FibreFrame:
     released = ts.data.get("released", np.ones(atoms.n_atoms))
+    if "ax" in ts.data:  # a reference-engine dump: element end points (extra columns, not shifted)
+        a = np.column_stack([ts.data[c] for c in ("ax", "ay", "az")])
+        b = np.column_stack([ts.data[c] for c in ("bx", "by", "bz")])
+        return FibreFrame.from_elements(atoms.ids, atoms.resids, ts.data["elem"], a, b, released, d, n_elem)
     return FibreFrame.from_arrays(atoms.ids, atoms.resids, ts.data["elem"], atoms.positions.astype(float) + lower,
                                   released, d, n_elem)
 

@@ -1,0 +1,478 @@
+"""The compiled loops of the reference engine: contact, wall and joint forces, neighbour lists
+built from cells, and the half-step leap-frog integrator (kick, drift, kick) with each element's
+rotation moved exactly as a free symmetric top between kicks.
+
+Element i is the spherocylinder of radius r around the segment x_i -/+ h u_i. Vectors are
+3-tuples inside the loops, so nothing is allocated per pair. Modes: 0 free, 1 held still, 2 turned
+about its own axis at the parameter P_WDRIVE (rad/s). Stats, per call: 0 worst overlap / d,
+1 worst joint opening / (d/2), 2 worst joint bend (rad), 3 worst joint twist (rad), 4 elastic
+energy (J), 5 neighbour builds, 6 contacts."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ...geometry import closest_params
+from .model import (P_CB, P_CJ, P_CTOR, P_CV, P_CW, P_DT, P_FLOOR, P_G, P_GN, P_GW, P_H, P_IAX, P_ITR, P_K,
+                    P_KB, P_KJ, P_KT, P_KTOR, P_M, P_MU, P_MUW, P_R, P_SKIN, P_VR, P_WDRIVE, P_WLIM)
+
+N_STATS = 7
+
+
+@njit(cache=True)
+def _sub(a, b):
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+@njit(cache=True)
+def _add(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+@njit(cache=True)
+def _mul(a, s):
+    return (a[0] * s, a[1] * s, a[2] * s)
+
+
+@njit(cache=True)
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+@njit(cache=True)
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+@njit(cache=True)
+def _row(arr, i):
+    return (arr[i, 0], arr[i, 1], arr[i, 2])
+
+
+@njit(cache=True)
+def _addto(arr, i, a):
+    arr[i, 0] += a[0]
+    arr[i, 1] += a[1]
+    arr[i, 2] += a[2]
+
+
+@njit(cache=True)
+def _rotate(vec, k, c, s):
+    """Rodrigues: vec turned about the unit axis k by the angle with cosine c and sine s."""
+    kv = _cross(k, vec)
+    kd = _dot(k, vec) * (1.0 - c)
+    return (vec[0] * c + kv[0] * s + k[0] * kd, vec[1] * c + kv[1] * s + k[1] * kd,
+            vec[2] * c + kv[2] * s + k[2] * kd)
+
+
+@njit(cache=True)
+def omega_of(L, u, i_ax, i_tr):
+    """Angular velocity of a symmetric top: L / I_tr + (L.u) (1/I_ax - 1/I_tr) u."""
+    lu = _dot(L, u) * (1.0 / i_ax - 1.0 / i_tr)
+    return (L[0] / i_tr + lu * u[0], L[1] / i_tr + lu * u[1], L[2] / i_tr + lu * u[2])
+
+
+@njit(cache=True)
+def _spring_dashpot_slider(n, delta, vr, hist, k, kt, gamma, mu, dt):
+    """Linear spring-dashpot normal force and history spring tangential force with a Coulomb
+    limit (as LAMMPS's hooke + linear_history, tangential dashpot = normal): returns (force on
+    the first body, new history, elastic energy)."""
+    vn = _dot(vr, n)
+    vt = _sub(vr, _mul(n, vn))
+    fn = k * delta - gamma * vn
+    # the history spring turned into the current tangent plane, its length kept
+    old = math.sqrt(_dot(hist, hist))
+    xi = _sub(hist, _mul(n, _dot(hist, n)))
+    new = math.sqrt(_dot(xi, xi))
+    if new > 0.0:
+        xi = _mul(xi, old / new)
+    xi = _add(xi, _mul(vt, dt))
+    ft = (-kt * xi[0] - gamma * vt[0], -kt * xi[1] - gamma * vt[1], -kt * xi[2] - gamma * vt[2])
+    ftm = math.sqrt(_dot(ft, ft))
+    lim = mu * abs(fn)
+    if ftm > lim:
+        ft = _mul(ft, lim / ftm) if ftm > 0.0 else ft
+        xi = _mul(_add(ft, _mul(vt, gamma)), -1.0 / kt)
+    f = _add(_mul(n, fn), ft)
+    return f, xi, 0.5 * k * delta * delta + 0.5 * kt * _dot(xi, xi)
+
+
+@njit(cache=True)
+def _wall_contact(i, slot, p_end, n, delta, x, v, w, whist, F, T, prm):
+    r = prm[P_R]
+    cp = _sub(p_end, _mul(n, r - 0.5 * delta))  # the middle of the overlap
+    xi_ = _row(x, i)
+    arm = _sub(cp, xi_)
+    vr = _add(_row(v, i), _cross(_row(w, i), arm))
+    hist = (whist[i, slot, 0], whist[i, slot, 1], whist[i, slot, 2])
+    f, h, e = _spring_dashpot_slider(n, delta, vr, hist, prm[P_K], prm[P_KT], prm[P_GW], prm[P_MUW], prm[P_DT])
+    whist[i, slot, 0], whist[i, slot, 1], whist[i, slot, 2] = h
+    _addto(F, i, f)
+    _addto(T, i, _cross(arm, f))
+    return e
+
+
+@njit(cache=True)
+def compute_forces(x, u, p, v, L, w, active, mode, pairs, npairs, phist, whist, joints, prm, F, T, stats):
+    """Forces and torques on every element at the current positions and (half-step) velocities."""
+    n_el = x.shape[0]
+    r, h, d = prm[P_R], prm[P_H], 2.0 * prm[P_R]
+    i_ax, i_tr = prm[P_IAX], prm[P_ITR]
+    F[:, :] = 0.0
+    T[:, :] = 0.0
+    for i in range(n_el):
+        w[i, 0], w[i, 1], w[i, 2] = omega_of(_row(L, i), _row(u, i), i_ax, i_tr)
+    energy = 0.0
+    worst = 0.0
+    ncontact = 0
+    reach = 2.0 * (h + r)
+    # ---- element pairs from the neighbour list
+    for k in range(npairs):
+        i, j = pairs[k, 0], pairs[k, 1]
+        xi_, xj_ = _row(x, i), _row(x, j)
+        dc = _sub(xi_, xj_)
+        if not (active[i] and active[j]) or _dot(dc, dc) >= reach * reach:  # enclosing spheres apart
+            phist[k, 0] = phist[k, 1] = phist[k, 2] = 0.0
+            continue
+        ui, uj = _row(u, i), _row(u, j)
+        ai, bi = _sub(xi_, _mul(ui, h)), _add(xi_, _mul(ui, h))
+        aj, bj = _sub(xj_, _mul(uj, h)), _add(xj_, _mul(uj, h))
+        s, t = closest_params(ai, bi, aj, bj)
+        c1 = _add(ai, _mul(_sub(bi, ai), s))
+        c2 = _add(aj, _mul(_sub(bj, aj), t))
+        dv = _sub(c1, c2)
+        dist = math.sqrt(_dot(dv, dv))
+        if dist >= d:
+            phist[k, 0] = phist[k, 1] = phist[k, 2] = 0.0
+            continue
+        if dist > 1e-12 * d:
+            n = _mul(dv, 1.0 / dist)
+        else:  # axes crossing exactly: any direction normal to both
+            n = _cross(ui, uj)
+            nn = math.sqrt(_dot(n, n))
+            n = _mul(n, 1.0 / nn) if nn > 0.0 else (0.0, 0.0, 1.0)
+        delta = d - dist
+        cp = _mul(_add(c1, c2), 0.5)
+        ri, rj = _sub(cp, xi_), _sub(cp, xj_)
+        vr = _sub(_add(_row(v, i), _cross(_row(w, i), ri)), _add(_row(v, j), _cross(_row(w, j), rj)))
+        hist = (phist[k, 0], phist[k, 1], phist[k, 2])
+        f, hn, e = _spring_dashpot_slider(n, delta, vr, hist, prm[P_K], prm[P_KT], prm[P_GN], prm[P_MU], prm[P_DT])
+        phist[k, 0], phist[k, 1], phist[k, 2] = hn
+        _addto(F, i, f)
+        _addto(F, j, _mul(f, -1.0))
+        _addto(T, i, _cross(ri, f))
+        _addto(T, j, _cross(rj, _mul(f, -1.0)))
+        energy += e
+        ncontact += 1
+        worst = max(worst, delta / d)
+    # ---- floor (z = 0) and the vessel's cylindrical wall, from each end sphere of the segment
+    R = prm[P_VR]
+    floor = prm[P_FLOOR] > 0.0
+    for i in range(n_el):
+        if not active[i]:
+            continue
+        xi_, ui = _row(x, i), _row(u, i)
+        for end in range(2):
+            pe = _add(xi_, _mul(ui, h if end else -h))
+            if floor:
+                delta = r - pe[2]
+                if delta > 0.0:
+                    energy += _wall_contact(i, end, pe, (0.0, 0.0, 1.0), delta, x, v, w, whist, F, T, prm)
+                    ncontact += 1
+                    worst = max(worst, delta / d)
+                else:
+                    whist[i, end, 0] = whist[i, end, 1] = whist[i, end, 2] = 0.0
+            if R > 0.0:
+                rho = math.sqrt(pe[0] * pe[0] + pe[1] * pe[1])
+                delta = rho + r - R
+                if delta > 0.0 and rho > 0.0:
+                    n = (-pe[0] / rho, -pe[1] / rho, 0.0)
+                    energy += _wall_contact(i, 2 + end, pe, n, delta, x, v, w, whist, F, T, prm)
+                    ncontact += 1
+                    worst = max(worst, delta / d)
+                else:
+                    whist[i, 2 + end, 0] = whist[i, 2 + end, 1] = whist[i, 2 + end, 2] = 0.0
+    # ---- joints (Appendix A): end b of element e to end a of element e + 1
+    kj, cj, kb, cb, kt, ct = prm[P_KJ], prm[P_CJ], prm[P_KB], prm[P_CB], prm[P_KTOR], prm[P_CTOR]
+    gap_w, bend_w, twist_w = 0.0, 0.0, 0.0
+    for q in range(joints.shape[0]):
+        e, f2 = joints[q, 0], joints[q, 1]
+        if not (active[e] and active[f2]):
+            continue
+        xe, xf, ue, uf = _row(x, e), _row(x, f2), _row(u, e), _row(u, f2)
+        we, wf = _row(w, e), _row(w, f2)
+        pb, pa = _add(xe, _mul(ue, h)), _sub(xf, _mul(uf, h))
+        re, rf = _sub(pb, xe), _sub(pa, xf)
+        gap = _sub(pa, pb)
+        dvel = _sub(_add(_row(v, f2), _cross(wf, rf)), _add(_row(v, e), _cross(we, re)))
+        fj = _add(_mul(gap, kj), _mul(dvel, cj))  # on e, pulling its end towards the other's
+        _addto(F, e, fj)
+        _addto(F, f2, _mul(fj, -1.0))
+        _addto(T, e, _cross(re, fj))
+        _addto(T, f2, _cross(rf, _mul(fj, -1.0)))
+        g2 = _dot(gap, gap)
+        energy += 0.5 * kj * g2
+        gap_w = max(gap_w, math.sqrt(g2) / r)
+        # bending: the angle between the axes, about their common normal
+        cr = _cross(ue, uf)
+        sn = math.sqrt(_dot(cr, cr))
+        cs = _dot(ue, uf)
+        theta = math.atan2(sn, cs)
+        if sn > 0.0:
+            nb = _mul(cr, 1.0 / sn)
+            mb = _mul(nb, kb * theta)  # turns e towards f2, f2 towards e
+            _addto(T, e, mb)
+            _addto(T, f2, _mul(mb, -1.0))
+        energy += 0.5 * kb * theta * theta
+        bend_w = max(bend_w, theta)
+        # twist: e's reference direction carried onto f2's axis by the smallest rotation, then
+        # its angle to f2's about f2's axis
+        pe_ = _row(p, e)
+        if sn > 0.0:
+            pe_ = _rotate(pe_, nb, cs, sn)
+        pf = _row(p, f2)
+        phi = math.atan2(_dot(_cross(pe_, pf), uf), _dot(pe_, pf))
+        mt = _mul(uf, kt * phi)
+        _addto(T, e, mt)
+        _addto(T, f2, _mul(mt, -1.0))
+        energy += 0.5 * kt * phi * phi
+        twist_w = max(twist_w, abs(phi))
+        # damping on the relative angular velocity, split along and across the mean axis
+        um = _add(ue, uf)
+        um = _mul(um, 1.0 / math.sqrt(_dot(um, um)))
+        dw = _sub(wf, we)
+        dwa = _dot(dw, um)
+        dwp = _sub(dw, _mul(um, dwa))
+        md = _add(_mul(dwp, cb), _mul(um, ct * dwa))
+        _addto(T, e, md)
+        _addto(T, f2, _mul(md, -1.0))
+    # ---- gravity and the single-fibre tests' extra damping
+    mg = prm[P_M] * prm[P_G]
+    cv, cw = prm[P_CV], prm[P_CW]
+    for i in range(n_el):
+        if active[i]:
+            F[i, 2] -= mg
+            if cv > 0.0 and mode[i] == 0:
+                F[i, 0] -= cv * v[i, 0]
+                F[i, 1] -= cv * v[i, 1]
+                F[i, 2] -= cv * v[i, 2]
+            if cw > 0.0 and mode[i] == 0:
+                T[i, 0] -= cw * w[i, 0]
+                T[i, 1] -= cw * w[i, 1]
+                T[i, 2] -= cw * w[i, 2]
+    stats[0] = max(stats[0], worst)
+    stats[1] = max(stats[1], gap_w)
+    stats[2] = max(stats[2], bend_w)
+    stats[3] = max(stats[3], twist_w)
+    stats[4] = energy
+    stats[6] = ncontact
+
+
+@njit(cache=True)
+def build_pairs(x, u, active, fibre, prm, cap):
+    """Element pairs of different fibres whose axis segments are closer than d + skin: cells of the
+    enclosing-sphere reach, the 27 around each element's cell, then the exact segment distance.
+    Returns (pairs, npairs); cap is the first guess of the list's length."""
+    n_el = x.shape[0]
+    r, h, skin = prm[P_R], prm[P_H], prm[P_SKIN]
+    cut = 2.0 * r + skin
+    reach = 2.0 * (h + r) + skin
+    lo = np.full(3, np.inf)
+    hi = np.full(3, -np.inf)
+    nact = 0
+    for i in range(n_el):
+        if active[i]:
+            nact += 1
+            for a in range(3):
+                lo[a] = min(lo[a], x[i, a])
+                hi[a] = max(hi[a], x[i, a])
+    pairs = np.empty((max(cap, 16), 2), np.int64)
+    if nact < 2:
+        return pairs, 0
+    size = reach
+    dims = np.empty(3, np.int64)
+    for a in range(3):
+        dims[a] = max(1, int((hi[a] - lo[a]) / size) + 1)
+    while dims[0] * dims[1] * dims[2] > 4 * nact + 64:  # sparse systems: fewer, larger cells
+        size *= 1.5
+        for a in range(3):
+            dims[a] = max(1, int((hi[a] - lo[a]) / size) + 1)
+    ncell = dims[0] * dims[1] * dims[2]
+    head = np.full(ncell, -1, np.int64)
+    nxt = np.full(n_el, -1, np.int64)
+    cell = np.empty((n_el, 3), np.int64)
+    for i in range(n_el):
+        if not active[i]:
+            continue
+        for a in range(3):
+            cell[i, a] = min(dims[a] - 1, int((x[i, a] - lo[a]) / size))
+        c = (cell[i, 0] * dims[1] + cell[i, 1]) * dims[2] + cell[i, 2]
+        nxt[i] = head[c]
+        head[c] = i
+    npairs = 0
+    for i in range(n_el):
+        if not active[i]:
+            continue
+        xi_, ui = _row(x, i), _row(u, i)
+        ai, bi = _sub(xi_, _mul(ui, h)), _add(xi_, _mul(ui, h))
+        for dx in range(-1, 2):
+            cx = cell[i, 0] + dx
+            if cx < 0 or cx >= dims[0]:
+                continue
+            for dy in range(-1, 2):
+                cy = cell[i, 1] + dy
+                if cy < 0 or cy >= dims[1]:
+                    continue
+                for dz in range(-1, 2):
+                    cz = cell[i, 2] + dz
+                    if cz < 0 or cz >= dims[2]:
+                        continue
+                    j = head[(cx * dims[1] + cy) * dims[2] + cz]
+                    while j >= 0:
+                        if j > i and fibre[j] != fibre[i]:
+                            xj_ = _row(x, j)
+                            dc = _sub(xi_, xj_)
+                            if _dot(dc, dc) < reach * reach:
+                                uj = _row(u, j)
+                                aj, bj = _sub(xj_, _mul(uj, h)), _add(xj_, _mul(uj, h))
+                                s, t = closest_params(ai, bi, aj, bj)
+                                dv = _sub(_add(ai, _mul(_sub(bi, ai), s)), _add(aj, _mul(_sub(bj, aj), t)))
+                                if _dot(dv, dv) < cut * cut:
+                                    if npairs == pairs.shape[0]:
+                                        grown = np.empty((2 * npairs, 2), np.int64)
+                                        grown[:npairs] = pairs[:npairs]
+                                        pairs = grown
+                                    pairs[npairs, 0] = i
+                                    pairs[npairs, 1] = j
+                                    npairs += 1
+                        j = nxt[j]
+    return pairs, npairs
+
+
+@njit(cache=True)
+def carry_history(old_pairs, old_n, old_hist, new_pairs, new_n, n_el):
+    """Tangential history of the new list's pairs, taken over from the old list where a pair was there."""
+    hist = np.zeros((max(new_n, 1), 3))
+    if old_n == 0:
+        return hist
+    keys = old_pairs[:old_n, 0] * n_el + old_pairs[:old_n, 1]
+    order = np.argsort(keys)
+    sk = keys[order]
+    for q in range(new_n):
+        key = new_pairs[q, 0] * n_el + new_pairs[q, 1]
+        pos = np.searchsorted(sk, key)
+        if pos < old_n and sk[pos] == key:
+            o = order[pos]
+            hist[q, 0], hist[q, 1], hist[q, 2] = old_hist[o, 0], old_hist[o, 1], old_hist[o, 2]
+    return hist
+
+
+@njit(cache=True)
+def _kick(v, L, F, T, active, mode, prm, half_dt):
+    m = prm[P_M]
+    for i in range(v.shape[0]):
+        if active[i] and mode[i] == 0:
+            for a in range(3):
+                v[i, a] += half_dt * F[i, a] / m
+                L[i, a] += half_dt * T[i, a]
+
+
+@njit(cache=True)
+def _limit_omega(L, u, active, mode, prm):
+    """The paper's angular-velocity limit: an element spinning faster than P_WLIM is slowed to it."""
+    wlim = prm[P_WLIM]
+    if not wlim < np.inf:
+        return
+    for i in range(L.shape[0]):
+        if active[i] and mode[i] == 0:
+            wv = omega_of(_row(L, i), _row(u, i), prm[P_IAX], prm[P_ITR])
+            wm = math.sqrt(_dot(wv, wv))
+            if wm > wlim:
+                s = wlim / wm
+                L[i, 0] *= s
+                L[i, 1] *= s
+                L[i, 2] *= s
+
+
+@njit(cache=True)
+def _drift(x, u, p, v, L, active, mode, prm):
+    dt, i_ax, i_tr = prm[P_DT], prm[P_IAX], prm[P_ITR]
+    for i in range(x.shape[0]):
+        if not active[i] or mode[i] == 1:
+            continue
+        ui, pi = _row(u, i), _row(p, i)
+        if mode[i] == 2:  # turned about its own axis at the prescribed rate
+            a = prm[P_WDRIVE] * dt
+            pi = _rotate(pi, ui, math.cos(a), math.sin(a))
+            p[i, 0], p[i, 1], p[i, 2] = pi
+            continue
+        for a in range(3):
+            x[i, a] += dt * v[i, a]
+        Li = _row(L, i)
+        # exact free symmetric top: spin about the body axis, then precession about L
+        alpha = _dot(Li, ui) * (1.0 / i_ax - 1.0 / i_tr) * dt
+        if alpha != 0.0:
+            pi = _rotate(pi, ui, math.cos(alpha), math.sin(alpha))
+        lm = math.sqrt(_dot(Li, Li))
+        if lm > 0.0:
+            k = _mul(Li, 1.0 / lm)
+            beta = lm / i_tr * dt
+            c, s = math.cos(beta), math.sin(beta)
+            ui = _rotate(ui, k, c, s)
+            pi = _rotate(pi, k, c, s)
+        # keep the frame orthonormal against round-off
+        ui = _mul(ui, 1.0 / math.sqrt(_dot(ui, ui)))
+        pi = _sub(pi, _mul(ui, _dot(pi, ui)))
+        pi = _mul(pi, 1.0 / math.sqrt(_dot(pi, pi)))
+        u[i, 0], u[i, 1], u[i, 2] = ui
+        p[i, 0], p[i, 1], p[i, 2] = pi
+
+
+@njit(cache=True)
+def _moved(x, u, xb, ub, active, h):
+    """Largest displacement of any active element's end point since the list was built (bound)."""
+    worst = 0.0
+    for i in range(x.shape[0]):
+        if active[i]:
+            dx = math.sqrt((x[i, 0] - xb[i, 0]) ** 2 + (x[i, 1] - xb[i, 1]) ** 2 + (x[i, 2] - xb[i, 2]) ** 2)
+            du = math.sqrt((u[i, 0] - ub[i, 0]) ** 2 + (u[i, 1] - ub[i, 1]) ** 2 + (u[i, 2] - ub[i, 2]) ** 2)
+            worst = max(worst, dx + h * du)
+    return worst
+
+
+@njit(cache=True)
+def advance(nsteps, x, u, p, v, L, w, F, T, active, mode, fibre, joints, pairs, npairs, phist, whist,
+            xb, ub, prm, stats, rebuild):
+    """nsteps of kick-drift-kick. F and T hold the forces of the current state on entry and on
+    return. The neighbour list is rebuilt when an end point may have moved half the skin (and at
+    once if ``rebuild``). Returns (pairs, npairs, phist)."""
+    half = 0.5 * prm[P_DT]
+    h, skin = prm[P_H], prm[P_SKIN]
+    n_el = x.shape[0]
+    if rebuild:
+        newp, newn = build_pairs(x, u, active, fibre, prm, max(npairs + npairs // 2, 8 * n_el))
+        phist = carry_history(pairs, npairs, phist, newp, newn, n_el)
+        pairs, npairs = newp, newn
+        xb[:, :] = x
+        ub[:, :] = u
+        stats[5] += 1
+        compute_forces(x, u, p, v, L, w, active, mode, pairs, npairs, phist, whist, joints, prm, F, T, stats)
+    for _ in range(nsteps):
+        _kick(v, L, F, T, active, mode, prm, half)
+        _drift(x, u, p, v, L, active, mode, prm)
+        if _moved(x, u, xb, ub, active, h) > 0.5 * skin:
+            newp, newn = build_pairs(x, u, active, fibre, prm, max(npairs + npairs // 2, 8 * n_el))
+            phist = carry_history(pairs, npairs, phist, newp, newn, n_el)
+            pairs, npairs = newp, newn
+            xb[:, :] = x
+            ub[:, :] = u
+            stats[5] += 1
+        compute_forces(x, u, p, v, L, w, active, mode, pairs, npairs, phist, whist, joints, prm, F, T, stats)
+        _kick(v, L, F, T, active, mode, prm, half)
+        _limit_omega(L, u, active, mode, prm)
+    # angular velocities of the state returned (end of the last step)
+    for i in range(n_el):
+        w[i, 0], w[i, 1], w[i, 2] = omega_of(_row(L, i), _row(u, i), prm[P_IAX], prm[P_ITR])
+    return pairs, npairs, phist

@@ -1,0 +1,260 @@
+"""The pour-and-settle scene on the reference engine: the same initial state, layers, release,
+fill and settling rules and checks as the LAMMPS engine's worker (docs/model.md, "Pouring"),
+with dumps, checkpoints and summary in the same run-directory layout (docs/files.md)."""
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ... import mechanics as mech
+from ... import rundir as rd
+from ...placement import layout, place
+from ...pour import FILL_END_FRACTION, truncate_dump
+from ...scene import Scene
+from . import dump
+from .model import P_WLIM, choose_timestep, params, ref_model
+from .state import State, fibre_elements
+
+CHECKPOINT_FILES = ("restart.a.npz", "restart.b.npz")
+
+
+def initial_state(scene: Scene):
+    """(state, model, plan) of a pour: layer 0 at its release height, the rest parked and inactive."""
+    m = ref_model(scene)
+    axis = m.n_elem * m.L_e
+    starts, axes, vel, layer_of = place(scene, axis)
+    pl = layout(scene)
+    R, d = pl["R"], m.d
+    el = fibre_elements(m, starts, axes, vel)
+    ne = m.n_elem
+    active = np.repeat(layer_of == 0, ne).astype(np.uint8)
+    v_release = el["v"].copy()
+    el["v"] = np.where(active[:, None] > 0, el["v"], 0.0)
+    dt, governs, limits = choose_timestep(scene, m)
+    run, st, pr = scene["run"], scene["settle"], scene["pour"]
+    w_fill = run["omega_limit_fill"]
+    prm = params(m, scene, dt, vessel_radius=R, floor=True, gravity=mech.G_ACCEL, omega_limit=w_fill)
+    state = State(active=active, mode=np.zeros(len(active)), prm=prm, **el)
+    layers = []
+    for k in range(pl["layers"]):
+        fib = np.flatnonzero(layer_of == k)
+        lo, hi = fib[0] * ne, (fib[-1] + 1) * ne
+        a, b = state.ends()
+        layers.append({"elements": [int(lo), int(hi)], "fibres": [int(fib[0]), int(fib[-1]) + 1],
+                       "n_fibres": int(len(fib)), "zmin": float(min(a[lo:hi, 2].min(), b[lo:hi, 2].min()))})
+    u0 = pr["initial_speed"]
+    chunk = max(1, round(run["check_interval"] / dt))
+    plan = {
+        "layers": layers, "drop": pl["drop"], "d": d, "R": R, "timestep": dt,
+        "release_ke": pr["release_fraction"] * 0.5 * m.body.mass * (u0 * u0 + 2 * mech.G_ACCEL * pl["drop"]),
+        "omega_fill": w_fill, "omega_settle": run["omega_limit_settle"], "fill_end_fraction": FILL_END_FRACTION,
+        "chunk_steps": chunk, "checkpoint_chunks": max(1, round(run["checkpoint_interval"] / dt / chunk)),
+        "dump_chunks": max(1, round(run["dump_interval"] / dt / chunk)),
+        "max_steps": math.ceil(run["max_time"] / dt), "hold_steps": math.ceil(st["hold_time"] / dt),
+        "ke_per_fibre": st["ke_per_fibre"], "max_speed": st["max_speed"],
+        "max_overlap": run["max_overlap"], "warn_overlap": 0.05, "max_bond_strain": run["max_bond_strain"],
+        "warn_bend": math.radians(run["warn_joint_bend_deg"]), "warn_twist": math.radians(run["warn_joint_twist_deg"]),
+        "box": [[-R - d, R + d], [-R - d, R + d], [-2 * d, pl["top"]]],
+        "timestep_governs": governs, "timestep_limits": limits,
+    }
+    return state, m, plan, v_release
+
+
+def _speeds(state: State) -> tuple[float, float]:
+    """(kinetic energy per released fibre, fastest point of any released element)."""
+    a = state.active.astype(bool)
+    n_f = len(np.unique(state.fibre[a])) if a.any() else 1
+    ke = state.kinetic_energy() / n_f
+    w = state.omega()
+    h = state.prm[2]
+    # the fastest point of an element is at most |v| + |w| h (its end)
+    vmax = float((np.linalg.norm(state.v, axis=1) + np.linalg.norm(w, axis=1) * h)[a].max()) if a.any() else 0.0
+    return ke, vmax
+
+
+def _release(state: State, plan: dict, k: int, v_release: np.ndarray) -> None:
+    """Layer k moved down to just above the bed, given its release velocity and made active."""
+    layer = plan["layers"][k]
+    a, b = state.ends()
+    on = state.active.astype(bool)
+    zmax = float(max(a[on, 2].max(), b[on, 2].max()))
+    shift = zmax + plan["d"] + plan["drop"] - layer["zmin"]
+    lo, hi = layer["elements"]
+    state.x[lo:hi, 2] += shift
+    state.v[lo:hi] = v_release[lo:hi]
+    state.L[lo:hi] = 0.0
+    state.active[lo:hi] = 1
+    state.refresh()
+
+
+def drive(state: State, plan: dict, out: Path, v_release: np.ndarray, resume: dict | None, progress) -> dict:
+    """Chunks until settled, failed or max_steps, as the LAMMPS worker does; checkpoints restart.a.npz
+    and restart.b.npz alternately, then checkpoint.json naming the good one."""
+    box = np.array(plan["box"])
+    st = resume or {}
+    held, worst = st.get("held", 0), st.get("worst", 0.0)
+    worst_strain, warned = st.get("worst_strain", 0.0), st.get("warned", False)
+    warned_joint = st.get("warned_joint", False)
+    chunks, which = st.get("chunks", 0), st.get("next_file", "a")
+    fill_end, ke_peak = st.get("fill_end_step"), st.get("ke_peak", 0.0)
+    n_layers, done = len(plan["layers"]), st.get("layers_released", 1)
+    worst_bend, worst_twist = st.get("worst_bend", 0.0), st.get("worst_twist", 0.0)
+    warnings = list(st.get("warnings", []))
+    if fill_end is not None:
+        state.prm[P_WLIM] = plan["omega_settle"] if plan["omega_settle"] > 0 else math.inf
+    if not resume:
+        dump.append_frame(out / rd.DUMP, state, box)
+    status, reason = "max_time", "max_time reached before the bed was at rest"
+    while state.step < plan["max_steps"]:
+        n = min(plan["chunk_steps"], plan["max_steps"] - state.step)
+        state.stats[:4] = 0.0
+        state.run(n)
+        chunks += 1
+        ke, vmax = _speeds(state)
+        ov = float(state.stats[0])
+        worst = max(worst, ov)
+        worst_strain = max(worst_strain, float(state.stats[1]))
+        worst_bend, worst_twist = max(worst_bend, float(state.stats[2])), max(worst_twist, float(state.stats[3]))
+        t = state.step * plan["timestep"]
+        progress(state.step, t, ke, vmax, ov)
+        if chunks % plan["dump_chunks"] == 0:
+            dump.append_frame(out / rd.DUMP, state, box)
+        if not (math.isfinite(ke) and math.isfinite(vmax)):
+            status, reason = "failed", f"non-finite kinetic energy or speed at step {state.step}"
+            break
+        if ov > plan["max_overlap"]:
+            status, reason = "failed", (f"overlap {ov:.3g} d at step {state.step} exceeds run.max_overlap = "
+                                        f"{plan['max_overlap']:g}")
+            break
+        if ov > plan["warn_overlap"] and not warned:
+            warnings.append(f"overlap {ov:.3g} d above the design value 0.05 d at step {state.step}")
+            warned = True
+        if worst_strain > plan["max_bond_strain"]:
+            status, reason = "failed", (f"joint opening {worst_strain:.3g} (of d/2) at step {state.step} exceeds "
+                                        f"run.max_bond_strain = {plan['max_bond_strain']:g}")
+            break
+        if not warned_joint and (state.stats[2] > plan["warn_bend"] or state.stats[3] > plan["warn_twist"]):
+            warnings.append(f"a joint bent {math.degrees(state.stats[2]):.3g} deg and twisted "
+                            f"{math.degrees(state.stats[3]):.3g} deg at step {state.step}, past run.warn_joint_bend_deg "
+                            "or run.warn_joint_twist_deg")
+            warned_joint = True
+        filling = done < n_layers
+        if filling and ke < plan["release_ke"]:  # the last layer has landed: the next one
+            _release(state, plan, done, v_release)
+            done += 1
+            ke_peak = 0.0
+        ke_peak = max(ke_peak, ke)
+        if fill_end is None and not filling and ke < plan["fill_end_fraction"] * ke_peak:
+            fill_end = state.step  # the fill is over: from now on the settle limit
+            state.prm[P_WLIM] = plan["omega_settle"] if plan["omega_settle"] > 0 else math.inf
+        settled = not filling and ke < plan["ke_per_fibre"] and vmax < plan["max_speed"]
+        held = held + n if settled else 0
+        if held >= plan["hold_steps"]:
+            status, reason = "settled", ""
+            break
+        if chunks % plan["checkpoint_chunks"] == 0 and state.step < plan["max_steps"]:
+            name = f"restart.{which}.npz"
+            state.save(out / name)
+            which = "b" if which == "a" else "a"
+            rd.write_json(out / rd.CHECKPOINT, {
+                "file": name, "step": state.step, "held": held, "worst": worst, "worst_strain": worst_strain,
+                "warned": warned, "warned_joint": warned_joint, "chunks": chunks, "next_file": which,
+                "fill_end_step": fill_end, "ke_peak": ke_peak, "layers_released": done,
+                "worst_bend": worst_bend, "worst_twist": worst_twist, "warnings": warnings})
+    if chunks % plan["dump_chunks"] != 0:  # the last state is always in the dump
+        dump.append_frame(out / rd.DUMP, state, box)
+    dump.write_final(out / rd.FINAL_DUMP, state, box)
+    return {"status": status, "reason": reason, "steps": state.step, "max_overlap_over_d": worst,
+            "max_bond_strain": worst_strain, "max_joint_bend_deg": math.degrees(worst_bend),
+            "max_joint_twist_deg": math.degrees(worst_twist), "overlap_warning": warned,
+            "fill_end_time": None if fill_end is None else fill_end * plan["timestep"],
+            "layers_released": done, "layers": n_layers, "warnings": warnings}
+
+
+def snapshot(state: State, plan: dict, path: Path) -> str:
+    """A picture of the final bed: every released element's axis as a line, one colour per fibre."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    a, b = state.ends()
+    on = state.active.astype(bool)
+    fig = plt.figure(figsize=(6, 6))
+    ax = fig.add_subplot(projection="3d")
+    cmap = plt.get_cmap("coolwarm")
+    nf = max(int(state.fibre.max()), 1)
+    lw = max(0.5, 300.0 * plan["d"] / (2 * plan["R"]) / 10)
+    for i in np.flatnonzero(on):
+        ax.plot(*zip(a[i], b[i]), color=cmap(state.fibre[i] / nf), lw=lw)
+    top = max(float(b[on, 2].max()) if on.any() else 0.0, 2 * plan["R"])
+    ax.set_xlim(-plan["R"], plan["R"])
+    ax.set_ylim(-plan["R"], plan["R"])
+    ax.set_zlim(0, top)
+    ax.set_box_aspect((1, 1, top / (2 * plan["R"])))
+    ax.set_axis_off()
+    tmp = path.with_name(".snapshot.tmp.png")
+    fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+    tmp.replace(path)
+    return path.name
+
+
+def run_pour(scene: Scene, out: Path, summary: dict, resume: dict | None) -> dict:
+    from tqdm import tqdm
+
+    state, m, plan, v_release = initial_state(scene)
+    if resume:
+        state = State.load(out / resume["file"])
+        truncate_dump(out / rd.DUMP, resume["step"] + 1)  # frames after the checkpoint come again
+        summary["resumed_from_step"] = resume["step"]
+    else:
+        for stale in (rd.CHECKPOINT, rd.DUMP, rd.FINAL_DUMP, *CHECKPOINT_FILES):
+            (out / stale).unlink(missing_ok=True)
+    rd.write_json(out / rd.PLAN, plan)
+    first = state.step
+    bar = tqdm(total=plan["max_steps"] * plan["timestep"], initial=first * plan["timestep"], unit="s(sim)",
+               desc=f"pour {scene.name}", leave=False,
+               bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3f}/{total:.3f} s [{elapsed}<{remaining}] {postfix}")
+
+    def progress(step, t, ke, vmax, ov):
+        bar.update(max(0.0, min(t, bar.total) - bar.n))
+        bar.set_postfix_str(f"ke/fibre {ke:.2e} J, vmax {vmax:.2e} m/s, overlap {ov:.3f} d")
+
+    t0 = time.perf_counter()
+    try:
+        result = drive(state, plan, out, v_release, resume, progress)
+    finally:
+        bar.close()
+    wall = time.perf_counter() - t0
+    summary.update(result)
+    summary["wall_time_s"] = wall
+    summary["simulated_time"] = result["steps"] * plan["timestep"]
+    summary["atom_steps_per_s"] = (result["steps"] - first) * state.n / wall if wall > 0 else float("nan")
+    summary["fibre_steps_per_s"] = summary["atom_steps_per_s"] / m.n_elem
+    r = scene["run"]
+    summary["omega_limit"] = ("off" if r["omega_limit_fill"] == 0 and r["omega_limit_settle"] == 0 else
+                              f"{r['omega_limit_fill']:g} rad/s while filling, {r['omega_limit_settle']:g} rad/s "
+                              "after (0 = off), on each element: the paper's rescale")
+    from ...pour import final_bed_height
+
+    summary["bed_height"] = final_bed_height(out / rd.FINAL_DUMP)
+    summary["snapshot"] = snapshot(state, plan, out / rd.SNAPSHOT)
+    rd.write_json(out / rd.SUMMARY, summary)
+    if summary["status"] != "failed":
+        from ...analysis.analyse import analyse
+
+        summary.update(analyse(out))
+    return summary
+
+
+def resumable(out: Path, scene: Scene) -> dict | None:
+    ck = out / rd.CHECKPOINT
+    if not ck.exists() or not (out / rd.SCENE).exists() or (out / rd.SCENE).read_text() != scene.to_toml():
+        return None
+    state = json.loads(ck.read_text())
+    return state if (out / state["file"]).exists() else None

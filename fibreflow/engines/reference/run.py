@@ -1,0 +1,49 @@
+"""``fibreflow run`` for ``engine = "reference"``: the same run directory as the LAMMPS engine's
+(docs/files.md), with elements where LAMMPS has atoms."""
+from __future__ import annotations
+
+import platform
+from pathlib import Path
+
+from ... import __version__
+from ... import rundir as rd
+from ...scene import Scene
+from . import pour, single
+from .model import ref_model
+
+
+def base_summary(scene: Scene) -> dict:
+    import numba
+
+    m = ref_model(scene)
+    n_f = scene["pour"]["count"] if scene.kind == "pour" else 1
+    return {
+        "name": scene.name, "scene": scene.kind, "engine": "reference",
+        "fibre_model": m.kind,
+        # key names kept from the LAMMPS engine: atoms are elements here, bonds are joints
+        "n_fibres": n_f, "n_atoms": n_f * m.n_elem, "n_bonds": n_f * (m.n_elem - 1),
+        "counts_are": "elements and joints",
+        "contact_stiffness": m.contact_k, "model_notes": m.notes, "ranks": 1,
+        "versions": {"fibreflow": __version__, "lammps": None, "numba": numba.__version__,
+                     "python": platform.python_version()},
+        "resolved_scene": scene.to_dict(),
+    }
+
+
+def run_reference(scene: Scene, out: Path, force: bool = False) -> dict:
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    resume = None if force or scene.kind != "pour" else pour.resumable(out, scene)
+    rd.atomic_write(out / rd.SCENE, scene.to_toml())
+    summary = base_summary(scene)
+    if scene.kind == "bend":
+        summary = single.run_bend(scene, out, summary)
+    elif scene.kind == "torsion":
+        summary = single.run_torsion(scene, out, summary)
+    else:
+        _, _, plan, _ = pour.initial_state(scene)
+        summary.update(timestep=plan["timestep"], timestep_governs=plan["timestep_governs"],
+                       timestep_limits=plan["timestep_limits"])
+        return pour.run_pour(scene, out, summary, resume)
+    rd.write_json(out / rd.SUMMARY, summary)
+    return summary

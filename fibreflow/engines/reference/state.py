@@ -1,0 +1,147 @@
+"""The reference engine's state: every array the kernels need, stepping, energies, and
+checkpoints (a state saved and loaded goes on bit for bit as if never stopped)."""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import numpy as np
+
+from . import kernels as kn
+from .model import P_H, P_IAX, P_ITR, P_M, RefModel
+
+
+@dataclass
+class State:
+    x: np.ndarray  # (N, 3) element centres, m
+    u: np.ndarray  # (N, 3) unit axes
+    p: np.ndarray  # (N, 3) unit reference direction normal to the axis (for twist)
+    v: np.ndarray  # (N, 3) velocities, m/s
+    L: np.ndarray  # (N, 3) angular momenta about the centre, space frame, kg m^2/s
+    fibre: np.ndarray  # (N,) fibre id (1-based)
+    elem: np.ndarray  # (N,) element index in the fibre (1-based)
+    active: np.ndarray  # (N,) uint8: 1 once released (in contact, integrated)
+    mode: np.ndarray  # (N,) int8: 0 free, 1 held, 2 turned about its axis
+    joints: np.ndarray  # (J, 2) element indices joined (end b of the first to end a of the second)
+    prm: np.ndarray  # kernel parameters (model.params)
+    step: int = 0
+    w: np.ndarray | None = None
+    F: np.ndarray | None = None
+    T: np.ndarray | None = None
+    pairs: np.ndarray | None = None
+    npairs: int = 0
+    phist: np.ndarray | None = None
+    whist: np.ndarray | None = None
+    xb: np.ndarray | None = None
+    ub: np.ndarray | None = None
+    stats: np.ndarray | None = None
+    stale: bool = True  # the neighbour list and forces must be rebuilt before the next step
+
+    def __post_init__(self):
+        n = len(self.x)
+        for name in ("w", "F", "T", "xb", "ub"):
+            if getattr(self, name) is None:
+                setattr(self, name, np.zeros((n, 3)))
+        if self.pairs is None:
+            self.pairs = np.zeros((16, 2), np.int64)
+            self.phist = np.zeros((16, 3))
+        if self.whist is None:
+            self.whist = np.zeros((n, 4, 3))
+        if self.stats is None:
+            self.stats = np.zeros(kn.N_STATS)
+        self.active = np.ascontiguousarray(self.active, np.uint8)
+        self.mode = np.ascontiguousarray(self.mode, np.int8)
+        self.joints = np.ascontiguousarray(np.asarray(self.joints, np.int64).reshape(-1, 2))
+        self.fibre = np.ascontiguousarray(self.fibre, np.int64)
+
+    @property
+    def n(self) -> int:
+        return len(self.x)
+
+    def run(self, nsteps: int) -> None:
+        """nsteps of the integrator; stats[0:4] keep the worst values since the last reset."""
+        self.pairs, self.npairs, self.phist = kn.advance(
+            int(nsteps), self.x, self.u, self.p, self.v, self.L, self.w, self.F, self.T, self.active, self.mode,
+            self.fibre, self.joints, self.pairs, self.npairs, self.phist, self.whist, self.xb, self.ub,
+            self.prm, self.stats, self.stale)
+        self.stale = False
+        self.step += int(nsteps)
+
+    def refresh(self) -> None:
+        """After a change made from outside (release, mode, velocities): rebuild at the next run."""
+        self.stale = True
+
+    # ---------------------------------------------------------------- derived quantities
+    def omega(self) -> np.ndarray:
+        i_ax, i_tr = self.prm[P_IAX], self.prm[P_ITR]
+        lu = np.einsum("ij,ij->i", self.L, self.u) * (1.0 / i_ax - 1.0 / i_tr)
+        return self.L / i_tr + lu[:, None] * self.u
+
+    def ends(self) -> tuple[np.ndarray, np.ndarray]:
+        h = self.prm[P_H]
+        return self.x - h * self.u, self.x + h * self.u
+
+    def kinetic_energy(self, mask=None) -> float:
+        m = self.prm[P_M]
+        mask = self.active.astype(bool) if mask is None else mask
+        lin = 0.5 * m * np.einsum("ij,ij->i", self.v, self.v)
+        rot = 0.5 * np.einsum("ij,ij->i", self.L, self.omega())
+        return float((lin + rot)[mask].sum())
+
+    def elastic_energy(self) -> float:
+        """Springs of contacts and joints at the state's forces (computed with them)."""
+        return float(self.stats[4])
+
+    def momentum(self) -> tuple[np.ndarray, np.ndarray]:
+        """Total linear momentum and angular momentum about the origin of the active elements."""
+        a = self.active.astype(bool)
+        m = self.prm[P_M]
+        P = m * self.v[a].sum(axis=0)
+        Lo = (np.cross(self.x[a], m * self.v[a]) + self.L[a]).sum(axis=0)
+        return P, Lo
+
+    # ---------------------------------------------------------------- checkpoints
+    def save(self, path: Path, extra: dict | None = None) -> None:
+        """All arrays (and ``extra`` counters) to an .npz, written to a temporary name and renamed."""
+        path = Path(path)
+        data = {f.name: getattr(self, f.name) for f in fields(self)}
+        data = {k: np.asarray(v) for k, v in data.items()}
+        tmp = path.with_name(f".{path.name}.tmp")
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+
+    @classmethod
+    def load(cls, path: Path) -> "State":
+        with np.load(path) as z:
+            kw = {k: z[k] for k in z.files}
+        for k in ("step", "npairs"):
+            kw[k] = int(kw[k])
+        kw["stale"] = bool(kw["stale"])
+        return cls(**kw)
+
+
+def fibre_elements(model: RefModel, starts: np.ndarray, axes: np.ndarray, velocities=None) -> dict:
+    """Element centres, axes and reference directions of fibres whose first end-sphere centre is at
+    ``starts`` and axis along ``axes``; each fibre's elements in order, joined end to end."""
+    starts = np.atleast_2d(np.asarray(starts, float))
+    axes = np.atleast_2d(np.asarray(axes, float))
+    axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
+    nf, ne = len(starts), model.n_elem
+    s = (np.arange(ne) + 0.5) * model.L_e
+    x = (starts[:, None, :] + s[None, :, None] * axes[:, None, :]).reshape(-1, 3)
+    u = np.repeat(axes, ne, axis=0)
+    # reference direction: normal to the axis, the same for every element of a fibre (no twist)
+    helper = np.where(np.abs(axes[:, [0]]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    pr = np.cross(axes, helper)
+    pr /= np.linalg.norm(pr, axis=1, keepdims=True)
+    p = np.repeat(pr, ne, axis=0)
+    fibre = np.repeat(np.arange(1, nf + 1), ne)
+    elem = np.tile(np.arange(1, ne + 1), nf)
+    first = np.arange(nf)[:, None, None] * ne
+    joints = (first + np.column_stack([np.arange(ne - 1), np.arange(1, ne)])[None]).reshape(-1, 2)
+    v = np.zeros((nf * ne, 3)) if velocities is None else np.repeat(np.asarray(velocities, float), ne, axis=0)
+    return {"x": x, "u": u, "p": p, "v": v, "L": np.zeros_like(x), "fibre": fibre, "elem": elem, "joints": joints}

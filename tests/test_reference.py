@@ -1,0 +1,347 @@
+"""The reference spherocylinder engine (issue 5): contact geometry against brute force, the
+neighbour list against all pairs, conservation of momentum and energy, restitution, the single-
+fibre tests against theory and the LAMMPS engine, and the pour's run directory and resume."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fibreflow import mechanics as mech
+from fibreflow.engines.reference import kernels as kn
+from fibreflow.engines.reference.model import P_G, choose_timestep, params, ref_model
+from fibreflow.engines.reference.state import State, fibre_elements
+from fibreflow.geometry import closest_params, contact_kind, segment_segment_closest
+from fibreflow.run import run_scene
+from fibreflow.scene import load_scene, resolve
+
+RUNS = Path(__file__).parents[1] / "runs"
+
+
+def _scene(**over):
+    raw = {"name": "ref", "scene": "pour", "engine": "reference", "pour": {"count": 1},
+           "vessel": {"diameter": 0.1, "height": 1.0}}
+    for k, v in over.items():
+        raw[k] = {**raw.get(k, {}), **v} if isinstance(v, dict) else v
+    return resolve(raw)
+
+
+# ------------------------------------------------------------------ geometry
+def _brute(p1, q1, p2, q2, n=257):
+    """Closest pair among n samples of each segment (both sampled, ends included)."""
+    s = np.linspace(0.0, 1.0, n)
+    A = p1 + s[:, None] * (q1 - p1)
+    B = p2 + s[:, None] * (q2 - p2)
+    D = np.linalg.norm(A[:, None, :] - B[None, :, :], axis=2)
+    i, j = np.unravel_index(np.argmin(D), D.shape)
+    return D[i, j], A[i], B[j]
+
+
+def _cases(rng, n):
+    """Random pairs, plus parallel, crossing, touching end-to-end and end-to-side ones."""
+    out = [tuple(rng.normal(size=(4, 3))) for _ in range(n)]
+    for _ in range(n // 8):
+        p1, u, off = rng.normal(size=3), rng.normal(size=3), rng.normal(size=3)
+        u /= np.linalg.norm(u)
+        l1, l2, sh = rng.uniform(0.2, 2.0), rng.uniform(0.2, 2.0), rng.uniform(-2.0, 2.0)
+        off -= off.dot(u) * u
+        p2 = p1 + off * rng.uniform(0.0, 0.5) + sh * u
+        out.append((p1, p1 + l1 * u, p2, p2 + l2 * u))  # parallel, overlapping or not
+        out.append((p1, p1 + l1 * u, p2 + l2 * u, p2))  # anti-parallel
+        v = rng.normal(size=3)
+        out.append((p1 - u, p1 + u, p1 - v, p1 + v))  # crossing exactly
+        out.append((p1, p1 + u, p1 + u, p1 + u + v))  # touching end to end
+        w = np.cross(u, v)
+        out.append((p1 - u, p1 + u, p1 + 0.3 * u, p1 + 0.3 * u + w))  # end on the side
+    return out
+
+
+def test_closest_points_match_brute_force_sampling():
+    rng = np.random.default_rng(7)
+    cases = _cases(rng, 2400)
+    assert len(cases) > 3000
+    worst_d = worst_p = 0.0
+    for p1, q1, p2, q2 in cases:
+        s, t = closest_params(tuple(p1), tuple(q1), tuple(p2), tuple(q2))
+        assert 0.0 <= s <= 1.0 and 0.0 <= t <= 1.0
+        c1, c2 = p1 + s * (q1 - p1), p2 + t * (q2 - p2)
+        dist = np.linalg.norm(c1 - c2)
+        bd, b1, b2 = _brute(p1, q1, p2, q2)
+        step = (np.linalg.norm(q1 - p1) + np.linalg.norm(q2 - p2)) / 256
+        # never further than the sampled minimum, and the sampled minimum is at most a sample step off
+        assert dist <= bd + 1e-12
+        worst_d = max(worst_d, (bd - dist) / step)
+        # the numpy version (analysis) gives the same distance
+        assert abs(segment_segment_closest(p1, q1, p2, q2)[4] - dist) < 1e-9 * max(1.0, dist)
+        # where the closest pair is unique (not parallel), points and normal agree with brute force
+        d1, d2 = (q1 - p1) / np.linalg.norm(q1 - p1), (q2 - p2) / np.linalg.norm(q2 - p2)
+        if np.linalg.norm(np.cross(d1, d2)) > 0.1 and dist > 0.05:
+            worst_p = max(worst_p, np.linalg.norm(c1 - b1) / step, np.linalg.norm(c2 - b2) / step)
+            n_exact, n_brute = (c1 - c2) / dist, (b1 - b2) / np.linalg.norm(b1 - b2)
+            assert n_exact @ n_brute > 1 - 0.02
+    assert worst_d < 1.0
+    assert worst_p < 20.0  # a point is ill-defined along a shallow minimum: a few dozen steps at most
+
+
+def test_parallel_segments_take_the_middle_of_their_overlap():
+    # side by side, 0.3 apart, overlapping on x in [0.5, 1]: the contact is at x = 0.75
+    s, t = closest_params((0.0, 0, 0), (1.0, 0, 0), (0.5, 0.3, 0), (2.0, 0.3, 0))
+    assert s == pytest.approx(0.75) and t == pytest.approx(0.25 / 1.5)
+    # almost parallel: the same, not a jump to one end
+    s2, _ = closest_params((0.0, 0, 0), (1.0, 0, 0), (0.5, 0.3, 0), (2.0, 0.3, 1e-7))
+    assert s2 == pytest.approx(0.75, abs=1e-6)
+    # parallel, no overlap: end to end
+    s3, t3 = closest_params((0.0, 0, 0), (1.0, 0, 0), (1.5, 0.1, 0), (2.5, 0.1, 0))
+    assert (s3, t3) == (1.0, 0.0)
+
+
+def test_contact_kinds_of_section_2_3():
+    assert contact_kind(*closest_params((-1.0, 0, 0), (1.0, 0, 0), (0.0, -1, 0.5), (0.0, 1, 0.5))) == 0
+    assert contact_kind(*closest_params((-1.0, 0, 0), (1.0, 0, 0), (0.0, 0, 0.5), (0.0, 0, 2.0))) == 1
+    assert contact_kind(*closest_params((-1.0, 0, 0), (1.0, 0, 0), (1.5, 0, 0), (3.0, 0, 0))) == 2
+
+
+# ------------------------------------------------------------------ helpers
+def _rods(rng, m, n_try, R, zmax, gap=1.1):
+    """Rods of the model's element at random places and directions in a cylinder, none touching."""
+    placed, axes = [], []
+    while len(placed) < n_try:
+        for _ in range(200):
+            c = np.array([*rng.uniform(-R, R, 2), rng.uniform(m.d, zmax)])
+            u = rng.normal(size=3)
+            u /= np.linalg.norm(u)
+            a, b = c - m.h * u, c + m.h * u
+            if min(a[2], b[2]) < 0.6 * m.d or max(np.hypot(*a[:2]), np.hypot(*b[:2])) > R - 0.6 * m.d:
+                continue
+            if all(segment_segment_closest(a, b, p - m.h * w, p + m.h * w)[4] > gap * m.d for p, w in zip(placed, axes)):
+                placed.append(c)
+                axes.append(u)
+                break
+        else:
+            break
+    axes = np.array(axes)
+    return np.array(placed) - m.h * axes, axes
+
+
+def _state(m, sc, dt, starts, axes, v=None, **kw):
+    el = fibre_elements(m, starts, axes, v)
+    n = len(el["x"])
+    return State(active=np.ones(n), mode=np.zeros(n), prm=params(m, sc, dt, **kw), **el)
+
+
+# ------------------------------------------------------------------ neighbour list
+def test_neighbour_list_forces_equal_all_pairs():
+    sc = _scene(fibre={"model": "flexible", "aspect_ratio": 10.0, "n_elem": 3})
+    m = ref_model(sc)
+    rng = np.random.default_rng(2)
+    starts, axes = _rods(rng, m, 60, 0.04, 0.1, gap=0.8)
+    st = _state(m, sc, 1e-5, starts, axes, rng.normal(size=(len(starts), 3)) * 0.2, vessel_radius=0.05, floor=True,
+                gravity=9.81)
+    st.run(50)  # forces from the cell list
+    F, T = st.F.copy(), st.T.copy()
+    assert st.stats[6] > 0  # some contacts
+    # the same state, every element pair of different fibres listed
+    i, j = np.triu_indices(st.n, 1)
+    keep = st.fibre[i] != st.fibre[j]
+    allp = np.ascontiguousarray(np.column_stack([i[keep], j[keep]]).astype(np.int64))
+    hist = kn.carry_history(st.pairs, st.npairs, st.phist, allp, len(allp), st.n)
+    F2, T2 = np.zeros_like(F), np.zeros_like(T)
+    whist = st.whist.copy()
+    # recompute at the state as it was before the final kick: positions are the same, velocities a
+    # half step later, so compare with a force evaluation on the cell list at the same point
+    kn.compute_forces(st.x, st.u, st.p, st.v, st.L, st.w, st.active, st.mode, allp, len(allp), hist.copy(), whist,
+                      st.joints, st.prm, F2, T2, np.zeros(kn.N_STATS))
+    F3, T3 = np.zeros_like(F), np.zeros_like(T)
+    kn.compute_forces(st.x, st.u, st.p, st.v, st.L, st.w, st.active, st.mode, st.pairs, st.npairs, st.phist.copy(),
+                      st.whist.copy(), st.joints, st.prm, F3, T3, np.zeros(kn.N_STATS))
+    np.testing.assert_allclose(F3, F2, rtol=0, atol=1e-12 * np.abs(F).max())
+    np.testing.assert_allclose(T3, T2, rtol=0, atol=1e-12 * np.abs(T).max())
+
+
+# ------------------------------------------------------------------ conservation
+@pytest.mark.parametrize("oblique", [False, True])
+def test_rod_collisions_conserve_momentum(oblique):
+    """Two rigid rods collide (friction and damping on, no gravity, no walls): total linear and
+    angular momentum (about the origin) are kept to round-off."""
+    sc = _scene(fibre={"model": "rigid", "aspect_ratio": 10.0})
+    m = ref_model(sc)
+    dt = choose_timestep(sc, m)[0]
+    if oblique:
+        starts = np.array([[-0.02, -0.045, 0.0], [0.02, 0.0, -0.045]])
+        axes = np.array([[0.0, 1.0, 0.2], [0.1, 0.0, 1.0]])
+        v = np.array([[0.5, 0.02, 0.0], [-0.4, 0.0, 0.1]])
+    else:
+        starts = np.array([[-0.1, 0.0, 0.0], [0.01, 0.0, 0.0]])
+        axes = np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+        v = np.array([[0.5, 0.0, 0.0], [-0.5, 0.0, 0.0]])
+    st = _state(m, sc, dt, starts, axes, v)
+    st.L[0] = [0.0, 0.0, 2e-5]
+    P0, L0 = st.momentum()
+    touched = 0.0
+    for _ in range(400):
+        st.run(5)
+        touched = max(touched, st.stats[0])
+    assert touched > 1e-3  # they did collide
+    P1, L1 = st.momentum()
+    scale_p = m.element.mass * 1.0
+    np.testing.assert_allclose(P1, P0, rtol=0, atol=1e-12 * scale_p)
+    np.testing.assert_allclose(L1, L0, rtol=0, atol=1e-12 * scale_p * 0.1)
+    assert not np.allclose(st.v, v)  # and momentum was exchanged
+
+
+def test_many_rod_energy_does_not_drift():
+    """No gravity, damping or friction: kinetic plus elastic energy of 50 tumbling rods bouncing off
+    each other, the wall and the floor over 10^4 steps. The time step is 0.05 of the stability
+    limit: at 0.2 the same system drifts by 1.6e-4 over 2e4 steps, at the default 0.5 by 1.3e-3
+    (leap-frog's error at each contact's onset and end, random in sign)."""
+    sc = _scene(fibre={"model": "rigid", "aspect_ratio": 5.0},
+                contact={"damping": 0.0, "friction": 0.0, "wall_friction": 0.0})
+    m = ref_model(sc)
+    limit = min(choose_timestep(sc, m)[2].values())
+    rng = np.random.default_rng(3)
+    starts, axes = _rods(rng, m, 50, 0.045, 0.15)
+    st = _state(m, sc, 0.05 * limit, starts, axes, rng.normal(size=(len(starts), 3)) * 1.5,
+                vessel_radius=0.05, floor=True, gravity=0.0)
+    st.L[:] = rng.normal(size=st.L.shape) * m.element.i_transverse * 5.0
+    st.run(0)
+    E0 = st.kinetic_energy() + st.elastic_energy()
+    E, contacts = [], 0
+    for _ in range(100):
+        st.run(100)
+        E.append(st.kinetic_energy() + st.elastic_energy())
+        contacts += st.stats[6]
+    E = np.array(E) / E0 - 1.0
+    t = np.arange(1, 101)
+    slope = np.polyfit(t, E, 1)[0]
+    assert contacts > 50  # many collisions happened
+    assert abs(slope * 100) < 1e-4  # the secular drift over the 10^4 steps
+    assert np.abs(E).max() < 1e-3  # and the bounded fluctuation while contacts are on
+
+
+def test_restitution_of_a_rod_dropped_end_first():
+    """A vertical rod hits the floor on one hemisphere: v_out / v_in = exp(-pi z / sqrt(1 - z^2))."""
+    for zeta in (0.1, 0.3):
+        sc = _scene(fibre={"model": "rigid", "aspect_ratio": 10.0}, contact={"damping": zeta})
+        m = ref_model(sc)
+        # a dashpot on the half-step velocity is first-order in dt: 2.6% low at 0.05 sqrt(m/k), zeta 0.3
+        dt = 0.005 * math.sqrt(m.element.mass / m.contact_k)
+        st = _state(m, sc, dt, [[0.0, 0.0, 0.0051]], [[0.0, 0.0, 1.0]], [[0.0, 0.0, -1.0]], floor=True)
+        while st.v[0, 2] < 0 or st.stats[6] > 0:
+            st.run(1)
+        assert st.v[0, 2] == pytest.approx(mech.restitution(zeta), rel=5e-3)
+        assert np.abs(st.omega()).max() < 1e-9  # on the axis: no spin
+
+
+# ------------------------------------------------------------------ single-fibre tests
+@pytest.fixture(scope="module")
+def single_runs(tmp_path_factory):
+    out = {}
+    for kind in ("bend", "torsion"):
+        base = load_scene(RUNS / f"{kind}_base_case.toml").to_dict()
+        for engine in ("reference", "lammps"):
+            sc = resolve({**base, "engine": engine, "name": f"{kind}_{engine}"})
+            out[kind, engine] = run_scene(sc, tmp_path_factory.mktemp(f"{kind}_{engine}"))
+    return out
+
+
+def test_reference_bend_and_torsion_match_theory(single_runs):
+    b, t = single_runs["bend", "reference"], single_runs["torsion", "reference"]
+    assert b["status"] == "settled" and t["status"] == "settled"
+    assert abs(b["relative_error"]) < 0.01
+    assert abs(b["period_relative_error"]) < 0.01
+    assert abs(t["relative_error"]) < 0.01
+    assert abs(t["period_relative_error"]) < 0.01
+
+
+def test_reference_and_lammps_single_fibre_tests_agree(single_runs):
+    """Against its own theory each engine is within 1%, and within 2% of the other. The tip
+    deflections themselves differ by 3%: the LAMMPS chain's joints sit mid-gap between facing
+    spheres, 0.08 d from the paper's k L_e, where the reference's are (docs/reference.md)."""
+    rb, lb = single_runs["bend", "reference"], single_runs["bend", "lammps"]
+    rt, lt = single_runs["torsion", "reference"], single_runs["torsion", "lammps"]
+    assert abs(rb["relative_error"] - lb["relative_error"]) < 0.02
+    assert abs(rb["period_relative_error"] - lb["period_relative_error"]) < 0.02
+    assert abs(rb["measured"] / lb["measured"] - 1) < 0.04
+    assert abs(rb["theory"] / lb["theory"] - 1) < 0.04
+    # torsion: the same reaction torque at the same twist (both have G J / L_e per joint)
+    assert rt["torque_clamp"] == pytest.approx(lt["torque_clamp"], rel=0.02)
+    # its period differs as the elements' axial inertia does: exact here, 0.4 M r^2 in LAMMPS
+    ratio = math.sqrt(1.0 / (1.0 + lt["model_notes"]["axial_inertia_deviation"]))
+    assert rt["period_measured"] / lt["period_measured"] == pytest.approx(ratio, rel=0.02)
+
+
+# ------------------------------------------------------------------ pour
+def _pour_raw(name, model="flexible", count=30, **over):
+    raw = {"name": name, "scene": "pour", "engine": "reference", "seed": 4,
+           "fibre": {"model": model, "aspect_ratio": 10.0, "n_elem": 3},
+           "vessel": {"diameter": 0.21, "height": 1.0}, "pour": {"count": count},
+           "run": {"max_time": 3.0, "omega_limit_fill": 4 * math.pi, "omega_limit_settle": 4 * math.pi,
+                   "checkpoint_interval": 0.05, "dump_interval": 0.1}}
+    for k, v in over.items():
+        raw[k] = {**raw.get(k, {}), **v}
+    return raw
+
+
+def test_reference_pour_settles_and_is_analysed(tmp_path):
+    from fibreflow.chain import fibre_body
+
+    sc = resolve(_pour_raw("refpour", count=60))
+    s = run_scene(sc, tmp_path)
+    assert s["status"] == "settled", s.get("reason")
+    assert s["engine"] == "reference" and s["n_atoms"] == 180 and s["n_bonds"] == 120
+    for key in ("n_fibres", "steps", "timestep", "simulated_time", "wall_time_s", "atom_steps_per_s", "ranks",
+                "max_overlap_over_d", "versions", "resolved_scene", "vf_sensor", "vf_bed", "s2", "bed_height"):
+        assert key in s
+    # the bed holds the fibres' volume at a packing fraction between 0.1 and 0.6
+    vol = 60 * fibre_body(sc["fibre"]).volume / (math.pi * 0.105**2)
+    assert vol / 0.6 < s["bed_height"] + 0.05 < vol / 0.1 + 0.1
+    assert 0.1 < s["vf_bed"] < 0.6
+    assert (tmp_path / "results.h5").exists() and (tmp_path / "snapshot.png").exists()
+    # a finished run is not rerun
+    assert run_scene(sc, tmp_path).get("_skipped")
+
+
+def test_one_element_flexible_fibre_is_the_rigid_fibre(tmp_path):
+    a = run_scene(resolve(_pour_raw("rigid", model="rigid", count=20)), tmp_path / "a")
+    b = run_scene(resolve({**_pour_raw("one", count=20), "fibre": {"model": "flexible", "aspect_ratio": 10.0,
+                                                                   "n_elem": 1}}), tmp_path / "b")
+    fa = (tmp_path / "a" / "final.dump").read_text()
+    fb = (tmp_path / "b" / "final.dump").read_text()
+    assert a["steps"] == b["steps"] and fa == fb
+
+
+def test_killed_reference_pour_resumes_to_the_same_end(tmp_path):
+    raw = _pour_raw("resume", count=40)
+    whole = run_scene(resolve(raw), tmp_path / "whole")
+    scene_file = tmp_path / "resume.toml"
+    scene_file.write_text(resolve(raw).to_toml())
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "fibreflow.cli", "run", str(scene_file), "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline and not (out / "checkpoint.json").exists():
+        time.sleep(0.05)
+    time.sleep(0.3)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (out / "summary.json").exists(), "the run finished before it could be killed"
+    ck = json.loads((out / "checkpoint.json").read_text())
+    s = run_scene(resolve(raw), out)
+    assert s["resumed_from_step"] == ck["step"] and s["status"] == whole["status"]
+    assert (out / "final.dump").read_text() == (tmp_path / "whole" / "final.dump").read_text()
+    assert (out / "dump.lammpstrj").read_text() == (tmp_path / "whole" / "dump.lammpstrj").read_text()
+
+
+def test_reference_refuses_beam_mode():
+    from fibreflow.scene import SceneError
+
+    with pytest.raises(SceneError, match="fibre.flex_mode = 'beam'.*allowed with engine = 'reference': 'joints'"):
+        resolve({"name": "x", "scene": "bend", "engine": "reference", "fibre": {"flex_mode": "beam"}})
