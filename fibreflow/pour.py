@@ -69,6 +69,9 @@ def pour_context(scene: Scene) -> tuple[dict, object, dict]:
     plan = {
         "layers": layers, "drop": pl["drop"],
         "release_ke": scene["pour"]["release_fraction"] * ke_impact,
+        # and not before the last layer can have fallen its drop height: at the start of a tall fall
+        # the kinetic energy is below release_ke too
+        "release_min_steps": fall_steps(scene, pl["drop"], dt),
         "model_kind": model.kind, "rigid_parked": "rigid_parked.txt",
         # the fill ends when the kinetic energy per fibre has fallen to FILL_END_FRACTION of its peak:
         # the last layer has landed
@@ -84,6 +87,12 @@ def pour_context(scene: Scene) -> tuple[dict, object, dict]:
     }
     meta = {"model": model, "timestep_governs": governs, "timestep_limits": limits, "plan": plan}
     return ctx, system, meta
+
+
+def fall_steps(scene: Scene, drop: float, dt: float) -> int:
+    """Steps a layer released at pour.initial_speed takes to fall ``drop`` under gravity."""
+    u0 = scene["pour"]["initial_speed"]
+    return math.ceil((-u0 + math.sqrt(u0 * u0 + 2 * mech.G_ACCEL * drop)) / mech.G_ACCEL / dt)
 
 
 def read_dump_frame(path) -> tuple[list[str], np.ndarray]:

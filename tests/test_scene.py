@@ -38,7 +38,9 @@ BAD = [
      ["fibre.sphere_spacing", "at least 2 per element"]),
     ("section not a table", GOOD.replace('scene = "bend"\n', 'scene = "bend"\nfibre = 3\n'), ["fibre"]),
     ("not TOML", "name = \n", ["not valid TOML"]),
-    ("reference engine not yet there", GOOD + 'engine = "reference"\n', ["engine = 'reference'"]),
+    ("beam chain on the reference engine", GOOD + 'engine = "reference"\n[fibre]\nflex_mode = "beam"\n',
+     ["fibre.flex_mode = 'beam'", "allowed with engine = 'reference': 'joints'"]),
+    ("warn bound out of range", GOOD + "[run]\nwarn_joint_bend_deg = 200\n", ["run.warn_joint_bend_deg = 200", "(0, 180]"]),
     ("negative seed", GOOD + "seed = -4\n", ["seed = -4", "out of range"]),
 ]
 

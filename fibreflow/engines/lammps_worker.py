@@ -63,6 +63,7 @@ def drive(lmp, plan: dict, rank: int) -> dict:
     worst_strain, warned = st.get("worst_strain", 0.0), st.get("warned", False)
     chunks, which = st.get("chunks", 0), st.get("next_file", "a")
     fill_end, ke_peak = st.get("fill_end_step"), st.get("ke_peak", 0.0)
+    last_release = st.get("last_release_step", 0)
     n_layers, done_layers = len(plan["layers"]), st.get("layers_released", 1)
     n_rel = sum(l["n_fibres"] for l in plan["layers"][:done_layers])
     lmp.command(f"variable nreleased equal {n_rel}")
@@ -108,8 +109,10 @@ def drive(lmp, plan: dict, rank: int) -> dict:
                                         f"run.max_bond_strain = {plan['max_bond_strain']:g}")
             break
         if done_layers < n_layers:
-            if ke < plan["release_ke"]:  # the last layer has landed: the next one
+            # the last layer has landed: the next one
+            if ke < plan["release_ke"] and step - last_release >= plan.get("release_min_steps", 0):
                 n_rel = release(lmp, plan, done_layers, rank)
+                last_release = step
                 done_layers += 1
                 ke_peak = 0.0
                 setup = True
@@ -134,7 +137,8 @@ def drive(lmp, plan: dict, rank: int) -> dict:
                 write_json(Path(CHECKPOINT), {
                     "file": name, "step": step, "held": held, "worst": worst, "worst_strain": worst_strain,
                     "warned": warned, "chunks": chunks, "next_file": which, "fill_end_step": fill_end,
-                    "ke_peak": ke_peak, "layers_released": done_layers})
+                    "ke_peak": ke_peak, "layers_released": done_layers,
+                    "last_release_step": last_release})
             setup = True
     return {"status": status, "reason": reason, "steps": step, "max_overlap_over_d": worst,
             "max_bond_strain": worst_strain, "overlap_warning": warned,

@@ -13,7 +13,7 @@ import numpy as np
 from ... import mechanics as mech
 from ... import rundir as rd
 from ...placement import layout, place
-from ...pour import FILL_END_FRACTION, truncate_dump
+from ...pour import FILL_END_FRACTION, fall_steps, truncate_dump
 from ...scene import Scene
 from . import dump
 from .model import P_WLIM, choose_timestep, params, ref_model
@@ -51,6 +51,7 @@ def initial_state(scene: Scene):
     plan = {
         "layers": layers, "drop": pl["drop"], "d": d, "R": R, "timestep": dt,
         "release_ke": pr["release_fraction"] * 0.5 * m.body.mass * (u0 * u0 + 2 * mech.G_ACCEL * pl["drop"]),
+        "release_min_steps": fall_steps(scene, pl["drop"], dt),
         "omega_fill": w_fill, "omega_settle": run["omega_limit_settle"], "fill_end_fraction": FILL_END_FRACTION,
         "chunk_steps": chunk, "checkpoint_chunks": max(1, round(run["checkpoint_interval"] / dt / chunk)),
         "dump_chunks": max(1, round(run["dump_interval"] / dt / chunk)),
@@ -102,6 +103,7 @@ def drive(state: State, plan: dict, out: Path, v_release: np.ndarray, resume: di
     chunks, which = st.get("chunks", 0), st.get("next_file", "a")
     fill_end, ke_peak = st.get("fill_end_step"), st.get("ke_peak", 0.0)
     n_layers, done = len(plan["layers"]), st.get("layers_released", 1)
+    last_release = st.get("last_release_step", 0)
     worst_bend, worst_twist = st.get("worst_bend", 0.0), st.get("worst_twist", 0.0)
     warnings = list(st.get("warnings", []))
     if fill_end is not None:
@@ -143,8 +145,10 @@ def drive(state: State, plan: dict, out: Path, v_release: np.ndarray, resume: di
                             "or run.warn_joint_twist_deg")
             warned_joint = True
         filling = done < n_layers
-        if filling and ke < plan["release_ke"]:  # the last layer has landed: the next one
+        # the last layer has landed: the next one
+        if filling and ke < plan["release_ke"] and state.step - last_release >= plan["release_min_steps"]:
             _release(state, plan, done, v_release)
+            last_release = state.step
             done += 1
             ke_peak = 0.0
         ke_peak = max(ke_peak, ke)
@@ -163,7 +167,7 @@ def drive(state: State, plan: dict, out: Path, v_release: np.ndarray, resume: di
             rd.write_json(out / rd.CHECKPOINT, {
                 "file": name, "step": state.step, "held": held, "worst": worst, "worst_strain": worst_strain,
                 "warned": warned, "warned_joint": warned_joint, "chunks": chunks, "next_file": which,
-                "fill_end_step": fill_end, "ke_peak": ke_peak, "layers_released": done,
+                "fill_end_step": fill_end, "ke_peak": ke_peak, "layers_released": done, "last_release_step": last_release,
                 "worst_bend": worst_bend, "worst_twist": worst_twist, "warnings": warnings})
     if chunks % plan["dump_chunks"] != 0:  # the last state is always in the dump
         dump.append_frame(out / rd.DUMP, state, box)
