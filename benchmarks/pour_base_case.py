@@ -3,6 +3,9 @@ vessel) from pour to rest, on N MPI ranks. Prints wall time, simulated time and 
 second, measured in this one run; the aim is at most 10 minutes on 2 cores.
 
     .venv/bin/python benchmarks/pour_base_case.py [--np 2] [--out DIR] [--scene runs/table3_flexible_l20.toml]
+        [--engine lammps|reference]
+
+The reference engine is single-threaded: --np does not apply to it.
 
 A killed benchmark resumes from its checkpoint when run again with the same --out.
 """
@@ -12,7 +15,7 @@ import argparse
 from pathlib import Path
 
 from fibreflow.run import run_scene
-from fibreflow.scene import load_scene
+from fibreflow.scene import load_scene, resolve
 
 
 def main() -> None:
@@ -20,8 +23,14 @@ def main() -> None:
     a.add_argument("--np", type=int, default=2)
     a.add_argument("--out", default="runs/out/bench_pour_base_case")
     a.add_argument("--scene", default=str(Path(__file__).parents[1] / "runs" / "table3_flexible_l20.toml"))
+    a.add_argument("--engine", choices=("lammps", "reference"), help="override the scene's engine")
     args = a.parse_args()
-    s = run_scene(load_scene(args.scene), Path(args.out), ranks=args.np)
+    scene = load_scene(args.scene)
+    if args.engine:
+        scene = resolve({**scene.to_dict(), "engine": args.engine})
+    if scene.data[""]["engine"] == "reference":
+        args.np = 1
+    s = run_scene(scene, Path(args.out), ranks=args.np)
     print(f"scene {args.scene}: {s['n_fibres']} fibres, {s['n_atoms']} atoms, {s['n_bonds']} bonds, {args.np} rank(s)")
     print(f"status {s['status']} {s.get('reason', '')}")
     print(f"simulated {s.get('simulated_time', float('nan')):.3f} s in {s['steps'] if 'steps' in s else '?'} steps "

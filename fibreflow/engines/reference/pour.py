@@ -192,7 +192,7 @@ def snapshot(state: State, plan: dict, path: Path) -> str:
     ax = fig.add_subplot(projection="3d")
     cmap = plt.get_cmap("coolwarm")
     nf = max(int(state.fibre.max()), 1)
-    lw = max(0.5, 300.0 * plan["d"] / (2 * plan["R"]) / 10)
+    lw = max(0.5, 0.6 * 432.0 * plan["d"] / (2 * plan["R"]))  # about the fibre diameter, in points
     for i in np.flatnonzero(on):
         ax.plot(*zip(a[i], b[i]), color=cmap(state.fibre[i] / nf), lw=lw)
     top = max(float(b[on, 2].max()) if on.any() else 0.0, 2 * plan["R"])
