@@ -309,6 +309,19 @@ def test_reference_pour_settles_and_is_analysed(tmp_path):
     assert run_scene(sc, tmp_path).get("_skipped")
 
 
+def test_a_tall_drop_waits_for_each_layer_to_fall(tmp_path):
+    """Released 3 L above the bed, a layer is let go only after the one before can have fallen
+    (at the start of a fall the kinetic energy is below the release bound too)."""
+    sc = resolve(_pour_raw("tall", count=120, pour={"drop_height": 3.0}))
+    s = run_scene(sc, tmp_path)
+    plan = json.loads((tmp_path / "plan.json").read_text())
+    assert s["status"] == "settled" and s["layers_released"] == s["layers"] >= 2
+    gaps = np.diff([0] + s["release_steps"])
+    fall = math.sqrt(2 * 9.81 * 3 * sc["fibre"]["aspect_ratio"] * sc["fibre"]["diameter"] + 0.16) - 0.4
+    assert plan["release_min_steps"] == math.ceil(fall / 9.81 / plan["timestep"])
+    assert gaps.min() >= plan["release_min_steps"]
+
+
 def test_one_element_flexible_fibre_is_the_rigid_fibre(tmp_path):
     a = run_scene(resolve(_pour_raw("rigid", model="rigid", count=20)), tmp_path / "a")
     b = run_scene(resolve({**_pour_raw("one", count=20), "fibre": {"model": "flexible", "aspect_ratio": 10.0,

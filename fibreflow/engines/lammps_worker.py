@@ -64,6 +64,7 @@ def drive(lmp, plan: dict, rank: int) -> dict:
     chunks, which = st.get("chunks", 0), st.get("next_file", "a")
     fill_end, ke_peak = st.get("fill_end_step"), st.get("ke_peak", 0.0)
     last_release = st.get("last_release_step", 0)
+    release_steps = list(st.get("release_steps", []))
     n_layers, done_layers = len(plan["layers"]), st.get("layers_released", 1)
     n_rel = sum(l["n_fibres"] for l in plan["layers"][:done_layers])
     lmp.command(f"variable nreleased equal {n_rel}")
@@ -113,6 +114,7 @@ def drive(lmp, plan: dict, rank: int) -> dict:
             if ke < plan["release_ke"] and step - last_release >= plan.get("release_min_steps", 0):
                 n_rel = release(lmp, plan, done_layers, rank)
                 last_release = step
+                release_steps.append(step)
                 done_layers += 1
                 ke_peak = 0.0
                 setup = True
@@ -138,12 +140,12 @@ def drive(lmp, plan: dict, rank: int) -> dict:
                     "file": name, "step": step, "held": held, "worst": worst, "worst_strain": worst_strain,
                     "warned": warned, "chunks": chunks, "next_file": which, "fill_end_step": fill_end,
                     "ke_peak": ke_peak, "layers_released": done_layers,
-                    "last_release_step": last_release})
+                    "last_release_step": last_release, "release_steps": release_steps})
             setup = True
     return {"status": status, "reason": reason, "steps": step, "max_overlap_over_d": worst,
             "max_bond_strain": worst_strain, "overlap_warning": warned,
             "fill_end_time": None if fill_end is None else fill_end * plan["timestep"],
-            "layers_released": done_layers, "layers": n_layers}
+            "layers_released": done_layers, "layers": n_layers, "release_steps": release_steps}
 
 
 def main(argv: list[str]) -> int:

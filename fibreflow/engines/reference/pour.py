@@ -104,6 +104,7 @@ def drive(state: State, plan: dict, out: Path, v_release: np.ndarray, resume: di
     fill_end, ke_peak = st.get("fill_end_step"), st.get("ke_peak", 0.0)
     n_layers, done = len(plan["layers"]), st.get("layers_released", 1)
     last_release = st.get("last_release_step", 0)
+    release_steps = list(st.get("release_steps", []))
     worst_bend, worst_twist = st.get("worst_bend", 0.0), st.get("worst_twist", 0.0)
     warnings = list(st.get("warnings", []))
     if fill_end is not None:
@@ -149,6 +150,7 @@ def drive(state: State, plan: dict, out: Path, v_release: np.ndarray, resume: di
         if filling and ke < plan["release_ke"] and state.step - last_release >= plan["release_min_steps"]:
             _release(state, plan, done, v_release)
             last_release = state.step
+            release_steps.append(state.step)
             done += 1
             ke_peak = 0.0
         ke_peak = max(ke_peak, ke)
@@ -167,7 +169,7 @@ def drive(state: State, plan: dict, out: Path, v_release: np.ndarray, resume: di
             rd.write_json(out / rd.CHECKPOINT, {
                 "file": name, "step": state.step, "held": held, "worst": worst, "worst_strain": worst_strain,
                 "warned": warned, "warned_joint": warned_joint, "chunks": chunks, "next_file": which,
-                "fill_end_step": fill_end, "ke_peak": ke_peak, "layers_released": done, "last_release_step": last_release,
+                "fill_end_step": fill_end, "ke_peak": ke_peak, "layers_released": done, "last_release_step": last_release, "release_steps": release_steps,
                 "worst_bend": worst_bend, "worst_twist": worst_twist, "warnings": warnings})
     if chunks % plan["dump_chunks"] != 0:  # the last state is always in the dump
         dump.append_frame(out / rd.DUMP, state, box)
@@ -176,7 +178,7 @@ def drive(state: State, plan: dict, out: Path, v_release: np.ndarray, resume: di
             "max_bond_strain": worst_strain, "max_joint_bend_deg": math.degrees(worst_bend),
             "max_joint_twist_deg": math.degrees(worst_twist), "overlap_warning": warned,
             "fill_end_time": None if fill_end is None else fill_end * plan["timestep"],
-            "layers_released": done, "layers": n_layers, "warnings": warnings}
+            "layers_released": done, "layers": n_layers, "release_steps": release_steps, "warnings": warnings}
 
 
 def snapshot(state: State, plan: dict, path: Path) -> str:
