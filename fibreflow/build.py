@@ -65,8 +65,7 @@ def fibre_model(scene: Scene) -> FibreModel:
         worst = 0.0
         for e in range(f["n_elem"]):
             idx = slice(e * m, (e + 1) * m)
-            s_loc = lay.s[idx] - lay.s[idx].mean()
-            mass[idx], err = element_sphere_masses(s_loc, elem, r)
+            mass[idx], err = element_sphere_masses(lay.s[idx], (e + 0.5) * lay.L_e, elem, r)
             worst = max(worst, abs(err))
         notes["inertia"] = (
             f"element mass exact; transverse inertia within {worst:.1e}; axial inertia of the sphere chain "
@@ -77,7 +76,7 @@ def fibre_model(scene: Scene) -> FibreModel:
         stiff = {"kr": k, "ks": k, "kb": mech.joint_bending_stiffness(E, d, lay.L_e),
                  "kt": mech.joint_torsion_stiffness(G, d, lay.L_e)}
         # reduced inertia of the two elements: bending about the joint point, twist about the axis
-        arm = m * lay.spacing / 2.0  # element centre to joint
+        arm = lay.L_e / 2.0  # element centre to joint
         i_bend = elem.i_transverse + elem.mass * arm * arm
         i_twist = 0.4 * elem.mass * r * r  # what the engine's element really has
         damp = mech.bond_damping(zeta, stiff, lay.spacing, mech.reduced(elem.mass, elem.mass),

@@ -23,11 +23,11 @@ class ChainLayout:
     n_elem: int
     L_e: float  # nominal element axis length (L - d) / n_elem
     n_spheres: int
-    spacing: float  # actual centre spacing
+    spacing: float  # centre spacing (joints mode: the bond length at a joint, = the middle elements' spacing)
     s: np.ndarray  # sphere positions along the axis, 0 .. L - d
     elem: np.ndarray  # element index (1-based) of each sphere
     per_elem: int  # spheres per element (joints mode), else 0
-    joint_s: np.ndarray  # joint positions along the axis (mid-gap between elements' facing spheres)
+    joint_s: np.ndarray  # joint positions along the axis: k L_e (joints mode: mid-gap between facing spheres)
     bonds: np.ndarray  # (n_bonds, 2) sphere indices (0-based) of bonded pairs
 
 
@@ -42,18 +42,27 @@ def chain_layout(fibre: dict) -> ChainLayout:
     rigid = fibre["model"] == "rigid"
     joints = fibre["flex_mode"] == "joints" and not rigid
     if joints and n_elem > 1:
-        # each element holds the same number m of spheres, spacing uniform along the chain:
-        # n = n_elem * m spheres, spacing a / (n - 1) as close as possible to the target
-        m_float = (a / target + 1.0) / n_elem
+        # Appendix A's joints sit at the element ends, k L_e. Each element holds m spheres; the two
+        # facing spheres of neighbouring elements are a bond length g = L_e / m apart, centred on the
+        # joint, so the middle elements' spheres are g apart too. The end elements reach the fibre's
+        # ends: their m spheres span L_e - g/2, a little wider spaced.
+        L_e = a / n_elem
+
+        def end_spacing(m):
+            return (L_e - 0.5 * L_e / m) / (m - 1) if m > 1 else math.inf
+
+        m_float = L_e / target
         cands = {max(1, math.floor(m_float)), max(1, math.ceil(m_float))}
         # spheres further apart than d would leave gaps in the surface: never chosen
-        cands = {c for c in cands if c == 1 or a / (n_elem * c - 1) <= d * (1 + 1e-9)} or {math.ceil(m_float)}
-        m = min(cands, key=lambda m: abs(a / (n_elem * m - 1) - target))
+        cands = {c for c in cands if c > 1 and end_spacing(c) <= d * (1 + 1e-9)} or {max(1, math.ceil(m_float))}
+        m = min(cands, key=lambda m: abs(L_e / m - target))
+        while m > 1 and end_spacing(m) > d * (1 + 1e-9):
+            m += 1
         if m < 2:
             raise ValueError(
                 f"fibre.sphere_spacing = {fibre['sphere_spacing']!r}: an element of axis length "
-                f"{a / n_elem:.4g} m would hold {m} sphere(s); joints mode needs at least 2 per element; "
-                f"allowed: sphere_spacing <= {a / (2 * n_elem - 1) / d:.3g} for this fibre"
+                f"{L_e:.4g} m would hold {m} sphere(s); joints mode needs at least 2 per element; "
+                f"allowed: sphere_spacing <= {L_e / 2 / d:.3g} for this fibre"
             )
         n = n_elem * m
     else:
@@ -61,13 +70,17 @@ def chain_layout(fibre: dict) -> ChainLayout:
         n = max(2, round(a / target) + 1) if a > 0 else 1
         if n > 1 and a / (n - 1) > d * (1 + 1e-9):
             n += 1
-    spacing = a / (n - 1) if n > 1 else 0.0
-    s = np.linspace(0.0, a, n) if n > 1 else np.zeros(1)
     if joints and n_elem > 1:
+        g = L_e / m
+        spacing = g  # the bond length at the joints
+        s = np.concatenate([np.linspace(0.0 if e == 0 else e * L_e + g / 2,
+                                        a if e == n_elem - 1 else (e + 1) * L_e - g / 2, m) for e in range(n_elem)])
         elem = np.repeat(np.arange(1, n_elem + 1), m)
-        joint_s = np.array([(k * m - 0.5) * spacing for k in range(1, n_elem)])
+        joint_s = np.arange(1, n_elem) * L_e
         bonds = np.array([[k * m - 1, k * m] for k in range(1, n_elem)], dtype=int)
     else:
+        spacing = a / (n - 1) if n > 1 else 0.0
+        s = np.linspace(0.0, a, n) if n > 1 else np.zeros(1)
         # beam mode and rigid fibres: the element of a sphere is the 1/n_elem slice of the axis it lies in
         elem = np.minimum((s / (a / n_elem)).astype(int) + 1, n_elem) if a > 0 else np.ones(n, int)
         joint_s = np.array([k * a / n_elem for k in range(1, n_elem)])
@@ -75,8 +88,8 @@ def chain_layout(fibre: dict) -> ChainLayout:
             bonds = np.zeros((0, 2), dtype=int)
         else:
             bonds = np.column_stack([np.arange(n - 1), np.arange(1, n)])
-    if n > 1 and spacing > d * 1.0000001:
-        raise ValueError(f"fibre.sphere_spacing: spheres would be {spacing / d:.3g} d apart; allowed: <= 1 d")
+    if n > 1 and np.diff(s).max() > d * 1.0000001:
+        raise ValueError(f"fibre.sphere_spacing: spheres would be {np.diff(s).max() / d:.3g} d apart; allowed: <= 1 d")
     return ChainLayout(d, L, a, n_elem, a / n_elem, n, spacing, s, elem, m, joint_s, bonds)
 
 
@@ -112,22 +125,28 @@ def lumped_masses(fibre: dict, lay: ChainLayout) -> np.ndarray:
     return m
 
 
-def element_sphere_masses(s_local: np.ndarray, body: mech.Body, r: float) -> tuple[np.ndarray, float]:
-    """Masses of the spheres of one rigid element (positions s_local about its centre) such that
-    their total is the element's mass and their transverse inertia, point masses plus the spheres'
-    own 0.4 m r^2 as LAMMPS counts them, is the element's exact transverse inertia.
+def element_sphere_masses(s: np.ndarray, centre: float, body: mech.Body, r: float) -> tuple[np.ndarray, float]:
+    """Masses of the spheres of one rigid element (positions s along the fibre axis) such that their
+    total is the element's mass, their centre of mass is the element's own centre ``centre`` (the end
+    elements' spheres sit off-centre: they reach the fibre's end but stop half a bond short of the
+    joint), and their transverse inertia about it, point masses plus the spheres' own 0.4 m r^2 as
+    LAMMPS counts them, is the element's exact transverse inertia.
 
-    A profile m_i = alpha + beta s_i^2 meets both; if it would make a mass negative the masses are
-    uniform. Returns (masses, relative transverse-inertia error left). The axial inertia of a
-    sphere chain is 0.4 M r^2 whatever the masses: its deviation is reported by ``inertia_report``.
+    A profile m_i = alpha + beta x_i + gamma x_i^2 (x_i = s_i - centre) meets the three; if it would
+    make a mass negative the masses are uniform. Returns (masses, relative transverse-inertia error
+    left). The axial inertia of a sphere chain is 0.4 M r^2 whatever the masses: its deviation is
+    reported in the model notes.
     """
-    s2 = np.asarray(s_local, float) ** 2
-    n = len(s2)
+    x = np.asarray(s, float) - centre
+    n = len(x)
     target = body.i_transverse - 0.4 * body.mass * r * r  # what the point masses must carry
-    A = np.array([[n, s2.sum()], [s2.sum(), (s2 * s2).sum()]])
-    alpha, beta = np.linalg.solve(A, [body.mass, target])
-    m = alpha + beta * s2
+    A = np.array([[n, x.sum(), (x * x).sum()],
+                  [x.sum(), (x * x).sum(), (x**3).sum()],
+                  [(x * x).sum(), (x**3).sum(), (x**4).sum()]])
+    alpha, beta, gamma = np.linalg.solve(A, [body.mass, 0.0, target])
+    m = alpha + beta * x + gamma * x * x
     if np.any(m <= 0):
         m = np.full(n, body.mass / n)
-    got = float((m * s2).sum() + 0.4 * body.mass * r * r)
+    xc = float((m * x).sum() / m.sum())
+    got = float((m * (x - xc) ** 2).sum() + 0.4 * body.mass * r * r)
     return m, got / body.i_transverse - 1.0

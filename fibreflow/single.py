@@ -47,7 +47,8 @@ def bend_theory(scene: Scene, model: FibreModel, clamp: np.ndarray) -> dict:
     EI = f["young_modulus"] * mech.second_moment(d)
     if model.kind == "joints":
         m = lay.per_elem
-        com = np.array([lay.s[e * m:(e + 1) * m].mean() for e in range(lay.n_elem)])
+        com = np.array([np.average(lay.s[e * m:(e + 1) * m], weights=model.mass[e * m:(e + 1) * m])
+                        for e in range(lay.n_elem)])
         masses = np.full(lay.n_elem, model.element.mass)
         kb = model.bond_types[0]["kb"]
         ks = model.bond_types[0]["ks"]

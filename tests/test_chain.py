@@ -10,10 +10,9 @@ from .conftest import make_scene
 
 
 @pytest.mark.parametrize("lam", [10, 20, 30])
-@pytest.mark.parametrize("mode", ["joints", "beam"])
 @pytest.mark.parametrize("spacing", [0.25, 0.5, 1.0])
-def test_ends_at_fibre_ends_and_spacing_near_target(lam, mode, spacing):
-    s = make_scene(fibre={"aspect_ratio": lam, "flex_mode": mode, "sphere_spacing": spacing})
+def test_beam_chain_ends_at_fibre_ends_and_spacing_near_target(lam, spacing):
+    s = make_scene(fibre={"aspect_ratio": lam, "flex_mode": "beam", "sphere_spacing": spacing})
     lay = chain_layout(s["fibre"])
     d = 0.01
     assert lay.s[0] == 0.0 and lay.s[-1] == pytest.approx((lam - 1) * d)
@@ -21,11 +20,37 @@ def test_ends_at_fibre_ends_and_spacing_near_target(lam, mode, spacing):
     assert lay.spacing <= d * (1 + 1e-9)
     # the nearest achievable spacing: one sphere more or fewer would be further from the target
     n = lay.n_spheres
-    step = lay.n_elem if mode == "joints" else 1
     a = (lam - 1) * d
-    for other in (n - step, n + step):
+    for other in (n - 1, n + 1):
         if other > 1 and a / (other - 1) <= d:
             assert abs(a / (other - 1) - spacing * d) >= abs(lay.spacing - spacing * d) - 1e-12
+
+
+@pytest.mark.parametrize("lam", [10, 20, 30])
+@pytest.mark.parametrize("n_elem", [3, 5])
+@pytest.mark.parametrize("spacing", [0.25, 0.5, 1.0])
+def test_joints_chain_has_its_joints_at_the_element_ends(lam, n_elem, spacing):
+    """Appendix A's joints at k L_e: the facing spheres of two elements a bond length L_e / m apart
+    on either side of it, the middle elements' spheres that far apart too, the end elements reaching
+    the fibre's ends; no gap wider than d; the bond length the nearest to the target."""
+    s = make_scene(fibre={"aspect_ratio": lam, "n_elem": n_elem, "sphere_spacing": spacing})
+    lay = chain_layout(s["fibre"])
+    d, a = 0.01, (lam - 1) * 0.01
+    L_e, m, g = a / n_elem, lay.per_elem, lay.spacing
+    assert lay.s[0] == 0.0 and lay.s[-1] == pytest.approx(a)
+    assert np.allclose(lay.joint_s, np.arange(1, n_elem) * L_e)
+    assert g == pytest.approx(L_e / m)
+    assert np.diff(lay.s).max() <= d * (1 + 1e-9)
+    for k, (i, j) in enumerate(lay.bonds, start=1):
+        assert lay.s[j] - lay.s[i] == pytest.approx(g)
+        assert 0.5 * (lay.s[i] + lay.s[j]) == pytest.approx(k * L_e)
+    for e in range(1, n_elem - 1):
+        assert np.allclose(np.diff(lay.s[e * m:(e + 1) * m]), g)
+    end = (L_e - g / 2) / (m - 1)
+    for other in (m - 1, m + 1):
+        if other > 1 and (L_e - L_e / other / 2) / (other - 1) <= d:
+            assert abs(L_e / other - spacing * d) >= abs(g - spacing * d) - 1e-12
+    assert end <= d * (1 + 1e-9)
 
 
 def test_joint_bonds_join_facing_end_spheres():
@@ -49,10 +74,14 @@ def test_element_spheres_carry_exact_transverse_inertia():
     m = fibre_model(s)
     lay = m.layout
     e = element_body(s["fibre"])
-    idx = slice(0, lay.per_elem)
-    sl = lay.s[idx] - lay.s[idx].mean()
-    got = np.sum(m.mass[idx] * sl**2) + 0.4 * e.mass * 0.005**2
-    assert got == pytest.approx(e.i_transverse, rel=1e-9)
+    for k in range(3):  # the end elements' spheres sit off-centre, the middle one's not
+        idx = slice(k * lay.per_elem, (k + 1) * lay.per_elem)
+        # centre of mass at the element's own centre, exact transverse inertia about it
+        assert np.average(lay.s[idx], weights=m.mass[idx]) == pytest.approx((k + 0.5) * lay.L_e, rel=1e-12)
+        sl = lay.s[idx] - (k + 0.5) * lay.L_e
+        got = np.sum(m.mass[idx] * sl**2) + 0.4 * e.mass * 0.005**2
+        assert got == pytest.approx(e.i_transverse, rel=1e-9)
+        assert m.mass[idx].sum() == pytest.approx(e.mass, rel=1e-12)
     assert e.mass == pytest.approx(fibre_body(s["fibre"]).mass / 3)
 
 

@@ -262,15 +262,13 @@ def test_reference_bend_and_torsion_match_theory(single_runs):
 
 
 def test_reference_and_lammps_single_fibre_tests_agree(single_runs):
-    """Against its own theory each engine is within 1%, and within 2% of the other. The tip
-    deflections themselves differ by 3%: the LAMMPS chain's joints sit mid-gap between facing
-    spheres, 0.08 d from the paper's k L_e, where the reference's are (docs/reference.md)."""
+    """The same static answers within 2%: both models have the paper's joints at k L_e and elements
+    of the same mass, centre and transverse inertia."""
     rb, lb = single_runs["bend", "reference"], single_runs["bend", "lammps"]
     rt, lt = single_runs["torsion", "reference"], single_runs["torsion", "lammps"]
-    assert abs(rb["relative_error"] - lb["relative_error"]) < 0.02
-    assert abs(rb["period_relative_error"] - lb["period_relative_error"]) < 0.02
-    assert abs(rb["measured"] / lb["measured"] - 1) < 0.04
-    assert abs(rb["theory"] / lb["theory"] - 1) < 0.04
+    assert rb["measured"] == pytest.approx(lb["measured"], rel=0.02)
+    assert rb["theory"] == pytest.approx(lb["theory"], rel=1e-9)
+    assert rb["period_measured"] == pytest.approx(lb["period_measured"], rel=0.02)
     # torsion: the same reaction torque at the same twist (both have G J / L_e per joint)
     assert rt["torque_clamp"] == pytest.approx(lt["torque_clamp"], rel=0.02)
     # its period differs as the elements' axial inertia does: exact here, 0.4 M r^2 in LAMMPS
