@@ -152,9 +152,8 @@ def _failed(out: Path, summary: dict, error: Exception, t0: float) -> dict:
 
 def _run_pour(scene, out: Path, ranks: int, ctx: dict, system, meta: dict, summary: dict, deck: str, log: str,
               resume: dict | None = None) -> dict:
-    from tqdm import tqdm
-
     from .pour import final_bed_height
+    from .progress import pour_bar
 
     plan = dict(meta["plan"], n_fibres=system.n_fibres, bonds=bool(len(system.bonds)),
                 bond_length=meta["model"].layout.spacing, max_bond_strain=scene["run"]["max_bond_strain"],
@@ -162,14 +161,7 @@ def _run_pour(scene, out: Path, ranks: int, ctx: dict, system, meta: dict, summa
     rd.write_json(out / rd.PLAN, plan)
     (out / rd.RESULT).unlink(missing_ok=True)
     first_step = resume["step"] if resume else 0
-    t_max = plan["max_steps"] * plan["timestep"]
-    bar = tqdm(total=t_max, initial=first_step * plan["timestep"], unit="s(sim)",
-               desc=f"pour {scene.name}", leave=False,
-               bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3f}/{total:.3f} s [{elapsed}<{remaining}] {postfix}")
-
-    def progress(step, t, ke, vmax, ov):
-        bar.update(max(0.0, min(t, bar.total) - bar.n))
-        bar.set_postfix_str(f"ke/fibre {ke:.2e} J, vmax {vmax:.2e} m/s, overlap {ov:.3f} d")
+    bar, progress = pour_bar(scene.name, plan["timestep"], plan["max_steps"], first_step)
 
     t0 = time.perf_counter()
     try:

@@ -452,6 +452,18 @@ def _moved(x, u, xb, ub, active, h):
 
 
 @njit(cache=True)
+def _rebuild(x, u, active, fibre, pairs, npairs, phist, xb, ub, prm, stats):
+    """A new neighbour list with the old one's tangential history, and the positions it was built at."""
+    n_el = x.shape[0]
+    newp, newn = build_pairs(x, u, active, fibre, prm, max(npairs + npairs // 2, 8 * n_el))
+    phist = carry_history(pairs, npairs, phist, newp, newn, n_el)
+    xb[:, :] = x
+    ub[:, :] = u
+    stats[5] += 1
+    return newp, newn, phist
+
+
+@njit(cache=True)
 def advance(nsteps, x, u, p, v, L, w, F, T, active, mode, fibre, joints, pairs, npairs, phist, whist,
             xb, ub, prm, stats, rebuild):
     """nsteps of kick-drift-kick. F and T hold the forces of the current state on entry and on
@@ -461,23 +473,13 @@ def advance(nsteps, x, u, p, v, L, w, F, T, active, mode, fibre, joints, pairs, 
     h, skin = prm[P_H], prm[P_SKIN]
     n_el = x.shape[0]
     if rebuild:
-        newp, newn = build_pairs(x, u, active, fibre, prm, max(npairs + npairs // 2, 8 * n_el))
-        phist = carry_history(pairs, npairs, phist, newp, newn, n_el)
-        pairs, npairs = newp, newn
-        xb[:, :] = x
-        ub[:, :] = u
-        stats[5] += 1
+        pairs, npairs, phist = _rebuild(x, u, active, fibre, pairs, npairs, phist, xb, ub, prm, stats)
         compute_forces(x, u, p, v, L, w, active, mode, pairs, npairs, phist, whist, joints, prm, F, T, stats)
     for _ in range(nsteps):
         _kick(v, L, F, T, active, mode, prm, half)
         _drift(x, u, p, v, L, active, mode, prm)
         if _moved(x, u, xb, ub, active, h) > 0.5 * skin:
-            newp, newn = build_pairs(x, u, active, fibre, prm, max(npairs + npairs // 2, 8 * n_el))
-            phist = carry_history(pairs, npairs, phist, newp, newn, n_el)
-            pairs, npairs = newp, newn
-            xb[:, :] = x
-            ub[:, :] = u
-            stats[5] += 1
+            pairs, npairs, phist = _rebuild(x, u, active, fibre, pairs, npairs, phist, xb, ub, prm, stats)
         compute_forces(x, u, p, v, L, w, active, mode, pairs, npairs, phist, whist, joints, prm, F, T, stats)
         _kick(v, L, F, T, active, mode, prm, half)
         _limit_omega(L, u, active, mode, prm)

@@ -214,7 +214,7 @@ def snapshot(state: State, plan: dict, path: Path) -> str:
 
 
 def run_pour(scene: Scene, out: Path, summary: dict, resume: dict | None) -> dict:
-    from tqdm import tqdm
+    from ...progress import pour_bar
 
     state, m, plan, v_release = initial_state(scene)
     if resume:
@@ -226,13 +226,7 @@ def run_pour(scene: Scene, out: Path, summary: dict, resume: dict | None) -> dic
             (out / stale).unlink(missing_ok=True)
     rd.write_json(out / rd.PLAN, plan)
     first = state.step
-    bar = tqdm(total=plan["max_steps"] * plan["timestep"], initial=first * plan["timestep"], unit="s(sim)",
-               desc=f"pour {scene.name}", leave=False,
-               bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3f}/{total:.3f} s [{elapsed}<{remaining}] {postfix}")
-
-    def progress(step, t, ke, vmax, ov):
-        bar.update(max(0.0, min(t, bar.total) - bar.n))
-        bar.set_postfix_str(f"ke/fibre {ke:.2e} J, vmax {vmax:.2e} m/s, overlap {ov:.3f} d")
+    bar, progress = pour_bar(scene.name, plan["timestep"], plan["max_steps"], first)
 
     t0 = time.perf_counter()
     try:
