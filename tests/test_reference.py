@@ -119,7 +119,7 @@ def test_contact_point_moves_continuously_as_side_by_side_rods_turn_parallel():
         closest.append(s0)
         got.append(contact_params(p1, q1, p2, q2, s0, t0)[0])
     got, closest = np.array(got), np.array(closest)
-    assert np.abs(np.diff(closest)).max() > 0.3  # the jump (1 to 0.65 at parallel to 0.3)
+    assert np.abs(np.diff(closest)).max() > 0.5  # the jump
     assert np.abs(np.diff(got)).max() < 0.01  # none here
     assert np.allclose(got[np.abs(np.sin(ths)) >= 0.02], closest[np.abs(np.sin(ths)) >= 0.02])
     assert np.allclose(got[np.abs(np.sin(ths)) <= 0.01], 0.65)  # overlap [0.3, 1]: its middle
