@@ -111,7 +111,7 @@ def test_contact_point_moves_continuously_as_side_by_side_rods_turn_parallel():
     from fibreflow.geometry import contact_params
 
     p1, q1 = (0.0, 0.0, 0.0), (1.0, 0.0, 0.0)
-    ths = np.linspace(-0.03, 0.03, 6000)  # not through 0 itself
+    ths = np.linspace(-0.03, 0.03, 6001)
     got, closest = [], []
     for th in ths:
         p2, q2 = (0.3, 0.009, 0.0), (1.5, 0.009 + 1.2 * math.sin(th), 0.0)
