@@ -71,8 +71,6 @@ def spherocylinder_volume(r: float, axis_length: float) -> float:
 
 # ---------------------------------------------------------------- compiled, one pair at a time
 # The reference engine calls these inside its numba loops; vectors are 3-tuples (no allocation).
-import math  # noqa: E402
-
 from numba import njit  # noqa: E402
 
 PARALLEL_SIN2 = 1e-10  # sin^2 of the angle below which two segments are treated as parallel
@@ -129,41 +127,3 @@ def contact_kind(s: float, t: float) -> int:
     inside their segments), 1 cylinder-hemisphere (one at an end), 2 hemisphere-hemisphere."""
     ends = (s <= 0.0 or s >= 1.0) + (t <= 0.0 or t >= 1.0)
     return ends
-
-
-BLEND_SIN = (0.01, 0.02)  # sin of the angles (0.6 and 1.1 deg) over which a contact point blends
-
-
-@njit(cache=True)
-def contact_params(p1, q1, p2, q2, s0: float, t0: float):
-    """(s, t) of the point at which two touching segments are taken to touch. (s0, t0) are their
-    closest points (closest_params), which are the contact unless the segments are within about a
-    degree of parallel and face each other (segment 2 projects onto part of segment 1). There the
-    closest points jump from one end of the overlap to the other whenever the small angle between
-    the two changes sign, and a contact point that jumps pumps energy into two rods lying side by
-    side (seen in a settled bed as a steady rattle). So between sin(angle) = 0.02 and 0.01 the contact
-    point moves linearly from the closest points to the middle of the overlap, where it stays for
-    smaller angles: the line contact's centre, as for exactly parallel segments."""
-    d1 = (q1[0] - p1[0], q1[1] - p1[1], q1[2] - p1[2])
-    d2 = (q2[0] - p2[0], q2[1] - p2[1], q2[2] - p2[2])
-    a = d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2]
-    e = d2[0] * d2[0] + d2[1] * d2[1] + d2[2] * d2[2]
-    if a <= EPS or e <= EPS:
-        return s0, t0
-    b = d1[0] * d2[0] + d1[1] * d2[1] + d1[2] * d2[2]
-    sin2 = max(a * e - b * b, 0.0) / (a * e)
-    lo_s, hi_s = BLEND_SIN
-    if sin2 >= hi_s * hi_s:
-        return s0, t0
-    r = (p1[0] - p2[0], p1[1] - p2[1], p1[2] - p2[2])
-    c = d1[0] * r[0] + d1[1] * r[1] + d1[2] * r[2]
-    f = d2[0] * r[0] + d2[1] * r[1] + d2[2] * r[2]
-    # the part of segment 1 facing segment 2: p2 and q2 projected on segment 1's line
-    u0, u1 = -c / a, (b - c) / a
-    lo, hi = max(min(u0, u1), 0.0), min(max(u0, u1), 1.0)
-    if lo > hi:
-        return s0, t0
-    beta = min(max((hi_s - math.sqrt(sin2)) / (hi_s - lo_s), 0.0), 1.0)
-    s = s0 + beta * (0.5 * (lo + hi) - s0)
-    t = min(max((b * s + f) / e, 0.0), 1.0)
-    return s, t

@@ -103,28 +103,6 @@ def test_parallel_segments_take_the_middle_of_their_overlap():
     assert (s3, t3) == (1.0, 0.0)
 
 
-def test_contact_point_moves_continuously_as_side_by_side_rods_turn_parallel():
-    """Two rods side by side, the second turned by a small angle th in their plane: the closest
-    points jump from one end of the overlap to the other as th changes sign; the contact point
-    (contact_params) is the closest points above sin th = 0.02, the overlap's middle below 0.01, and
-    moves continuously in between."""
-    from fibreflow.geometry import contact_params
-
-    p1, q1 = (0.0, 0.0, 0.0), (1.0, 0.0, 0.0)
-    ths = np.linspace(-0.03, 0.03, 6001)
-    got, closest = [], []
-    for th in ths:
-        p2, q2 = (0.3, 0.009, 0.0), (1.5, 0.009 + 1.2 * math.sin(th), 0.0)
-        s0, t0 = closest_params(p1, q1, p2, q2)
-        closest.append(s0)
-        got.append(contact_params(p1, q1, p2, q2, s0, t0)[0])
-    got, closest = np.array(got), np.array(closest)
-    assert np.abs(np.diff(closest)).max() > 0.5  # the jump
-    assert np.abs(np.diff(got)).max() < 0.01  # none here
-    assert np.allclose(got[np.abs(np.sin(ths)) >= 0.02], closest[np.abs(np.sin(ths)) >= 0.02])
-    assert np.allclose(got[np.abs(np.sin(ths)) <= 0.01], 0.65)  # overlap [0.3, 1]: its middle
-
-
 def test_contact_kinds_of_section_2_3():
     assert contact_kind(*closest_params((-1.0, 0, 0), (1.0, 0, 0), (0.0, -1, 0.5), (0.0, 1, 0.5))) == 0
     assert contact_kind(*closest_params((-1.0, 0, 0), (1.0, 0, 0), (0.0, 0, 0.5), (0.0, 0, 2.0))) == 1

@@ -14,7 +14,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ...geometry import closest_params, contact_params
+from ...geometry import closest_params
 from .model import (P_CB, P_CJ, P_CTOR, P_CV, P_CW, P_DT, P_FLOOR, P_G, P_GN, P_GW, P_H, P_IAX, P_ITR, P_K,
                     P_KB, P_KJ, P_KT, P_KTOR, P_M, P_MU, P_MUW, P_R, P_SKIN, P_VR, P_WDRIVE, P_WLIM)
 
@@ -147,16 +147,7 @@ def compute_forces(x, u, p, v, L, w, active, mode, pairs, npairs, phist, whist, 
         if dist >= d:
             phist[k, 0] = phist[k, 1] = phist[k, 2] = 0.0
             continue
-        # where they touch: the closest points, moved continuously to the middle of the overlap
-        # within a degree of parallel (geometry.contact_params); the overlap is the deepest, d - |pq|
-        sc, tc = contact_params(ai, bi, aj, bj, s, t)
-        c1 = _add(ai, _mul(_sub(bi, ai), sc))
-        c2 = _add(aj, _mul(_sub(bj, aj), tc))
-        dvc = _sub(c1, c2)
-        distc = math.sqrt(_dot(dvc, dvc))
-        if distc > 1e-12 * d:
-            n = _mul(dvc, 1.0 / distc)
-        elif dist > 1e-12 * d:
+        if dist > 1e-12 * d:
             n = _mul(dv, 1.0 / dist)
         else:  # axes crossing exactly: any direction normal to both
             n = _cross(ui, uj)

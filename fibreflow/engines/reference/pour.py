@@ -70,13 +70,10 @@ def _speeds(state: State) -> tuple[float, float]:
     a = state.active.astype(bool)
     n_f = len(np.unique(state.fibre[a])) if a.any() else 1
     ke = state.kinetic_energy() / n_f
-    if not a.any():
-        return ke, 0.0
-    # the fastest point of an element's axis is one of its ends (speed is convex along the axis);
-    # the LAMMPS engine's is the fastest sphere centre, the same measure
-    tip = np.cross(state.omega()[a], state.prm[2] * state.u[a])
-    v = state.v[a]
-    vmax = float(max(np.linalg.norm(v + tip, axis=1).max(), np.linalg.norm(v - tip, axis=1).max()))
+    w = state.omega()
+    h = state.prm[2]
+    # the fastest point of an element is at most |v| + |w| h (its end)
+    vmax = float((np.linalg.norm(state.v, axis=1) + np.linalg.norm(w, axis=1) * h)[a].max()) if a.any() else 0.0
     return ke, vmax
 
 
