@@ -16,4 +16,27 @@ from .engines.lammps_lib import preload_mpi as _preload_mpi
 
 _preload_mpi()
 
+
+def _numba_cache_dir() -> None:
+    """numba's on-disk cache checks only the file of each compiled function, not the files of the
+    functions it calls: after a change to geometry.py the cached reference kernels would still run
+    the old contact code. So the cache lives in a directory named by a hash of every source file
+    that holds compiled code (unless NUMBA_CACHE_DIR is set, or numba was imported before us)."""
+    import hashlib
+    import os
+    import sys
+    from pathlib import Path
+
+    if "NUMBA_CACHE_DIR" in os.environ or "numba" in sys.modules:
+        return
+    here = Path(__file__).parent
+    h = hashlib.sha256()
+    for f in sorted([here / "geometry.py", *here.glob("analysis/*.py"), *here.glob("engines/reference/*.py")]):
+        h.update(f.read_bytes())
+    base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
+    os.environ["NUMBA_CACHE_DIR"] = str(base / "fibreflow" / f"numba-{h.hexdigest()[:12]}")
+
+
+_numba_cache_dir()
+
 __all__ = ["__version__"]
