@@ -17,7 +17,7 @@ from pathlib import Path
 
 def release(lmp, plan: dict, k: int, rank: int) -> int:
     """Move parked layer k (0-based) down to just above the bed and let it go; returns the number
-    of fibres released so far. Parked fibres are bodies at rest like any other (no gravity, no
+    of fibres released so far (also set as the deck's v_nreleased). Parked fibres are bodies at rest like any other (no gravity, no
     contact), so only their place and velocity change. Joints-mode elements are re-derived from
     their atoms at the next setup; rigid fibres are made anew from LAMMPS's own record of every
     body (FILE.rigid beside a restart file) with the released layer's lines moved and set going."""
@@ -54,21 +54,15 @@ def drive(lmp, plan: dict, rank: int) -> dict:
     (atomically) names it: a kill at any moment leaves one good checkpoint. The chunk after a
     checkpoint starts with a full setup, as a resumed run does, so a resumed run repeats the
     uninterrupted one."""
+    from fibreflow.pour_rules import PourMonitor
     from fibreflow.rundir import CHECKPOINT, write_json
 
     d, R = plan["d"], plan["R"]
-    st = plan.get("resume") or {}
+    mon = PourMonitor.resume(plan, plan.get("resume"))
+    shown = len(mon.warnings)
     step = int(lmp.extract_global("ntimestep"))
-    held, worst = st.get("held", 0), st.get("worst", 0.0)
-    worst_strain, warned = st.get("worst_strain", 0.0), st.get("warned", False)
-    chunks, which = st.get("chunks", 0), st.get("next_file", "a")
-    fill_end, ke_peak = st.get("fill_end_step"), st.get("ke_peak", 0.0)
-    last_release = st.get("last_release_step", 0)
-    release_steps = list(st.get("release_steps", []))
-    n_layers, done_layers = len(plan["layers"]), st.get("layers_released", 1)
-    n_rel = sum(l["n_fibres"] for l in plan["layers"][:done_layers])
-    lmp.command(f"variable nreleased equal {n_rel}")
-    if fill_end is not None and plan.get("omega_cap"):
+    lmp.command(f"variable nreleased equal {mon.n_released}")
+    if mon.fill_end_step is not None and plan.get("omega_cap"):
         lmp.command(f"variable wlim equal {plan['omega_settle']!r}")
     status, reason = "max_time", "max_time reached before the bed was at rest"
     bonds = plan.get("bonds", False)
@@ -78,74 +72,49 @@ def drive(lmp, plan: dict, rank: int) -> dict:
         lmp.command(f"run {n} pre {'yes' if setup else 'no'} post no")
         setup = False
         step += n
-        chunks += 1
+        n_rel = mon.n_released
         ke = lmp.extract_compute("ke", 0, 0) / n_rel
         vmax = lmp.extract_compute("vmax", 0, 0)
         dmin = lmp.extract_compute("dmin", 0, 0)
         zmin = lmp.extract_variable("zmin")
         rmax = lmp.extract_compute("rmax", 0, 0)
         ov = max((d - dmin) / d if dmin > 0 else 0.0, (d / 2 - zmin) / d, (rmax + d / 2 - R) / d, 0.0)
-        worst = max(worst, ov)
+        strain = 0.0
         if bonds:
             r0 = plan["bond_length"]
             bmax = lmp.extract_compute("bmax", 0, 0)
             bmin = lmp.extract_compute("bmin", 0, 0)
-            worst_strain = max(worst_strain, abs(bmax - r0) / r0, abs(r0 - bmin) / r0)
+            strain = max(abs(bmax - r0) / r0, abs(r0 - bmin) / r0)
         t = step * plan["timestep"]
         if rank == 0:
             print(f"PROGRESS {step} {t:.6g} {ke:.6g} {vmax:.6g} {ov:.6g}", flush=True)
-        if not (math.isfinite(ke) and math.isfinite(vmax)):
-            status, reason = "failed", f"non-finite kinetic energy or speed at step {step}"
-            break
-        if ov > plan["max_overlap"]:
-            status, reason = "failed", (f"overlap {ov:.3g} d at step {step} exceeds run.max_overlap = "
-                                        f"{plan['max_overlap']:g}")
-            break
-        if ov > plan["warn_overlap"] and not warned:
+        failed = mon.observe(step, ke, vmax, ov, strain)
+        for w in mon.warnings[shown:]:
             if rank == 0:
-                print(f"WARNING overlap {ov:.3g} d above the design value 0.05 d at step {step}", flush=True)
-            warned = True
-        if bonds and worst_strain > plan["max_bond_strain"]:
-            status, reason = "failed", (f"bond strain {worst_strain:.3g} at step {step} exceeds "
-                                        f"run.max_bond_strain = {plan['max_bond_strain']:g}")
+                print(f"WARNING {w}", flush=True)
+        shown = len(mon.warnings)
+        if failed:
+            status, reason = "failed", failed
             break
-        if done_layers < n_layers:
-            # the last layer has landed: the next one
-            if ke < plan["release_ke"] and step - last_release >= plan.get("release_min_steps", 0):
-                n_rel = release(lmp, plan, done_layers, rank)
-                last_release = step
-                release_steps.append(step)
-                done_layers += 1
-                ke_peak = 0.0
-                setup = True
-            continue_fill = True
-        else:
-            continue_fill = False
-        ke_peak = max(ke_peak, ke)
-        if fill_end is None and not continue_fill and ke < plan["fill_end_fraction"] * ke_peak:
-            fill_end = step  # the fill is over: from now on the settle limit
-            if plan.get("omega_cap"):
-                lmp.command(f"variable wlim equal {plan['omega_settle']!r}")
-        settled = not continue_fill and ke < plan["ke_per_fibre"] and vmax < plan["max_speed"]
-        held = held + n if settled else 0
-        if held >= plan["hold_steps"]:
+        filling = mon.filling
+        if mon.release_due(step, ke):
+            release(lmp, plan, mon.layers_released, rank)
+            mon.released(step)
+            setup = True
+        if mon.fill_over(step, ke, filling) and plan.get("omega_cap"):
+            lmp.command(f"variable wlim equal {plan['omega_settle']!r}")  # from now on the settle limit
+        if mon.settled(n, ke, vmax, filling):
             status, reason = "settled", ""
             break
-        if chunks % plan["checkpoint_chunks"] == 0 and step < plan["max_steps"]:
-            name = f"restart.{which}"
-            lmp.command(f"write_restart {name}")
-            which = "b" if which == "a" else "a"
+        if mon.checkpoint_due(step):
+            ck = mon.checkpoint("restart", "", step)
+            lmp.command(f"write_restart {ck['file']}")
             if rank == 0:
-                write_json(Path(CHECKPOINT), {
-                    "file": name, "step": step, "held": held, "worst": worst, "worst_strain": worst_strain,
-                    "warned": warned, "chunks": chunks, "next_file": which, "fill_end_step": fill_end,
-                    "ke_peak": ke_peak, "layers_released": done_layers,
-                    "last_release_step": last_release, "release_steps": release_steps})
+                write_json(Path(CHECKPOINT), ck)
             setup = True
-    return {"status": status, "reason": reason, "steps": step, "max_overlap_over_d": worst,
-            "max_bond_strain": worst_strain, "overlap_warning": warned,
-            "fill_end_time": None if fill_end is None else fill_end * plan["timestep"],
-            "layers_released": done_layers, "layers": n_layers, "release_steps": release_steps}
+    res = mon.result(status, reason, step)
+    res.pop("warnings")  # the LAMMPS engine's warnings reach summary.json from its output lines
+    return res
 
 
 def main(argv: list[str]) -> int:

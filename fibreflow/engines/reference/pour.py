@@ -96,22 +96,20 @@ def _release(state: State, plan: dict, k: int, v_release: np.ndarray) -> None:
 
 
 def drive(state: State, plan: dict, out: Path, v_release: np.ndarray, resume: dict | None, progress) -> dict:
-    """Chunks until settled, failed or max_steps, as the LAMMPS worker does; checkpoints restart.a.npz
-    and restart.b.npz alternately, then checkpoint.json naming the good one."""
+    """Chunks until settled, failed or max_steps, by the same rules as the LAMMPS worker
+    (fibreflow.pour_rules); checkpoints restart.a.npz and restart.b.npz alternately, then
+    checkpoint.json naming the good one."""
+    from ...pour_rules import PourMonitor
+
     box = np.array(plan["box"])
-    st = resume or {}
-    held, worst = st.get("held", 0), st.get("worst", 0.0)
-    worst_strain, warned = st.get("worst_strain", 0.0), st.get("warned", False)
-    warned_joint = st.get("warned_joint", False)
-    chunks, which = st.get("chunks", 0), st.get("next_file", "a")
-    fill_end, ke_peak = st.get("fill_end_step"), st.get("ke_peak", 0.0)
-    n_layers, done = len(plan["layers"]), st.get("layers_released", 1)
-    last_release = st.get("last_release_step", 0)
-    release_steps = list(st.get("release_steps", []))
-    worst_bend, worst_twist = st.get("worst_bend", 0.0), st.get("worst_twist", 0.0)
-    warnings = list(st.get("warnings", []))
-    if fill_end is not None:
-        state.prm[P_WLIM] = plan["omega_settle"] if plan["omega_settle"] > 0 else math.inf
+    mon = PourMonitor.resume(plan, resume)
+    ex = mon.extra
+    for k in ("worst_bend", "worst_twist"):
+        ex.setdefault(k, 0.0)
+    ex.setdefault("warned_joint", False)
+    settle_limit = plan["omega_settle"] if plan["omega_settle"] > 0 else math.inf
+    if mon.fill_end_step is not None:
+        state.prm[P_WLIM] = settle_limit
     if not resume:
         dump.append_frame(out / rd.DUMP, state, box)
     status, reason = "max_time", "max_time reached before the bed was at rest"
@@ -119,69 +117,39 @@ def drive(state: State, plan: dict, out: Path, v_release: np.ndarray, resume: di
         n = min(plan["chunk_steps"], plan["max_steps"] - state.step)
         state.stats[:4] = 0.0
         state.run(n)
-        chunks += 1
         ke, vmax = _speeds(state)
-        ov = float(state.stats[0])
-        worst = max(worst, ov)
-        worst_strain = max(worst_strain, float(state.stats[1]))
-        worst_bend, worst_twist = max(worst_bend, float(state.stats[2])), max(worst_twist, float(state.stats[3]))
-        t = state.step * plan["timestep"]
-        progress(state.step, t, ke, vmax, ov)
-        if chunks % plan["dump_chunks"] == 0:
+        ov, bend, twist = float(state.stats[0]), float(state.stats[2]), float(state.stats[3])
+        ex["worst_bend"], ex["worst_twist"] = max(ex["worst_bend"], bend), max(ex["worst_twist"], twist)
+        progress(state.step, state.step * plan["timestep"], ke, vmax, ov)
+        failed = mon.observe(state.step, ke, vmax, ov, float(state.stats[1]), strain_name="joint opening (of d/2)")
+        if mon.chunks % plan["dump_chunks"] == 0:
             dump.append_frame(out / rd.DUMP, state, box)
-        if not (math.isfinite(ke) and math.isfinite(vmax)):
-            status, reason = "failed", f"non-finite kinetic energy or speed at step {state.step}"
+        if failed:
+            status, reason = "failed", failed
             break
-        if ov > plan["max_overlap"]:
-            status, reason = "failed", (f"overlap {ov:.3g} d at step {state.step} exceeds run.max_overlap = "
-                                        f"{plan['max_overlap']:g}")
-            break
-        if ov > plan["warn_overlap"] and not warned:
-            warnings.append(f"overlap {ov:.3g} d above the design value 0.05 d at step {state.step}")
-            warned = True
-        if worst_strain > plan["max_bond_strain"]:
-            status, reason = "failed", (f"joint opening {worst_strain:.3g} (of d/2) at step {state.step} exceeds "
-                                        f"run.max_bond_strain = {plan['max_bond_strain']:g}")
-            break
-        if not warned_joint and (state.stats[2] > plan["warn_bend"] or state.stats[3] > plan["warn_twist"]):
-            warnings.append(f"a joint bent {math.degrees(state.stats[2]):.3g} deg and twisted "
-                            f"{math.degrees(state.stats[3]):.3g} deg at step {state.step}, past run.warn_joint_bend_deg "
-                            "or run.warn_joint_twist_deg")
-            warned_joint = True
-        filling = done < n_layers
-        # the last layer has landed: the next one
-        if filling and ke < plan["release_ke"] and state.step - last_release >= plan["release_min_steps"]:
-            _release(state, plan, done, v_release)
-            last_release = state.step
-            release_steps.append(state.step)
-            done += 1
-            ke_peak = 0.0
-        ke_peak = max(ke_peak, ke)
-        if fill_end is None and not filling and ke < plan["fill_end_fraction"] * ke_peak:
-            fill_end = state.step  # the fill is over: from now on the settle limit
-            state.prm[P_WLIM] = plan["omega_settle"] if plan["omega_settle"] > 0 else math.inf
-        settled = not filling and ke < plan["ke_per_fibre"] and vmax < plan["max_speed"]
-        held = held + n if settled else 0
-        if held >= plan["hold_steps"]:
+        if not ex["warned_joint"] and (bend > plan["warn_bend"] or twist > plan["warn_twist"]):
+            mon.warn(f"a joint bent {math.degrees(bend):.3g} deg and twisted {math.degrees(twist):.3g} deg at step "
+                     f"{state.step}, past run.warn_joint_bend_deg or run.warn_joint_twist_deg")
+            ex["warned_joint"] = True
+        filling = mon.filling
+        if mon.release_due(state.step, ke):
+            _release(state, plan, mon.layers_released, v_release)
+            mon.released(state.step)
+        if mon.fill_over(state.step, ke, filling):
+            state.prm[P_WLIM] = settle_limit  # from now on the settle limit
+        if mon.settled(n, ke, vmax, filling):
             status, reason = "settled", ""
             break
-        if chunks % plan["checkpoint_chunks"] == 0 and state.step < plan["max_steps"]:
-            name = f"restart.{which}.npz"
-            state.save(out / name)
-            which = "b" if which == "a" else "a"
-            rd.write_json(out / rd.CHECKPOINT, {
-                "file": name, "step": state.step, "held": held, "worst": worst, "worst_strain": worst_strain,
-                "warned": warned, "warned_joint": warned_joint, "chunks": chunks, "next_file": which,
-                "fill_end_step": fill_end, "ke_peak": ke_peak, "layers_released": done, "last_release_step": last_release, "release_steps": release_steps,
-                "worst_bend": worst_bend, "worst_twist": worst_twist, "warnings": warnings})
-    if chunks % plan["dump_chunks"] != 0:  # the last state is always in the dump
+        if mon.checkpoint_due(state.step):
+            ck = mon.checkpoint("restart", ".npz", state.step)
+            state.save(out / ck["file"])
+            rd.write_json(out / rd.CHECKPOINT, ck)
+    if mon.chunks % plan["dump_chunks"] != 0:  # the last state is always in the dump
         dump.append_frame(out / rd.DUMP, state, box)
     dump.write_final(out / rd.FINAL_DUMP, state, box)
-    return {"status": status, "reason": reason, "steps": state.step, "max_overlap_over_d": worst,
-            "max_bond_strain": worst_strain, "max_joint_bend_deg": math.degrees(worst_bend),
-            "max_joint_twist_deg": math.degrees(worst_twist), "overlap_warning": warned,
-            "fill_end_time": None if fill_end is None else fill_end * plan["timestep"],
-            "layers_released": done, "layers": n_layers, "release_steps": release_steps, "warnings": warnings}
+    res = mon.result(status, reason, state.step)
+    res.update(max_joint_bend_deg=math.degrees(ex["worst_bend"]), max_joint_twist_deg=math.degrees(ex["worst_twist"]))
+    return res
 
 
 def snapshot(state: State, plan: dict, path: Path) -> str:

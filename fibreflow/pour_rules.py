@@ -1,0 +1,115 @@
+"""The pour's rules at each check, the same for both engines: the stops, the overlap warning, when
+the next layer is released, when the fill ends, when the bed is at rest, and what a checkpoint
+keeps. An engine's driver measures, asks ``PourMonitor`` and acts (docs/model.md, "Pouring")."""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+
+@dataclass
+class PourMonitor:
+    plan: dict
+    held: int = 0  # steps the bed has been at rest
+    worst: float = 0.0  # worst overlap / d
+    worst_strain: float = 0.0
+    warned: bool = False  # the overlap passed the design value 0.05 d
+    chunks: int = 0
+    next_file: str = "a"
+    fill_end_step: int | None = None
+    ke_peak: float = 0.0  # since the last release
+    layers_released: int = 1
+    last_release_step: int = 0
+    release_steps: list = field(default_factory=list)
+    warnings: list = field(default_factory=list)
+    extra: dict = field(default_factory=dict)  # an engine's own counters, kept in checkpoints
+
+    @classmethod
+    def resume(cls, plan: dict, state: dict | None) -> "PourMonitor":
+        """A monitor with the counters of a checkpoint (checkpoint.json), or a fresh one."""
+        state = dict(state or {})
+        for k in ("file", "step", "plan"):
+            state.pop(k, None)
+        return cls(plan, **state)
+
+    @property
+    def n_layers(self) -> int:
+        return len(self.plan["layers"])
+
+    @property
+    def filling(self) -> bool:
+        """Layers are still parked."""
+        return self.layers_released < self.n_layers
+
+    @property
+    def n_released(self) -> int:
+        return sum(l["n_fibres"] for l in self.plan["layers"][: self.layers_released])
+
+    def warn(self, message: str) -> None:
+        self.warnings.append(message)
+
+    def observe(self, step: int, ke: float, vmax: float, overlap: float, strain: float = 0.0,
+                strain_name: str = "bond strain") -> str | None:
+        """Record one check; the reason to stop the run as failed, or None."""
+        p = self.plan
+        self.chunks += 1
+        self.worst = max(self.worst, overlap)
+        self.worst_strain = max(self.worst_strain, strain)
+        if not (math.isfinite(ke) and math.isfinite(vmax)):
+            return f"non-finite kinetic energy or speed at step {step}"
+        if overlap > p["max_overlap"]:
+            return f"overlap {overlap:.3g} d at step {step} exceeds run.max_overlap = {p['max_overlap']:g}"
+        if overlap > p["warn_overlap"] and not self.warned:
+            self.warn(f"overlap {overlap:.3g} d above the design value 0.05 d at step {step}")
+            self.warned = True
+        if self.worst_strain > p["max_bond_strain"]:
+            return (f"{strain_name} {self.worst_strain:.3g} at step {step} exceeds "
+                    f"run.max_bond_strain = {p['max_bond_strain']:g}")
+        return None
+
+    def release_due(self, step: int, ke: float) -> bool:
+        """The last layer has landed (kinetic energy per fibre below the bound, and it has had the
+        time to fall its drop height): release the next."""
+        return (self.filling and ke < self.plan["release_ke"]
+                and step - self.last_release_step >= self.plan.get("release_min_steps", 0))
+
+    def released(self, step: int) -> None:
+        self.layers_released += 1
+        self.last_release_step = step
+        self.release_steps.append(step)
+        self.ke_peak = 0.0
+
+    def fill_over(self, step: int, ke: float, filling: bool) -> bool:
+        """True once, at the check where the fill ends: no layer was parked at this check and the
+        kinetic energy per fibre has fallen below fill_end_fraction of its peak."""
+        self.ke_peak = max(self.ke_peak, ke)
+        if self.fill_end_step is None and not filling and ke < self.plan["fill_end_fraction"] * self.ke_peak:
+            self.fill_end_step = step
+            return True
+        return False
+
+    def settled(self, n: int, ke: float, vmax: float, filling: bool) -> bool:
+        """The bed has been at rest (kinetic energy per fibre and fastest speed below their bounds)
+        for settle.hold_time."""
+        p = self.plan
+        at_rest = not filling and ke < p["ke_per_fibre"] and vmax < p["max_speed"]
+        self.held = self.held + n if at_rest else 0
+        return self.held >= p["hold_steps"]
+
+    def checkpoint_due(self, step: int) -> bool:
+        return self.chunks % self.plan["checkpoint_chunks"] == 0 and step < self.plan["max_steps"]
+
+    def checkpoint(self, prefix: str, suffix: str, step: int) -> dict:
+        """The next checkpoint's file name and everything checkpoint.json keeps; alternates a and b."""
+        name = f"{prefix}.{self.next_file}{suffix}"
+        self.next_file = "b" if self.next_file == "a" else "a"
+        state = {k: v for k, v in asdict(self).items() if k != "plan"}
+        return {"file": name, "step": step, **state}
+
+    def result(self, status: str, reason: str, steps: int) -> dict:
+        p = self.plan
+        return {"status": status, "reason": reason, "steps": steps, "max_overlap_over_d": self.worst,
+                "max_bond_strain": self.worst_strain, "overlap_warning": self.warned,
+                "fill_end_time": None if self.fill_end_step is None else self.fill_end_step * p["timestep"],
+                "layers_released": self.layers_released, "layers": self.n_layers,
+                "release_steps": self.release_steps, "warnings": self.warnings}
