@@ -1,0 +1,62 @@
+"""The pour's rules at each check (fibreflow.pour_rules), without an engine."""
+import math
+
+from fibreflow.pour_rules import PourMonitor
+
+
+def _plan(**over):
+    plan = {"layers": [{"n_fibres": 10}, {"n_fibres": 10}, {"n_fibres": 5}], "timestep": 1e-4,
+            "max_overlap": 0.25, "warn_overlap": 0.05, "max_bond_strain": 0.5, "release_ke": 1.0,
+            "release_min_steps": 100, "fill_end_fraction": 0.02, "ke_per_fibre": 1e-7, "max_speed": 0.01,
+            "hold_steps": 300, "checkpoint_chunks": 2, "max_steps": 10**6}
+    plan.update(over)
+    return plan
+
+
+def test_stops_and_warning():
+    m = PourMonitor(_plan())
+    assert m.observe(10, 1.0, 1.0, 0.01) is None and not m.warned
+    assert m.observe(20, 1.0, 1.0, 0.06) is None and m.warned and len(m.warnings) == 1
+    assert m.observe(30, 1.0, 1.0, 0.07) is None and len(m.warnings) == 1  # warned once
+    assert "run.max_overlap = 0.25" in m.observe(40, 1.0, 1.0, 0.3)
+    assert m.worst == 0.3
+    assert "non-finite" in PourMonitor(_plan()).observe(1, math.nan, 1.0, 0.0)
+    assert "joint opening 0.6" in PourMonitor(_plan()).observe(1, 1.0, 1.0, 0.0, 0.6, strain_name="joint opening")
+
+
+def test_release_waits_for_the_energy_and_the_fall():
+    m = PourMonitor(_plan())
+    assert m.n_released == 10 and m.filling
+    assert not m.release_due(50, 0.5)  # low energy, but not yet fallen its height
+    assert not m.release_due(150, 2.0)  # fallen, still moving
+    assert m.release_due(150, 0.5)
+    m.released(150)
+    assert m.n_released == 20 and m.release_steps == [150] and m.ke_peak == 0.0
+    assert not m.release_due(200, 0.5) and m.release_due(250, 0.5)
+    m.released(250)
+    assert not m.filling and not m.release_due(10**5, 0.0)
+
+
+def test_fill_ends_once_and_settling_holds():
+    m = PourMonitor(_plan(layers=[{"n_fibres": 10}]))
+    assert not m.fill_over(10, 1.0, False)  # the peak
+    assert not m.fill_over(20, 0.5, False)
+    assert m.fill_over(30, 0.01, False) and m.fill_end_step == 30
+    assert not m.fill_over(40, 0.0, False)  # once
+    assert not m.settled(100, 1e-8, 0.001, False)
+    assert not m.settled(100, 1e-6, 0.001, False) and m.held == 0  # moved again: the hold starts over
+    assert not m.settled(200, 1e-8, 0.001, False)
+    assert m.settled(100, 1e-8, 0.001, False)
+
+
+def test_checkpoint_alternates_and_resumes():
+    m = PourMonitor(_plan())
+    m.observe(10, 1.0, 1.0, 0.06)
+    assert not m.checkpoint_due(10)
+    m.observe(20, 1.0, 1.0, 0.0)
+    assert m.checkpoint_due(20)
+    ck = m.checkpoint("restart", ".npz", 20)
+    assert ck["file"] == "restart.a.npz" and ck["step"] == 20 and ck["next_file"] == "b"
+    assert m.checkpoint("restart", ".npz", 40)["file"] == "restart.b.npz"
+    again = PourMonitor.resume(_plan(), ck)
+    assert again.chunks == 2 and again.warned and again.worst == 0.06 and again.next_file == "b"
