@@ -33,8 +33,13 @@ def _numba_cache_dir() -> None:
     h = hashlib.sha256()
     for f in sorted([here / "geometry.py", *here.glob("analysis/*.py"), *here.glob("engines/reference/*.py")]):
         h.update(f.read_bytes())
-    base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
-    os.environ["NUMBA_CACHE_DIR"] = str(base / "fibreflow" / f"numba-{h.hexdigest()[:12]}")
+    try:
+        base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
+        cache = base / "fibreflow" / f"numba-{h.hexdigest()[:12]}"
+        cache.mkdir(parents=True, exist_ok=True)
+    except (OSError, RuntimeError):  # no writable home: numba's own places (beside the sources)
+        return
+    os.environ["NUMBA_CACHE_DIR"] = str(cache)
 
 
 _numba_cache_dir()
