@@ -28,6 +28,8 @@ VARIANTS = {
     "near_fast": ("released 0.2 L above the bed at 3.13 m/s: tall_5L's impact speed at lambda 10",
                   {"pour": {"initial_speed": 3.13}}),
     "paper_dt": ("the paper's time step 4.1e-5 s instead of the auto step (5.7e-5 s here)", {"run": {"timestep": 4.1e-5}}),
+    "release_early": ("the next layer released when the kinetic energy is down to 0.3 of a fibre's impact energy, not 0.1",
+                      {"pour": {"release_fraction": 0.3}}),
     "dumps_rare": ("one dump frame per 5 s of simulated time instead of per 0.5 s", {"run": {"dump_interval": 5.0}}),
 }
 
