@@ -103,13 +103,10 @@ def run_scene(scene: Scene, out: Path, ranks: int = 1, force: bool = False) -> d
 
 
 def resumable(out: Path, scene: Scene) -> dict | None:
-    """The checkpoint of an interrupted pour of this very scene, or None."""
-    ck = out / rd.CHECKPOINT
-    if not ck.exists() or not (out / rd.SCENE).exists() or (out / rd.SCENE).read_text() != scene.to_toml():
-        return None
-    state = json.loads(ck.read_text())
-    needed = [state["file"]] + ([state["file"] + ".rigid"] if scene["fibre"]["model"] == "rigid" else [])
-    return state if all((out / f).exists() for f in needed) else None
+    """The checkpoint of an interrupted pour of this very scene, or None. A rigid run also needs
+    LAMMPS's body file beside its restart file."""
+    rigid = scene["fibre"]["model"] == "rigid"
+    return rd.resumable_checkpoint(out, scene.to_toml(), ("", ".rigid") if rigid else ("",))
 
 
 def _resume_pour(scene: Scene, out: Path, ranks: int, state: dict) -> dict:

@@ -62,3 +62,14 @@ def read_summary(rundir: Path) -> dict | None:
     if not p.exists():
         return None
     return json.loads(p.read_text())
+
+
+def resumable_checkpoint(rundir: Path, scene_toml: str, suffixes: tuple[str, ...] = ("",)) -> dict | None:
+    """checkpoint.json of an interrupted run of this very scene (its scene.toml is ``scene_toml``)
+    whose restart file exists with each of ``suffixes`` appended, or None."""
+    rundir = Path(rundir)
+    ck, sc = rundir / CHECKPOINT, rundir / SCENE
+    if not ck.exists() or not sc.exists() or sc.read_text() != scene_toml:
+        return None
+    state = json.loads(ck.read_text())
+    return state if all((rundir / (state["file"] + x)).exists() for x in suffixes) else None

@@ -3,7 +3,6 @@ fill and settling rules and checks as the LAMMPS engine's worker (docs/model.md,
 with dumps, checkpoints and summary in the same run-directory layout (docs/files.md)."""
 from __future__ import annotations
 
-import json
 import math
 import time
 from pathlib import Path
@@ -190,6 +189,8 @@ def run_pour(scene: Scene, out: Path, summary: dict, resume: dict | None) -> dic
         for stale in (rd.CHECKPOINT, rd.DUMP, rd.FINAL_DUMP, *CHECKPOINT_FILES):
             (out / stale).unlink(missing_ok=True)
     rd.write_json(out / rd.PLAN, plan)
+    summary.update(timestep=plan["timestep"], timestep_governs=plan["timestep_governs"],
+                   timestep_limits=plan["timestep_limits"])
     first = state.step
     bar, progress = pour_bar(scene.name, plan["timestep"], plan["max_steps"], first)
 
@@ -218,11 +219,3 @@ def run_pour(scene: Scene, out: Path, summary: dict, resume: dict | None) -> dic
 
         summary.update(analyse(out))
     return summary
-
-
-def resumable(out: Path, scene: Scene) -> dict | None:
-    ck = out / rd.CHECKPOINT
-    if not ck.exists() or not (out / rd.SCENE).exists() or (out / rd.SCENE).read_text() != scene.to_toml():
-        return None
-    state = json.loads(ck.read_text())
-    return state if (out / state["file"]).exists() else None

@@ -33,7 +33,7 @@ def base_summary(scene: Scene) -> dict:
 def run_reference(scene: Scene, out: Path, force: bool = False) -> dict:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    resume = None if force or scene.kind != "pour" else pour.resumable(out, scene)
+    resume = None if force or scene.kind != "pour" else rd.resumable_checkpoint(out, scene.to_toml())
     rd.atomic_write(out / rd.SCENE, scene.to_toml())
     summary = base_summary(scene)
     if scene.kind == "bend":
@@ -41,9 +41,6 @@ def run_reference(scene: Scene, out: Path, force: bool = False) -> dict:
     elif scene.kind == "torsion":
         summary = single.run_torsion(scene, out, summary)
     else:
-        _, _, plan, _ = pour.initial_state(scene)
-        summary.update(timestep=plan["timestep"], timestep_governs=plan["timestep_governs"],
-                       timestep_limits=plan["timestep_limits"])
         return pour.run_pour(scene, out, summary, resume)
     rd.write_json(out / rd.SUMMARY, summary)
     return summary
