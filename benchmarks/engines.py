@@ -14,10 +14,10 @@ import argparse
 import statistics
 from pathlib import Path
 
-from scipy import stats
+from _study import ci95, emit, variant
 
 from fibreflow.run import run_scene
-from fibreflow.scene import load_scene, resolve
+from fibreflow.scene import load_scene
 
 CASES = {  # name: (engine, fibre overrides)
     "lammps flexible": ("lammps", {"model": "flexible"}),
@@ -29,18 +29,7 @@ CASES = {  # name: (engine, fibre overrides)
 
 def case_scene(base: dict, case: str, seed: int):
     engine, fibre = CASES[case]
-    raw = {k: (dict(v) if isinstance(v, dict) else v) for k, v in base.items()}
-    raw["fibre"] = {**raw.get("fibre", {}), **fibre}
-    raw.update(engine=engine, seed=seed, name=f"{base['name']}_{case.replace(' ', '_')}_s{seed}")
-    return resolve(raw)
-
-
-def ci95(xs: list[float]) -> str:
-    if len(xs) < 2:
-        return f"{xs[0]:.3f}" if xs else "-"
-    m, s = statistics.mean(xs), statistics.stdev(xs)
-    half = stats.t.ppf(0.975, len(xs) - 1) * s / len(xs) ** 0.5
-    return f"{m:.3f} ± {half:.3f}"
+    return variant(base, {"fibre": fibre}, f"{base['name']}_{case.replace(' ', '_')}_s{seed}", engine=engine, seed=seed)
 
 
 def main() -> None:
@@ -81,10 +70,7 @@ def main() -> None:
     if "reference flexible" in speed and "lammps rigid" in speed:
         lines.append(f"- reference flexible against the LAMMPS rigid chain: "
                      f"{speed['reference flexible'] / speed['lammps rigid']:.1f}x")
-    text = "\n".join(lines)
-    print(text)
-    if args.report:
-        Path(args.report).write_text(text + "\n")
+    emit("\n".join(lines), args.report)
 
 
 if __name__ == "__main__":

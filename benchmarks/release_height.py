@@ -14,17 +14,10 @@ import argparse
 import statistics
 from pathlib import Path
 
-from scipy import stats
+from _study import ci95, emit, variant
 
 from fibreflow.run import run_scene
-from fibreflow.scene import load_scene, resolve
-
-
-def ci95(xs: list[float]) -> str:
-    if len(xs) < 2:
-        return f"{xs[0]:.3f}" if xs else "-"
-    half = stats.t.ppf(0.975, len(xs) - 1) * statistics.stdev(xs) / len(xs) ** 0.5
-    return f"{statistics.mean(xs):.3f} ± {half:.3f}"
+from fibreflow.scene import load_scene
 
 
 def main() -> None:
@@ -42,12 +35,8 @@ def main() -> None:
     for h in args.heights:
         rs = []
         for seed in args.seeds:
-            raw = {k: (dict(v) if isinstance(v, dict) else v) for k, v in base.items()}
-            raw["pour"] = {**raw["pour"], "drop_height": h}
-            if args.max_time:
-                raw["run"] = {**raw["run"], "max_time": args.max_time}
-            raw.update(engine=args.engine, seed=seed, name=f"{base['name']}_{args.engine}_h{h:g}_s{seed}")
-            sc = resolve(raw)
+            over = {"pour": {"drop_height": h}, **({"run": {"max_time": args.max_time}} if args.max_time else {})}
+            sc = variant(base, over, f"{base['name']}_{args.engine}_h{h:g}_s{seed}", engine=args.engine, seed=seed)
             rs.append(run_scene(sc, Path(args.out) / sc.name))
         ok = [r for r in rs if r.get("status") == "settled" and "vf_sensor" in r]
         u0 = base["pour"]["initial_speed"]
@@ -64,9 +53,7 @@ def main() -> None:
         "| release height | impact speed (m/s) | settled | vf sensor | vf bed | S | mean angle (deg) | "
         "median wall time (s) | median worst overlap (d) |",
         "|---|---|---|---|---|---|---|---|---|", *rows])
-    print(text)
-    if args.report:
-        Path(args.report).write_text(text + "\n")
+    emit(text, args.report)
 
 
 if __name__ == "__main__":

@@ -14,8 +14,10 @@ import statistics
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+from _study import emit, mean_sd, variant
+
 from fibreflow.run import run_scene
-from fibreflow.scene import load_scene, resolve
+from fibreflow.scene import load_scene
 
 # name: (what it changes, scene overrides)
 VARIANTS = {
@@ -34,15 +36,6 @@ VARIANTS = {
 }
 
 
-def variant_scene(base: dict, over: dict, seed: int, name: str):
-    raw = {k: (dict(v) if isinstance(v, dict) else v) for k, v in base.items()}
-    for sec, vals in over.items():
-        raw[sec] = {**raw.get(sec, {}), **vals}
-    raw["seed"] = seed
-    raw["name"] = f"{base['name']}_{name}_s{seed}"
-    return resolve(raw)
-
-
 def main() -> None:
     a = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     a.add_argument("--scene", default=str(Path(__file__).parents[1] / "runs" / "pour_small.toml"))
@@ -57,7 +50,7 @@ def main() -> None:
 
     def one(job):
         v, seed = job
-        sc = variant_scene(base, VARIANTS[v][1], seed, v)
+        sc = variant(base, VARIANTS[v][1], f"{base['name']}_{v}_s{seed}", seed=seed)
         return v, seed, run_scene(sc, Path(args.out) / sc.name)
 
     with ThreadPoolExecutor(max_workers=args.workers) as pool:  # each run is its own LAMMPS process
@@ -69,18 +62,12 @@ def main() -> None:
         ok = [r for r in rs if r.get("status") == "settled" and "vf_sensor" in r]
 
         def ms(key):
-            xs = [r[key] for r in ok]
-            if not xs:
-                return "-"
-            return f"{statistics.mean(xs):.3f} ± {statistics.stdev(xs):.3f}" if len(xs) > 1 else f"{xs[0]:.3f}"
+            return mean_sd([r[key] for r in ok])
 
         wall = statistics.median([r["wall_time_s"] for r in rs]) if rs else float("nan")
         lines.append(f"| {v} | {VARIANTS[v][0]} | {len(ok)}/{len(rs)} | {ms('vf_sensor')} | {ms('vf_bed')} | "
                      f"{ms('s2')} | {wall:.0f} |")
-    text = "\n".join(lines)
-    print(text)
-    if args.report:
-        Path(args.report).write_text(text + "\n")
+    emit("\n".join(lines), args.report)
 
 
 if __name__ == "__main__":
