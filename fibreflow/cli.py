@@ -5,6 +5,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from .errors import FibreflowError
 from .scene import SceneError, base_case_toml, load_scene
 
 
@@ -121,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     a = build_parser().parse_args(argv)
     try:
         return a.func(a)
-    except SceneError as e:
+    except FibreflowError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
 

@@ -4,7 +4,9 @@ keeps. An engine's driver measures, asks ``PourMonitor`` and acts (docs/model.md
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
+
+from .errors import RunFileError, shown
 
 
 @dataclass
@@ -26,11 +28,16 @@ class PourMonitor:
 
     @classmethod
     def resume(cls, plan: dict, state: dict | None) -> "PourMonitor":
-        """A monitor with the counters of a checkpoint (checkpoint.json), or a fresh one."""
+        """A monitor with the counters of a checkpoint (checkpoint.json, validated by
+        ``check_checkpoint``), or a fresh one."""
         state = dict(state or {})
-        for k in ("file", "step", "plan"):
+        for k in ("file", "step"):
             state.pop(k, None)
-        return cls(plan, **state)
+        mon = cls(plan, **state)
+        if mon.layers_released > mon.n_layers:
+            raise RunFileError(f"checkpoint.json: layers_released = {mon.layers_released}: beyond this scene's "
+                               f"{mon.n_layers} layers")
+        return mon
 
     @property
     def n_layers(self) -> int:
@@ -113,3 +120,71 @@ class PourMonitor:
                 "fill_end_time": None if self.fill_end_step is None else self.fill_end_step * p["timestep"],
                 "layers_released": self.layers_released, "layers": self.n_layers,
                 "release_steps": self.release_steps, "warnings": self.warnings}
+
+
+# what checkpoint.json may hold, besides "file" and "step": the monitor's counters, and the engines'
+# own counters in "extra" (the reference engine's worst joint bend and twist)
+_COUNTERS = {"held": "count", "worst": "number", "worst_strain": "number", "warned": "bool", "chunks": "count",
+             "next_file": ("a", "b"), "fill_end_step": "count|null", "ke_peak": "number",
+             "layers_released": "count", "last_release_step": "count", "release_steps": "counts",
+             "warnings": "texts", "extra": "extra"}
+_EXTRA = {"worst_bend": "number", "worst_twist": "number", "warned_joint": "bool"}
+assert set(_COUNTERS) == {f.name for f in fields(PourMonitor)} - {"plan"}
+
+
+def _check(where: str, key: str, kind, v):
+    def bad(why: str):
+        return RunFileError(f"{where}: {shown(key)} = {shown(repr(v))}: {why}")
+
+    if isinstance(kind, tuple):
+        if v not in kind:
+            raise bad("allowed: one of " + ", ".join(map(repr, kind)))
+    elif kind == "bool":
+        if not isinstance(v, bool):
+            raise bad("allowed: true or false")
+    elif kind in ("count", "count|null"):
+        if v is None and kind == "count|null":
+            return
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            raise bad("allowed: an integer >= 0" + (" or null" if kind == "count|null" else ""))
+    elif kind == "number":
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            raise bad("allowed: a finite number >= 0")
+    elif kind == "counts":
+        if not isinstance(v, list):
+            raise bad("allowed: a list of integers >= 0")
+        for x in v:
+            _check(where, key + "[]", "count", x)
+    elif kind == "texts":
+        if not isinstance(v, list) or not all(isinstance(x, str) and len(x) <= 1000 and x.isprintable() for x in v):
+            raise bad("allowed: a list of printable texts of at most 1000 characters")
+    elif kind == "extra":
+        if not isinstance(v, dict):
+            raise bad("allowed: a table")
+        for k, x in v.items():
+            if k not in _EXTRA:
+                raise bad(f"unknown key {shown(k)!r}; allowed: " + ", ".join(_EXTRA))
+            _check(where, f"extra.{k}", _EXTRA[k], x)
+
+
+def check_checkpoint(state: object, files: tuple[str, ...], max_steps: int | None = None,
+                     where: str = "checkpoint.json") -> dict:
+    """A checkpoint as read back from a run directory, checked like a scene file: a table with
+    "file" (one of ``files``, the restart names fibreflow writes), "step" and every counter of the
+    monitor, each of its type and range; raises RunFileError naming the key otherwise. Nothing
+    from it reaches a deck, the shell or the file system unchecked."""
+    if not isinstance(state, dict):
+        raise RunFileError(f"{where}: expected a table of keys, got {type(state).__name__}")
+    for k in state:
+        if k not in _COUNTERS and k not in ("file", "step"):
+            raise RunFileError(f"{where}: {shown(k)!r} is not a known key; allowed: file, step, " + ", ".join(_COUNTERS))
+    for k in ("file", "step", *_COUNTERS):
+        if k not in state:
+            raise RunFileError(f"{where}: the key {k!r} is missing")
+    _check(where, "file", tuple(files), state["file"])
+    _check(where, "step", "count", state["step"])
+    if max_steps is not None and state["step"] > max_steps:
+        raise RunFileError(f"{where}: step = {state['step']}: beyond the run's {max_steps} steps")
+    for k, kind in _COUNTERS.items():
+        _check(where, k, kind, state[k])
+    return dict(state)

@@ -2,10 +2,30 @@
 fibreflow.templates). StrictUndefined: a value the template needs and was not given is an error."""
 from __future__ import annotations
 
+import re
 from functools import lru_cache
 from importlib.resources import files
 
 import jinja2
+
+from .errors import FibreflowError
+
+# a value printed into a deck: printable ASCII without the characters LAMMPS gives a meaning to
+# (newline ends a command, & continues it, $ substitutes, quotes group words, # comments)
+_SAFE = re.compile(r"[ -~]*")
+_UNSAFE = set("$&\"'#;")
+
+
+class DeckValueError(FibreflowError):
+    """A value that could carry a LAMMPS command reached a template."""
+
+
+def _finalize(v):
+    """Every {{ value }} of every template passes here: a string that could end or change a LAMMPS
+    command is refused, whatever file it came from (the second guard after validation)."""
+    if isinstance(v, str) and (not _SAFE.fullmatch(v) or _UNSAFE & set(v)):
+        raise DeckValueError(f"refused to write {v!r} into a LAMMPS deck: it could change the command")
+    return v
 
 
 def _num(v) -> str:
@@ -21,7 +41,8 @@ def _num(v) -> str:
 def environment() -> jinja2.Environment:
     loader = jinja2.FileSystemLoader(str(files("fibreflow.templates")))
     env = jinja2.Environment(loader=loader, undefined=jinja2.StrictUndefined, keep_trailing_newline=True,
-                             trim_blocks=True, lstrip_blocks=True, autoescape=False)
+                             trim_blocks=True, lstrip_blocks=True, autoescape=False,
+                             finalize=_finalize)
     env.filters["num"] = _num
     env.filters["nums"] = lambda vs: " ".join(_num(v) for v in vs)
     return env

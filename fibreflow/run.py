@@ -106,7 +106,7 @@ def resumable(out: Path, scene: Scene) -> dict | None:
     """The checkpoint of an interrupted pour of this very scene, or None. A rigid run also needs
     LAMMPS's body file beside its restart file."""
     rigid = scene["fibre"]["model"] == "rigid"
-    return rd.resumable_checkpoint(out, scene.to_toml(), ("", ".rigid") if rigid else ("",))
+    return rd.resumable_checkpoint(out, scene.to_toml(), "lammps", ("", ".rigid") if rigid else ("",))
 
 
 def _resume_pour(scene: Scene, out: Path, ranks: int, state: dict) -> dict:

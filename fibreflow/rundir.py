@@ -10,6 +10,8 @@ import os
 import tempfile
 from pathlib import Path
 
+from .errors import RunFileError, shown
+
 DECK = "in.lammps"
 DATA = "data.fibres"
 RIGID = "rigid_bodies.txt"
@@ -57,19 +59,47 @@ def write_json(path: Path, data: dict) -> None:
     atomic_write(path, json.dumps(data, indent=2, sort_keys=False, default=_jsonable) + "\n")
 
 
+def _no_constant(name: str):
+    raise ValueError(f"{name} is not a JSON number")
+
+
+def read_json(path: Path) -> object:
+    """A JSON file fibreflow wrote, read back strictly (no NaN); RunFileError names the file."""
+    path = Path(path)
+    try:
+        text = path.read_bytes().decode("utf-8")
+        return json.loads(text, parse_constant=_no_constant)
+    except OSError as e:
+        raise RunFileError(f"{path}: cannot be read: {e.strerror}") from None
+    except UnicodeDecodeError:
+        raise RunFileError(f"{path}: not a text file (not UTF-8)") from None
+    except ValueError as e:
+        raise RunFileError(f"{path}: not valid JSON ({shown(e, 120)}); fibreflow did not write it, or it was cut short") from None
+
+
 def read_summary(rundir: Path) -> dict | None:
     p = Path(rundir) / SUMMARY
     if not p.exists():
         return None
-    return json.loads(p.read_text())
+    s = read_json(p)
+    if not isinstance(s, dict) or not isinstance(s.get("status"), str):
+        raise RunFileError(f"{p}: expected a table with a status; use --force to start the run over")
+    return s
 
 
-def resumable_checkpoint(rundir: Path, scene_toml: str, suffixes: tuple[str, ...] = ("",)) -> dict | None:
-    """checkpoint.json of an interrupted run of this very scene (its scene.toml is ``scene_toml``)
-    whose restart file exists with each of ``suffixes`` appended, or None."""
+# the restart files each engine writes, alternately; a checkpoint may name only these
+RESTART_FILES = {"lammps": ("restart.a", "restart.b"), "reference": ("restart.a.npz", "restart.b.npz")}
+
+
+def resumable_checkpoint(rundir: Path, scene_toml: str, engine: str, suffixes: tuple[str, ...] = ("",)) -> dict | None:
+    """checkpoint.json of an interrupted run of this very scene (its scene.toml is ``scene_toml``),
+    validated (``pour_rules.check_checkpoint``), whose restart file exists with each of
+    ``suffixes`` appended, or None."""
+    from .pour_rules import check_checkpoint
+
     rundir = Path(rundir)
     ck, sc = rundir / CHECKPOINT, rundir / SCENE
     if not ck.exists() or not sc.exists() or sc.read_text() != scene_toml:
         return None
-    state = json.loads(ck.read_text())
-    return state if all((rundir / (state["file"] + x)).exists() for x in suffixes) else None
+    state = check_checkpoint(read_json(ck), RESTART_FILES[engine], where=str(ck))
+    return state if all((rundir / (state["file"] + x)).is_file() for x in suffixes) else None

@@ -20,7 +20,10 @@ except ModuleNotFoundError:  # Python < 3.11
     import tomli as tomllib  # type: ignore
 
 
-class SceneError(ValueError):
+from .errors import FibreflowError
+
+
+class SceneError(FibreflowError):
     """A scene value is missing, unknown, of the wrong type or out of range."""
 
 

@@ -33,7 +33,7 @@ def base_summary(scene: Scene) -> dict:
 def run_reference(scene: Scene, out: Path, force: bool = False) -> dict:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    resume = None if force or scene.kind != "pour" else rd.resumable_checkpoint(out, scene.to_toml())
+    resume = None if force or scene.kind != "pour" else rd.resumable_checkpoint(out, scene.to_toml(), "reference")
     rd.atomic_write(out / rd.SCENE, scene.to_toml())
     summary = base_summary(scene)
     if scene.kind == "bend":
