@@ -1,9 +1,7 @@
-"""fibreflow: packing of rigid and flexible fibres poured into a vessel.
+"""fibreflow: packing of rigid and flexible fibres poured into a vessel (docs/layout.md).
 
-Importing the package makes the LAMMPS shared library loadable without any
-environment variable: the PyPI ``lammps`` wheel links against ``libmpi.so.12``
-from the ``mpich`` wheel but carries no rpath to it, so we load that library
-globally first (see ``fibreflow.engines.lammps_lib``).
+Importing the package loads no engine: the LAMMPS engine loads its library when it starts one
+(fibreflow.engines.lammps.lib), the reference engine compiles its kernels when first used.
 """
 from importlib.metadata import PackageNotFoundError, version as _version
 
@@ -11,10 +9,6 @@ try:
     __version__ = _version("fibreflow")
 except PackageNotFoundError:  # running from a source tree that was not installed
     __version__ = "0.0.0+src"
-
-from .engines.lammps_lib import preload_mpi as _preload_mpi
-
-_preload_mpi()
 
 
 def _numba_cache_dir() -> None:

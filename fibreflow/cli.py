@@ -19,8 +19,11 @@ def _cmd_init(a) -> int:
 
 
 def _cmd_validate(a) -> int:
+    from .run import check
+
     for p in a.scenes:
         s = load_scene(p)
+        check(s)
         print(f"{p}: ok ({s.kind}, {s['fibre']['model']}"
               + (f" {s['fibre']['flex_mode']}" if s['fibre']['model'] == 'flexible' else "") + ")")
     return 0

@@ -164,20 +164,6 @@ def time_step_limits(bodies: list[dict]) -> dict:
 
 
 # ---------------------------------------------------------------- theory: bending
-def cantilever_point_loads(x: np.ndarray, p: np.ndarray, length: float, EI: float, kGA: float | None) -> float:
-    """Tip deflection of a cantilever (clamped at 0, tip at ``length``) under point loads p at x.
-
-    Euler-Bernoulli term P x^2 (3L - x) / (6 EI) plus, when kGA is given, Timoshenko's shear
-    term P x / (kappa G A).
-    """
-    x = np.asarray(x, float)
-    p = np.asarray(p, float)
-    d = np.sum(p * x * x * (3.0 * length - x)) / (6.0 * EI)
-    if kGA:
-        d += np.sum(p * x) / kGA
-    return float(d)
-
-
 def cantilever_uniform(q: float, length: float, EI: float, kGA: float | None, tip_load: float = 0.0) -> float:
     """Tip deflection under a uniform load q (N/m) and a tip load: q L^4/8EI + P L^3/3EI (+ shear)."""
     d = q * length**4 / (8.0 * EI) + tip_load * length**3 / (3.0 * EI)
@@ -251,14 +237,10 @@ def lowest_period(M: np.ndarray, K: np.ndarray) -> float:
 
 
 # ---------------------------------------------------------------- theory: torsion
-def twist_beam(torque: float, axis_length: float, G: float, d: float) -> float:
-    """Static twist of a shaft of length L - d: T (L - d) / (G J)."""
-    return torque * axis_length / (G * polar_moment(d))
-
-
-def twist_joints(torque: float, n_elem: int, L_e: float, G: float, d: float) -> float:
-    """Static twist across n_elem - 1 joints in series: T (n_elem - 1) L_e / (G J)."""
-    return torque * (n_elem - 1) * L_e / (G * polar_moment(d))
+def shaft_twist(torque: float, length: float, G: float, d: float) -> float:
+    """Static twist of a length of shaft under a torque: T length / (G J); length = L - d for a beam
+    chain, (n_elem - 1) L_e across the joints of a joints chain (A2)."""
+    return torque * length / (G * polar_moment(d))
 
 
 def torsion_chain_matrices(inertias, springs) -> tuple[np.ndarray, np.ndarray]:

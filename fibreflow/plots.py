@@ -15,7 +15,7 @@ def plot(rundir: Path) -> list[Path]:
 
     from . import rundir as rd
     from .analysis.analyse import RESULTS
-    from .pour import read_dump_frame
+    from .dumps import read_frame
     from .scene import loads_scene
 
     rundir = Path(rundir)
@@ -52,8 +52,8 @@ def plot(rundir: Path) -> list[Path]:
         a2.set(xlabel="r (m)", ylabel="packing fraction", title="radial profile (H/4 < z < 3H/4)")
         out.append(_save(fig, rundir / "profiles.png"))
 
-    cols, data = read_dump_frame(rundir / rd.FINAL_DUMP)
-    # read_dump_frame gives the file's own coordinates (fibreflow's frame), unlike MDAnalysis
+    cols, data = read_frame(rundir / rd.FINAL_DUMP)
+    # read_frame gives the file's own coordinates (fibreflow's frame), unlike MDAnalysis
     keep = data[:, cols.index("released")] > 0.5 if "released" in cols else slice(None)
     x, z, mol = data[keep, cols.index("x")], data[keep, cols.index("z")], data[keep, cols.index("mol")]
     R = scene["vessel"]["diameter"] / 2

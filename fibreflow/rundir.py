@@ -25,6 +25,9 @@ DUMP = "dump.lammpstrj"
 FINAL_DUMP = "final.dump"
 SNAPSHOT_JPG = "snapshot.jpg"
 SNAPSHOT = "snapshot.png"
+# what a fresh pour removes first: the outputs of an earlier pour in the same directory (both engines)
+POUR_OUTPUTS = (CHECKPOINT, DUMP, FINAL_DUMP, RESULT, "restart.a", "restart.b", "restart.a.rigid", "restart.b.rigid",
+                "restart.a.npz", "restart.b.npz")
 
 
 def atomic_write(path: Path, text: str) -> None:
@@ -93,9 +96,9 @@ RESTART_FILES = {"lammps": ("restart.a", "restart.b"), "reference": ("restart.a.
 
 def resumable_checkpoint(rundir: Path, scene_toml: str, engine: str, suffixes: tuple[str, ...] = ("",)) -> dict | None:
     """checkpoint.json of an interrupted run of this very scene (its scene.toml is ``scene_toml``),
-    validated (``pour_rules.check_checkpoint``), whose restart file exists with each of
+    validated (``plan.rules.check_checkpoint``), whose restart file exists with each of
     ``suffixes`` appended, or None."""
-    from .pour_rules import check_checkpoint
+    from .plan.rules import check_checkpoint
 
     rundir = Path(rundir)
     ck, sc = rundir / CHECKPOINT, rundir / SCENE

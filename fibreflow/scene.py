@@ -288,9 +288,8 @@ def resolve(raw: dict, source: str | None = None) -> Scene:
 
 
 def check_consistency(s: Scene) -> None:
-    """Checks that involve several keys."""
-    from .chain import chain_layout
-
+    """Checks that involve several keys. What needs the fibre's derived quantities (the pour fits
+    the vessel, the engine can build its model) is checked by fibreflow.run.check."""
     f = s["fibre"]
     nu = f["young_modulus"] / (2.0 * f["shear_modulus"]) - 1.0
     if not (-1.0 < nu <= 0.5):
@@ -298,10 +297,6 @@ def check_consistency(s: Scene) -> None:
             f"fibre.shear_modulus = {f['shear_modulus']!r}: with young_modulus = {f['young_modulus']!r} "
             f"Poisson's ratio E/2G - 1 = {nu:.3g}; allowed: G in [E/3, E/2) (ratio in (-1, 0.5])"
         )
-    try:
-        chain_layout(f)
-    except ValueError as e:
-        raise SceneError(str(e)) from None
     if s.kind in ("bend", "torsion"):
         sec = s[s.kind]
         if f["model"] == "rigid":
@@ -314,10 +309,6 @@ def check_consistency(s: Scene) -> None:
         if joints and f["n_elem"] < 3:
             raise SceneError(f"fibre.n_elem = {f['n_elem']}: the {s.kind} test in joints mode needs at least "
                              "two joints; allowed: odd n_elem >= 3")
-    if s.kind == "pour":
-        from .placement import check_pour
-
-        check_pour(s)
     if s.data[""]["engine"] == "reference" and f["model"] == "flexible" and f["flex_mode"] == "beam":
         raise SceneError("fibre.flex_mode = 'beam': the reference engine models a flexible fibre as jointed "
                          "spherocylinders (the paper's Section 2.4); allowed with engine = 'reference': 'joints'")

@@ -22,7 +22,7 @@ def make_scene(**over):
 
 @pytest.fixture
 def lammps_instance():
-    from fibreflow.engines.lammps_lib import new_lammps
+    from fibreflow.engines.lammps.lib import new_lammps
 
     lmp = new_lammps(["-log", "none", "-screen", "none", "-nocite"])
     yield lmp

@@ -3,8 +3,10 @@ import numpy as np
 import pytest
 
 from fibreflow import mechanics as mech
-from fibreflow.build import fibre_model, place_fibres, rigid_infile_text
-from fibreflow.chain import chain_layout, element_body, fibre_body
+from fibreflow.engines.lammps.model import fibre_model
+from fibreflow.engines.lammps.system import place_fibres, rigid_infile_text
+from fibreflow.engines.lammps.chain import chain_layout
+from fibreflow.plan.fibre import element_body, fibre_body
 
 from .conftest import make_scene
 

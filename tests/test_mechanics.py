@@ -69,10 +69,8 @@ def test_reduced_with_clamp():
 
 
 def test_cantilever_formulas():
-    # point loads that sum to a uniform load converge to q L^4 / 8 EI
+    # q L^4 / 8 EI + q L^2 / (2 kGA), and a tip load's P L^3 / 3 EI
     L, EI, q = 1.0, 1.0, 1.0
-    x = (np.arange(2000) + 0.5) / 2000
-    assert mech.cantilever_point_loads(x, np.full(2000, q / 2000), L, EI, None) == pytest.approx(1 / 8, rel=1e-5)
     assert mech.cantilever_uniform(q, L, EI, 2.0) == pytest.approx(1 / 8 + 1 / 4)
     assert mech.cantilever_uniform(0.0, L, EI, None, tip_load=3.0) == pytest.approx(1.0)
 
@@ -88,8 +86,7 @@ def test_link_chain_single_link_is_a_pendulum_spring():
 
 def test_torsion_formulas():
     J = mech.polar_moment(D)
-    assert mech.twist_beam(1e-3, 0.19, 1e7, D) == pytest.approx(1e-3 * 0.19 / (1e7 * J))
-    assert mech.twist_joints(1e-3, 3, 0.19 / 3, 1e7, D) == pytest.approx(1e-3 * 2 * 0.19 / 3 / (1e7 * J))
+    assert mech.shaft_twist(1e-3, 0.19, 1e7, D) == pytest.approx(1e-3 * 0.19 / (1e7 * math.pi * D**4 / 32))
     # many small bodies approach the continuous fixed-free shaft
     n, L, rho, G = 400, 1.0, 1000.0, 1e6
     i = rho * J * L / n

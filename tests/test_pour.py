@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from fibreflow.build import fibre_model
-from fibreflow.chain import fibre_body
-from fibreflow.placement import place
-from fibreflow.pour import read_dump_frame
-from fibreflow.run import run_scene
+from fibreflow.engines.lammps.model import fibre_model
+from fibreflow.plan.fibre import fibre_body
+from fibreflow.plan.fill import place
+from fibreflow.dumps import read_frame as read_dump_frame
+from fibreflow.run import check, run_scene
 from fibreflow.scene import SceneError, resolve
 
 R = 0.105
@@ -106,8 +106,8 @@ def test_initial_fibres_do_not_touch_each_other_or_the_wall():
 
 def test_refuses_more_fibres_than_the_fill_region_holds():
     with pytest.raises(SceneError) as e:
-        resolve({"name": "x", "scene": "pour", "fibre": {"aspect_ratio": 10.0},
-                 "vessel": {"diameter": 0.21, "height": 0.5}, "pour": {"count": 2000}})
+        check(resolve({"name": "x", "scene": "pour", "fibre": {"aspect_ratio": 10.0},
+                       "vessel": {"diameter": 0.21, "height": 0.5}, "pour": {"count": 2000}}))
     msg = str(e.value)
     assert "pour.count = 2000" in msg and "makes a bed up to" in msg and "vessel.height = 0.5" in msg
     assert "allowed: count <=" in msg
@@ -115,7 +115,7 @@ def test_refuses_more_fibres_than_the_fill_region_holds():
 
 def test_refuses_a_vessel_narrower_than_a_fibre():
     with pytest.raises(SceneError) as e:
-        resolve({"name": "x", "scene": "pour", "vessel": {"diameter": 0.015}})
+        check(resolve({"name": "x", "scene": "pour", "vessel": {"diameter": 0.015}}))
     assert "vessel.diameter = 0.015" in str(e.value) and "0.02" in str(e.value)
 
 
@@ -125,7 +125,7 @@ def test_angular_velocity_limit_caps_a_spinning_body(tmp_path, model, lammps_ins
     the fill limit (4 pi) within 1000 steps, without being stopped, and then to the settle limit once
     fibreflow switches v_wlim."""
     from fibreflow import rundir as rd
-    from fibreflow.run import write_inputs
+    from fibreflow.engines.lammps.driver import write_inputs
 
     fib = {"model": "rigid"} if model == "rigid" else {"flex_mode": "joints"}
     raw = pour_scene(count=1, **fib).to_dict()
@@ -177,7 +177,7 @@ def test_angular_velocity_limit_caps_a_spinning_body(tmp_path, model, lammps_ins
 
 
 def test_truncate_dump_keeps_whole_frames_before_the_step(tmp_path):
-    from fibreflow.pour import truncate_dump
+    from fibreflow.dumps import truncate as truncate_dump
 
     frame = "ITEM: TIMESTEP\n{}\nITEM: NUMBER OF ATOMS\n2\nITEM: BOX BOUNDS ff ff ff\n0 1\n0 1\n0 1\nITEM: ATOMS id x\n1 0.1\n2 0.2\n"
     p = tmp_path / "d.lammpstrj"
@@ -256,7 +256,7 @@ def test_a_killed_worker_leaves_a_failed_summary_and_the_run_resumes(tmp_path):
         for pid in os.listdir("/proc"):  # only this run's worker: its working directory is tmp_path
             try:
                 cmd = open(f"/proc/{pid}/cmdline", "rb").read()
-                if b"lammps_worker" in cmd and os.readlink(f"/proc/{pid}/cwd") == str(tmp_path):
+                if b"engines.lammps.worker" in cmd and os.readlink(f"/proc/{pid}/cwd") == str(tmp_path):
                     os.kill(int(pid), signal.SIGKILL)
             except (OSError, ValueError):
                 pass

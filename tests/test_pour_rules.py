@@ -1,7 +1,7 @@
-"""The pour's rules at each check (fibreflow.pour_rules), without an engine."""
+"""The pour's rules at each check (fibreflow.plan.rules), without an engine."""
 import math
 
-from fibreflow.pour_rules import PourMonitor
+from fibreflow.plan.rules import PourMonitor
 
 
 def _plan(**over):

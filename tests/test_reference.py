@@ -289,7 +289,7 @@ def _pour_raw(name, model="flexible", count=30, **over):
 
 
 def test_reference_pour_settles_and_is_analysed(tmp_path):
-    from fibreflow.chain import fibre_body
+    from fibreflow.plan.fibre import fibre_body
 
     sc = resolve(_pour_raw("refpour", count=60))
     s = run_scene(sc, tmp_path)

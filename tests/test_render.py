@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 
 from fibreflow import rundir as rd
-from fibreflow import single
-from fibreflow.build import data_file_text, fibre_model, rigid_infile_text
-from fibreflow.engines.lammps_lib import new_lammps
+from fibreflow.engines.lammps import decks as single
+from fibreflow.engines.lammps.model import fibre_model
+from fibreflow.engines.lammps.system import data_file_text, rigid_infile_text
+from fibreflow.engines.lammps.lib import new_lammps
 from fibreflow.render import render, template_names
-from fibreflow.run import write_inputs
+from fibreflow.engines.lammps.driver import write_inputs
 
 from .conftest import make_scene
 
@@ -105,7 +106,7 @@ def test_pour_deck_defines_few_groups_whatever_the_number_of_layers(tmp_path):
     """LAMMPS allows 32 groups: layers are not groups of their own."""
     s = make_scene(scene="pour", fibre={"aspect_ratio": 10.0}, vessel={"diameter": 0.05, "height": 10.0},
                    pour={"count": 60, "pitch": 1.0})
-    from fibreflow.placement import layout
+    from fibreflow.plan.fill import layout
 
     assert layout(s)["layers"] > 32
     write_inputs(s, tmp_path)

@@ -8,7 +8,7 @@ import pytest
 
 from fibreflow import rundir as rd
 from fibreflow.errors import RunFileError
-from fibreflow.pour_rules import PourMonitor, check_checkpoint
+from fibreflow.plan.rules import PourMonitor, check_checkpoint
 from fibreflow.render import DeckValueError, render, template_names
 from fibreflow.scene import resolve
 
@@ -79,7 +79,7 @@ def test_running_a_directory_with_an_injected_checkpoint_runs_nothing(tmp_path, 
 def deck_contexts():
     """(template, context) of every deck fibreflow renders: bend, torsion, pour of each fibre
     model, fresh and resumed (the resume deck reads the checkpoint's restart file)."""
-    from fibreflow.run import prepare
+    from fibreflow.engines.lammps.driver import prepare
 
     out = []
     for raw in ({"name": "b", "scene": "bend"}, {"name": "t", "scene": "torsion"},

@@ -34,8 +34,6 @@ BAD = [
     ("rigid fibre in bend", GOOD + '[fibre]\nmodel = "rigid"\n', ["fibre.model = 'rigid'", "flexible"]),
     ("one element in joints bend", GOOD + "[fibre]\nn_elem = 1\n", ["fibre.n_elem = 1", ">= 3"]),
     ("sphere clamp in joints mode", GOOD + '[bend]\nclamp = "first_sphere"\n', ["bend.clamp = 'first_sphere'"]),
-    ("too few spheres per element", GOOD + "[fibre]\naspect_ratio = 3.0\nn_elem = 5\nsphere_spacing = 1.0\n",
-     ["fibre.sphere_spacing", "at least 2 per element"]),
     ("section not a table", GOOD.replace('scene = "bend"\n', 'scene = "bend"\nfibre = 3\n'), ["fibre"]),
     ("not TOML", "name = \n", ["not valid TOML"]),
     ("beam chain on the reference engine", GOOD + 'engine = "reference"\n[fibre]\nflex_mode = "beam"\n',
@@ -45,10 +43,19 @@ BAD = [
 ]
 
 
-@pytest.mark.parametrize("why,text,fragments", BAD, ids=[b[0] for b in BAD])
+# refused by fibreflow.run.check: rules on the fibre's derived quantities and the engine's model
+BAD_PLAN = [
+    ("too few spheres per element", GOOD + "[fibre]\naspect_ratio = 3.0\nn_elem = 5\nsphere_spacing = 1.0\n",
+     ["fibre.sphere_spacing", "at least 2 per element"]),
+]
+
+
+@pytest.mark.parametrize("why,text,fragments", BAD + BAD_PLAN, ids=[b[0] for b in BAD + BAD_PLAN])
 def test_bad_scene_is_refused_with_a_clear_message(why, text, fragments):
+    from fibreflow.run import check
+
     with pytest.raises(SceneError) as e:
-        loads_scene(text)
+        check(loads_scene(text))
     msg = str(e.value)
     for frag in fragments:
         assert frag in msg, f"{why}: {frag!r} not in {msg!r}"

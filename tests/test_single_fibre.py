@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from fibreflow import rundir as rd
-from fibreflow.engines.lammps_lib import bin_dir
+from fibreflow.engines.lammps.lib import bin_dir
 from fibreflow.run import run_scene
 
 from .conftest import make_scene

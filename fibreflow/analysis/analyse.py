@@ -8,8 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__, rundir as rd
+from .. import __version__, dumps, rundir as rd
+from ..plan.fibre import fibre_spec
 from ..scene import load_scene
+from .fibres import FibreFrame
 from .orientation import contacts_per_fibre, orientation
 from .packing import PackingFraction, bed_height, box_lower, frame_fibres, profiles
 
@@ -21,21 +23,15 @@ def universe(path: Path, dt: float):
     columns. Its units are not MDAnalysis's: positions are metres, time steps of ``dt`` seconds."""
     import MDAnalysis as mda
 
-    extra = ["elem", "released"] + [c for c in ENDS if c in dump_columns(path)]
+    extra = ["elem", "released"] + [c for c in dumps.ENDS if c in dumps.columns(path)]
     with warnings.catch_warnings():  # masses are guessed as 1: fibreflow never uses them
         warnings.simplefilter("ignore")
         return mda.Universe(str(path), format="LAMMPSDUMP", additional_columns=extra, dt=dt)
 
 
-ENDS = ("ax", "ay", "az", "bx", "by", "bz")  # the reference engine's element end points
-
-
-def dump_columns(path: Path) -> list[str]:
-    with open(path) as fh:
-        for line in fh:
-            if line.startswith("ITEM: ATOMS"):
-                return line.split()[2:]
-    raise ValueError(f"{path}: no ITEM: ATOMS line")
+def final_bed_height(rundir: Path) -> float:
+    """Bed height of the final state (final.dump), with the analysis's definition."""
+    return bed_height(FibreFrame.from_table(*dumps.read_frame(Path(rundir) / rd.FINAL_DUMP)))
 
 
 def analyse(rundir: Path, every_frame: bool = True) -> dict:
@@ -45,10 +41,10 @@ def analyse(rundir: Path, every_frame: bool = True) -> dict:
         raise ValueError(f"{rundir}: analysis is for pour runs; this is a {scene.kind} run")
     if not (rundir / rd.FINAL_DUMP).exists():
         raise FileNotFoundError(f"{rundir}: no {rd.FINAL_DUMP}; run the scene first")
-    f, an = scene["fibre"], scene["analysis"]
-    d, L = f["diameter"], f["aspect_ratio"] * f["diameter"]
+    an, spec = scene["analysis"], fibre_spec(scene)
+    d, L = spec.d, spec.length
     R = scene["vessel"]["diameter"] / 2.0
-    n_elem = 1 if f["model"] == "rigid" else f["n_elem"]
+    n_elem = 1 if spec.kind == "rigid" else spec.n_elem  # a rigid fibre's central element is itself
     opts = dict(d=d, n_elem=n_elem, R=R, spacing=an["grid_spacing"] * L,
                 cell_radius_fraction=an["cell_radius_fraction"], cell_z=tuple(an["cell_z_fractions"]),
                 grids=an["grids"], seed=scene.data[""]["seed"])

@@ -35,6 +35,19 @@ class FibreFrame:
         pid = (2 * ids[:, None] + np.array([-1, 0])[None, :]).reshape(-1)
         return cls.from_arrays(pid, two(fibre), two(elem), pts, two(released), d, n_elem)
 
+    @classmethod
+    def from_table(cls, cols: list[str], data: np.ndarray, n_elem: int = 1) -> "FibreFrame":
+        """A frame read as text (fibreflow.dumps.read_frame): sphere rows, or element rows with their
+        end points (the reference engine's)."""
+        col = {c: data[:, i] for i, c in enumerate(cols)}
+        pick = lambda names: data[:, [cols.index(c) for c in names]]  # noqa: E731
+        released = col.get("released", np.ones(len(data)))
+        d = 2 * float(col["radius"][0])
+        if "ax" in col:
+            return cls.from_elements(col["id"], col["mol"], col["elem"], pick(("ax", "ay", "az")),
+                                     pick(("bx", "by", "bz")), released, d, n_elem)
+        return cls.from_arrays(col["id"], col["mol"], col["elem"], pick("xyz"), released, d, n_elem)
+
     @property
     def fibre_ids(self) -> np.ndarray:
         return np.unique(self.fibre)

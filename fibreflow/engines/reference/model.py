@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ... import mechanics as mech
-from ...chain import element_body, fibre_body
+from ...plan.fibre import fibre_spec
 from ...scene import Scene
 
 # indices into the float parameter vector the kernels take
@@ -43,15 +43,12 @@ class RefModel:
 
 
 def ref_model(scene: Scene) -> RefModel:
-    f, c = scene["fibre"], scene["contact"]
-    d = f["diameter"]
-    rigid = f["model"] == "rigid" or f["n_elem"] == 1  # one element, no joint: the rigid fibre
-    n = 1 if rigid else f["n_elem"]
-    body = fibre_body(f)
-    elem = body if rigid else element_body(f)
-    L_e = (f["aspect_ratio"] - 1.0) * d / n
-    k = (mech.paper_contact_stiffness(elem.mass) if c["stiffness"] == "paper" else float(c["stiffness"]))
-    k *= c["stiffness_scale"]
+    f, c, spec = scene["fibre"], scene["contact"], fibre_spec(scene)
+    d = spec.d
+    rigid = spec.kind == "rigid"  # one element, no joint: the rigid fibre
+    n = spec.bodies_per_fibre
+    body, elem, k = spec.body, spec.element, spec.contact_k
+    L_e = spec.axis_length / n
     zeta = c["damping"]
     # damping ratio of critical on the reduced mass of the two bodies in contact (a wall is infinite)
     g_pair = zeta * mech.critical(k, mech.reduced(elem.mass, elem.mass))
@@ -59,8 +56,7 @@ def ref_model(scene: Scene) -> RefModel:
     joint: dict = {}
     if not rigid:
         zj = f["joint_damping"]
-        kb = mech.joint_bending_stiffness(f["young_modulus"], d, L_e)  # (A1)
-        kt = mech.joint_torsion_stiffness(f["shear_modulus"], d, L_e)  # (A2)
+        kb, kt = spec.kb, spec.kt  # (A1), (A2)
         # each mode damped at joint_damping of its critical value on the two elements' reduced
         # mass (translation) or inertia (bending about the joint point, twist about the axis)
         i_bend = elem.i_transverse + elem.mass * (L_e / 2.0) ** 2

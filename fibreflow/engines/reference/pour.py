@@ -9,16 +9,15 @@ from pathlib import Path
 
 import numpy as np
 
-from ... import mechanics as mech
+from ... import dumps, mechanics as mech
 from ... import rundir as rd
-from ...placement import layout, place
-from ...pour import FILL_END_FRACTION, fall_steps, truncate_dump
+from ...plan.fibre import fibre_spec
+from ...plan.fill import layout, place
+from ...plan.pour import layer_fibres, pour_plan
 from ...scene import Scene
 from . import dump
 from .model import P_WLIM, choose_timestep, params, ref_model
 from .state import State, fibre_elements
-
-CHECKPOINT_FILES = ("restart.a.npz", "restart.b.npz")
 
 
 def initial_state(scene: Scene):
@@ -34,33 +33,22 @@ def initial_state(scene: Scene):
     v_release = el["v"].copy()
     el["v"] = np.where(active[:, None] > 0, el["v"], 0.0)
     dt, governs, limits = choose_timestep(scene, m)
-    run, st, pr = scene["run"], scene["settle"], scene["pour"]
+    run = scene["run"]
     w_fill = run["omega_limit_fill"]
     prm = params(m, scene, dt, vessel_radius=R, floor=True, gravity=mech.G_ACCEL, omega_limit=w_fill)
     state = State(active=active, mode=np.zeros(len(active)), prm=prm, **el)
-    layers = []
-    for k in range(pl["layers"]):
-        fib = np.flatnonzero(layer_of == k)
-        lo, hi = fib[0] * ne, (fib[-1] + 1) * ne
-        a, b = state.ends()
-        layers.append({"elements": [int(lo), int(hi)], "fibres": [int(fib[0]), int(fib[-1]) + 1],
-                       "n_fibres": int(len(fib)), "zmin": float(min(a[lo:hi, 2].min(), b[lo:hi, 2].min()))})
-    u0 = pr["initial_speed"]
-    chunk = max(1, round(run["check_interval"] / dt))
-    plan = {
-        "layers": layers, "drop": pl["drop"], "d": d, "R": R, "timestep": dt,
-        "release_ke": pr["release_fraction"] * 0.5 * m.body.mass * (u0 * u0 + 2 * mech.G_ACCEL * pl["drop"]),
-        "release_min_steps": fall_steps(scene, pl["drop"], dt),
-        "omega_fill": w_fill, "omega_settle": run["omega_limit_settle"], "fill_end_fraction": FILL_END_FRACTION,
-        "chunk_steps": chunk, "checkpoint_chunks": max(1, round(run["checkpoint_interval"] / dt / chunk)),
-        "dump_chunks": max(1, round(run["dump_interval"] / dt / chunk)),
-        "max_steps": math.ceil(run["max_time"] / dt), "hold_steps": math.ceil(st["hold_time"] / dt),
-        "ke_per_fibre": st["ke_per_fibre"], "max_speed": st["max_speed"],
-        "max_overlap": run["max_overlap"], "warn_overlap": 0.05, "max_bond_strain": run["max_bond_strain"],
+    layers = layer_fibres(layer_of)
+    a, b = state.ends()
+    for layer in layers:
+        lo, hi = layer["fibres"][0] * ne, layer["fibres"][1] * ne  # element index range [lo, hi)
+        layer.update(elements=[int(lo), int(hi)], zmin=float(min(a[lo:hi, 2].min(), b[lo:hi, 2].min())))
+    plan = pour_plan(scene, fibre_spec(scene), dt)
+    plan.update({
+        "layers": layers,
         "warn_bend": math.radians(run["warn_joint_bend_deg"]), "warn_twist": math.radians(run["warn_joint_twist_deg"]),
         "box": [[-R - d, R + d], [-R - d, R + d], [-2 * d, pl["top"]]],
         "timestep_governs": governs, "timestep_limits": limits,
-    }
+    })
     return state, m, plan, v_release
 
 
@@ -93,9 +81,9 @@ def _release(state: State, plan: dict, k: int, v_release: np.ndarray) -> None:
 
 def drive(state: State, plan: dict, out: Path, v_release: np.ndarray, resume: dict | None, progress) -> dict:
     """Chunks until settled, failed or max_steps, by the same rules as the LAMMPS worker
-    (fibreflow.pour_rules); checkpoints restart.a.npz and restart.b.npz alternately, then
+    (fibreflow.plan.rules); checkpoints restart.a.npz and restart.b.npz alternately, then
     checkpoint.json naming the good one."""
-    from ...pour_rules import PourMonitor
+    from ...plan.rules import PourMonitor
 
     box = np.array(plan["box"])
     mon = PourMonitor.resume(plan, resume)
@@ -183,10 +171,10 @@ def run_pour(scene: Scene, out: Path, summary: dict, resume: dict | None) -> dic
     state, m, plan, v_release = initial_state(scene)
     if resume:
         state = State.load(out / resume["file"])
-        truncate_dump(out / rd.DUMP, resume["step"] + 1)  # frames after the checkpoint come again
+        dumps.truncate(out / rd.DUMP, resume["step"] + 1)  # frames after the checkpoint come again
         summary["resumed_from_step"] = resume["step"]
     else:
-        for stale in (rd.CHECKPOINT, rd.DUMP, rd.FINAL_DUMP, *CHECKPOINT_FILES):
+        for stale in rd.POUR_OUTPUTS:
             (out / stale).unlink(missing_ok=True)
     rd.write_json(out / rd.PLAN, plan)
     summary.update(timestep=plan["timestep"], timestep_governs=plan["timestep_governs"],
@@ -209,13 +197,6 @@ def run_pour(scene: Scene, out: Path, summary: dict, resume: dict | None) -> dic
     summary["omega_limit"] = ("off" if r["omega_limit_fill"] == 0 and r["omega_limit_settle"] == 0 else
                               f"{r['omega_limit_fill']:g} rad/s while filling, {r['omega_limit_settle']:g} rad/s "
                               "after (0 = off), on each element: the paper's rescale")
-    from ...pour import final_bed_height
-
-    summary["bed_height"] = final_bed_height(out / rd.FINAL_DUMP)
     summary["snapshot"] = snapshot(state, plan, out / rd.SNAPSHOT)
     rd.write_json(out / rd.SUMMARY, summary)
-    if summary["status"] != "failed":
-        from ...analysis.analyse import analyse
-
-        summary.update(analyse(out))
     return summary

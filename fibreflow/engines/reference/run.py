@@ -1,5 +1,5 @@
-"""``fibreflow run`` for ``engine = "reference"``: the same run directory as the LAMMPS engine's
-(docs/files.md), with elements where LAMMPS has atoms."""
+"""The reference engine behind fibreflow's engine interface (fibreflow.engines): the same run
+directory as the LAMMPS engine's (docs/files.md), with elements where LAMMPS has atoms."""
 from __future__ import annotations
 
 import platform
@@ -10,6 +10,14 @@ from ... import rundir as rd
 from ...scene import Scene
 from . import pour, single
 from .model import ref_model
+
+
+def check(scene: Scene) -> None:
+    """Nothing beyond the scene's own rules (a beam chain is refused there)."""
+
+
+def resumable(out: Path, scene: Scene) -> dict | None:
+    return rd.resumable_checkpoint(out, scene.to_toml(), "reference")
 
 
 def base_summary(scene: Scene) -> dict:
@@ -30,10 +38,10 @@ def base_summary(scene: Scene) -> dict:
     }
 
 
-def run_reference(scene: Scene, out: Path, force: bool = False) -> dict:
+def run(scene: Scene, out: Path, ranks: int = 1, resume: dict | None = None) -> dict:
+    """Run ``scene`` into ``out`` on one core (``ranks`` is the LAMMPS engine's; ignored here)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    resume = None if force or scene.kind != "pour" else rd.resumable_checkpoint(out, scene.to_toml(), "reference")
     rd.atomic_write(out / rd.SCENE, scene.to_toml())
     summary = base_summary(scene)
     if scene.kind == "bend":

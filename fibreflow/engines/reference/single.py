@@ -1,6 +1,6 @@
 """The bend and torsion scenes (the paper's Figs 2 and 3) on the reference engine: one fibre of
 jointed spherocylinders along +x, its first element held, recorded into the same files as the
-LAMMPS decks write, and measured by fibreflow.single's own functions."""
+LAMMPS decks write, and measured by the same functions (fibreflow.plan.single)."""
 from __future__ import annotations
 
 import math
@@ -10,12 +10,12 @@ from pathlib import Path
 import numpy as np
 
 from ... import mechanics as mech
-from ... import single as lsingle
+from ...plan import single as measure
 from ...scene import Scene
 from .model import P_CV, P_CW, P_WDRIVE, RefModel, choose_timestep, params, ref_model
 from .state import State, fibre_elements
 
-SAMPLES_PER_PERIOD = lsingle.SAMPLES_PER_PERIOD
+SAMPLES_PER_PERIOD = measure.SAMPLES_PER_PERIOD
 
 
 def bend_theory(scene: Scene, m: RefModel) -> dict:
@@ -88,7 +88,7 @@ def run_bend(scene: Scene, out: Path, summary: dict) -> dict:
     wall = time.perf_counter() - t0
     summary.update(steps=st.step, wall_time_s=wall, atom_steps_per_s=st.step * st.n / wall,
                    simulated_time=st.step * dt)
-    summary.update(lsingle.measure_bend(out, {"theory": th}))
+    summary.update(measure.measure_bend(out, {"theory": th}))
     return summary
 
 
@@ -135,9 +135,5 @@ def run_torsion(scene: Scene, out: Path, summary: dict) -> dict:
     wall = time.perf_counter() - t0
     summary.update(steps=st.step, wall_time_s=wall, atom_steps_per_s=st.step * st.n / wall,
                    simulated_time=st.step * dt)
-
-    class _M:  # measure_torsion names the theory from the model's kind
-        kind = "joints"
-
-    summary.update(lsingle.measure_torsion(out, {"theory": th, "model": _M, "twist_angle": phi}, scene))
+    summary.update(measure.measure_torsion(out, {"theory": th, "kind": "joints", "twist_angle": phi}, scene))
     return summary

@@ -1,5 +1,6 @@
-"""The sphere chain of one fibre: where its spheres sit, which element each belongs to,
-and how the real spherocylinder's mass is shared among them. Pure geometry, no engine.
+"""The sphere chain of one fibre, the LAMMPS engine's model of it: where its spheres sit, which
+element each belongs to, and how the real spherocylinder's mass is shared among them. Geometry
+only; nothing here runs LAMMPS.
 
 Conventions (docs/model.md): L = aspect_ratio * d is the whole length including both
 hemispherical ends; the axis between the two end-sphere centres has length L - d. A
@@ -12,7 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import mechanics as mech
+from ... import mechanics as mech
+from ...plan.fibre import fibre_body
 
 
 @dataclass(frozen=True)
@@ -91,22 +93,6 @@ def chain_layout(fibre: dict) -> ChainLayout:
     if n > 1 and np.diff(s).max() > d * 1.0000001:
         raise ValueError(f"fibre.sphere_spacing: spheres would be {np.diff(s).max() / d:.3g} d apart; allowed: <= 1 d")
     return ChainLayout(d, L, a, n_elem, a / n_elem, n, spacing, s, elem, m, joint_s, bonds)
-
-
-def fibre_body(fibre: dict) -> mech.Body:
-    """The real spherocylinder of one whole fibre."""
-    d = fibre["diameter"]
-    return mech.spherocylinder(d, (fibre["aspect_ratio"] - 1.0) * d, fibre["density"])
-
-
-def element_body(fibre: dict) -> mech.Body:
-    """One sub-element: mass = fibre mass / n_elem (the paper's sub-element mass, as its
-    stiffness scaling implies), shape and so inertia of a spherocylinder of axis L_e."""
-    d = fibre["diameter"]
-    n = fibre["n_elem"]
-    whole = fibre_body(fibre)
-    shape = mech.spherocylinder(d, (fibre["aspect_ratio"] - 1.0) * d / n, fibre["density"])
-    return mech.scaled(shape, whole.mass / n)
 
 
 def lumped_masses(fibre: dict, lay: ChainLayout) -> np.ndarray:

@@ -1,8 +1,8 @@
 """The time step: the scene's own, or "auto" from every stiffness acting on a body together."""
 from __future__ import annotations
 
-from . import mechanics as mech
-from .build import FibreModel
+from ... import mechanics as mech
+from .model import FibreModel
 
 
 def step_limits(model: FibreModel, contacts_per_body: int = 0) -> dict:

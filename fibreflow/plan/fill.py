@@ -7,7 +7,8 @@ import math
 
 import numpy as np
 
-from .scene import Scene, SceneError
+from ..scene import Scene, SceneError
+from .fibre import fibre_spec
 
 
 def _grid(radius: float, pitch: float) -> np.ndarray:
@@ -34,9 +35,9 @@ def layout(scene: Scene) -> dict:
     bed when the layer before has landed. So every fibre meets the bed at about the same speed,
     sqrt(u0^2 + 2 g h), as in the paper's stream, without a long free fall.
     """
-    f, v, p = scene["fibre"], scene["vessel"], scene["pour"]
-    d = f["diameter"]
-    L = f["aspect_ratio"] * d
+    v, p = scene["vessel"], scene["pour"]
+    spec = fibre_spec(scene)
+    d, L = spec.d, spec.length
     R = v["diameter"] / 2.0
     tilt = math.radians(p["tilt_deg"])
     sway = (L - d) * math.sin(tilt)  # how far a tilted fibre's top end can lean out
@@ -60,8 +61,9 @@ LOOSEST_BED = 0.1
 
 
 def check_pour(scene: Scene) -> None:
-    f, v, p = scene["fibre"], scene["vessel"], scene["pour"]
-    d = f["diameter"]
+    v, p = scene["vessel"], scene["pour"]
+    spec = fibre_spec(scene)
+    d = spec.d
     if v["diameter"] < 2 * d:
         raise SceneError(f"vessel.diameter = {v['diameter']!r}: narrower than two fibre diameters "
                          f"(2 d = {2 * d:g} m); allowed: > {2 * d:g}")
@@ -69,9 +71,7 @@ def check_pour(scene: Scene) -> None:
     if lay["per_layer"] == 0:
         raise SceneError(f"vessel.diameter = {v['diameter']!r}: not one vertical fibre fits in the cross-section "
                          f"with tilt {p['tilt_deg']:g} deg; allowed: a wider vessel or a smaller pour.tilt_deg")
-    from .chain import fibre_body
-
-    vol = p["count"] * fibre_body(f).volume
+    vol = p["count"] * spec.body.volume
     bed = vol / (LOOSEST_BED * math.pi * lay["R"] ** 2)
     need = bed + lay["drop"] + lay["L"] + d
     if need > v["height"]:
@@ -84,8 +84,9 @@ def check_pour(scene: Scene) -> None:
 
 
 def place(scene: Scene, axis_length: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(first-sphere centres, unit axes, initial velocities, layer index from 0) of every fibre:
-    layer 0 at its release height, the others parked above the vessel."""
+    """(first end-sphere centres, unit axes, initial velocities, layer index from 0) of every fibre
+    whose axis is ``axis_length`` long: layer 0 at its release height, the others parked above the
+    vessel."""
     rng = np.random.default_rng(scene.data[""]["seed"])
     p, d = scene["pour"], scene["fibre"]["diameter"]
     lay = layout(scene)

@@ -1,6 +1,6 @@
 """Runs one LAMMPS deck through the lammps Python module, in the current directory.
 
-Started as a subprocess (``python -m fibreflow.engines.lammps_worker in.lammps log [plan.json]``),
+Started as a subprocess (``python -m fibreflow.engines.lammps.worker in.lammps log [plan.json]``),
 alone or under mpiexec, so that a LAMMPS error or abort can never take the caller down with it.
 With a plan (the pour scene) the deck only sets the system up and this worker drives the run in
 chunks: settling and overlap checks, progress lines (``PROGRESS step time ke_per_fibre vmax
@@ -54,7 +54,7 @@ def drive(lmp, plan: dict, rank: int) -> dict:
     (atomically) names it: a kill at any moment leaves one good checkpoint. The chunk after a
     checkpoint starts with a full setup, as a resumed run does, so a resumed run repeats the
     uninterrupted one."""
-    from fibreflow.pour_rules import PourMonitor
+    from fibreflow.plan.rules import PourMonitor
     from fibreflow.rundir import CHECKPOINT, write_json
 
     d, R = plan["d"], plan["R"]
@@ -63,7 +63,7 @@ def drive(lmp, plan: dict, rank: int) -> dict:
     step = int(lmp.extract_global("ntimestep"))
     lmp.command(f"variable nreleased equal {mon.n_released}")
     if mon.fill_end_step is not None and plan.get("omega_cap"):
-        lmp.command(f"variable wlim equal {plan['omega_settle']!r}")
+        lmp.command(f"variable wlim equal {plan['wlim_settle']!r}")
     status, reason = "max_time", "max_time reached before the bed was at rest"
     bonds = plan.get("bonds", False)
     setup = True
@@ -102,7 +102,7 @@ def drive(lmp, plan: dict, rank: int) -> dict:
             mon.released(step)
             setup = True
         if mon.fill_over(step, ke, filling) and plan.get("omega_cap"):
-            lmp.command(f"variable wlim equal {plan['omega_settle']!r}")  # from now on the settle limit
+            lmp.command(f"variable wlim equal {plan['wlim_settle']!r}")  # from now on the settle limit
         if mon.settled(n, ke, vmax, filling):
             status, reason = "settled", ""
             break
@@ -121,7 +121,7 @@ def main(argv: list[str]) -> int:
     deck = argv[0]
     log = argv[1] if len(argv) > 1 else "log.lammps"
     plan = json.loads(open(argv[2]).read()) if len(argv) > 2 else None
-    from fibreflow.engines.lammps_lib import new_lammps
+    from fibreflow.engines.lammps.lib import new_lammps
 
     lmp = new_lammps(["-log", log, "-screen", "none", "-nocite"])
     rank = 0

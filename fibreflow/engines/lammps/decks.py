@@ -1,17 +1,25 @@
-"""The single-fibre scenes, bend and torsion (the paper's Figs 2 and 3): what the deck is given,
-what beam theory predicts, and what the run measured."""
+"""What each LAMMPS deck is given: the contexts the templates (templates/) are rendered with, for
+the bend and torsion tests (the paper's Figs 2 and 3) and the pour, with the chain-model theory the
+single-fibre tests are compared with."""
 from __future__ import annotations
 
 import math
 
 import numpy as np
 
-from . import mechanics as mech
-from .build import FibreModel, System, fibre_model, place_fibres
-from .scene import Scene
+from ... import mechanics as mech
+from ...plan.fill import layout, place
+from ...plan.pour import layer_fibres, pour_plan
+from ...plan.single import SAMPLES_PER_PERIOD
+from ...scene import Scene
+from .model import FibreModel, bond_coeff_values, fibre_model
+from .system import System, place_fibres
 from .timestep import choose_timestep
 
-SAMPLES_PER_PERIOD = 200
+CAP_FRACTION = 0.05
+# across the fibre the drag is ten times gentler: at 0.05 per step it pumped energy into a resting
+# bed of 30 rigid fibres (they never settled; cause not found), at 0.005 the same bed settles
+CAP_FRACTION_ACROSS = 0.005
 
 
 def _ids(mask: np.ndarray) -> str:
@@ -107,13 +115,11 @@ def torsion_length(model: FibreModel, clamp: np.ndarray) -> float:
 # ------------------------------------------------------------------ deck context
 def base_context(scene: Scene, model: FibreModel, system: System, dt: float, template: str,
                  governs: str = "set in the scene") -> dict:
-    from . import __version__
+    from ... import __version__
 
     lay = model.layout
     rigid = {"joints": "element", "rigid": "fibre", "beam": "none"}[model.kind]
     reach = lay.length / 2.0 + 2 * lay.d if rigid == "fibre" else (lay.L_e / 2.0 + 2 * lay.d if rigid == "element" else 0.0)
-    from .build import bond_coeff_values
-
     return {
         "version": __version__, "name": scene.name, "kind": scene.kind, "model": model.kind,
         "template": template, "data_file": "data.fibres", "rigid_file": "rigid_bodies.txt", "restart_file": "",
@@ -184,76 +190,61 @@ def torsion_context(scene: Scene) -> tuple[dict, System, dict]:
         "period_theory_real_fibre": torsion_period(model, clamp, real=True),
         "length": torsion_length(model, clamp),
     }
-    meta = {"model": model, "theory": theory, "timestep_governs": governs, "timestep_limits": limits,
-            "twist_angle": phi}
+    meta = {"model": model, "kind": model.kind, "theory": theory, "timestep_governs": governs,
+            "timestep_limits": limits, "twist_angle": phi}
     return ctx, system, meta
 
 
-# ------------------------------------------------------------------ measurement
-def read_series(path) -> np.ndarray:
-    return np.loadtxt(path, comments="#", ndmin=2)
-
-
-def period_from_crossings(t: np.ndarray, y: np.ndarray) -> float:
-    """Mean spacing of the upward zero crossings of y(t) (linear interpolation)."""
-    idx = np.flatnonzero((y[:-1] < 0) & (y[1:] >= 0))
-    if len(idx) < 2:
-        return float("nan")
-    tc = t[idx] - y[idx] * (t[idx + 1] - t[idx]) / (y[idx + 1] - y[idx])
-    return float(np.mean(np.diff(tc)))
-
-
-def measure_bend(rundir, meta) -> dict:
-    dyn = read_series(rundir / "bend_dynamic.txt")
-    sta = read_series(rundir / "bend_static.txt")
-    th = meta["theory"]
-    period = period_from_crossings(dyn[:, 1], dyn[:, 3])
-    z0 = 0.0
-    delta = z0 - sta[-1, 2]
-    # settled: over the last tenth of the static phase the tip moved by < 1e-4 of the deflection
-    tail = sta[int(0.9 * len(sta)):, 2]
-    drift = float(np.ptp(tail)) / abs(delta) if delta else float("inf")
-    out = {
-        "measured": delta, "measured_name": "static tip deflection, m (downward)",
-        "theory": th["theory"], "theory_name": th["theory_name"],
-        "relative_error": delta / th["theory"] - 1.0,
-        "period_measured": period, "period_theory": th["period_theory"],
-        "period_theory_name": th["period_theory_name"],
-        "period_relative_error": period / th["period_theory"] - 1.0,
-        "static_drift": drift,
-        "status": "settled" if drift < 1e-4 else "not_settled",
-    }
-    if "theory_euler_bernoulli" in th:
-        out["theory_euler_bernoulli"] = th["theory_euler_bernoulli"]
-        out["relative_error_euler_bernoulli"] = delta / th["theory_euler_bernoulli"] - 1.0
-    return out
-
-
-def measure_torsion(rundir, meta, scene: Scene) -> dict:
-    sta = read_series(rundir / "torsion_static.txt")
-    free = read_series(rundir / "torsion_free.txt")
-    th = meta["theory"]
-    f = scene["fibre"]
-    half = sta[len(sta) // 2:]
-    torque_clamp = float(np.mean(half[:, 2]))
-    torque_drive = float(np.mean(half[:, 3]))
-    torque = 0.5 * (torque_clamp - torque_drive)  # equal and opposite at rest
-    twist_theory = torque * th["length"] / (f["shear_modulus"] * mech.polar_moment(f["diameter"]))
-    phi = meta["twist_angle"]
-    period = period_from_crossings(free[:, 1], free[:, 2])
-    spread = float(np.std(half[:, 2]) / abs(torque_clamp)) if torque_clamp else float("inf")
-    return {
-        "measured": phi, "measured_name": "prescribed twist of the far end, rad",
-        "theory": twist_theory,
-        "theory_name": ("T (n_elem - 1) L_e / (G J)" if meta["model"].kind == "joints" else "T (L - d) / (G J)")
-        + " with T the measured reaction torque",
-        "relative_error": phi / twist_theory - 1.0 if twist_theory else float("inf"),
-        "torque_clamp": torque_clamp, "torque_drive": torque_drive,
-        "period_measured": period, "period_theory": th["period_theory"],
-        "period_theory_name": th["period_theory_name"],
-        "period_relative_error": period / th["period_theory"] - 1.0,
-        "period_theory_real_fibre": th["period_theory_real_fibre"],
-        "period_relative_error_real_fibre": period / th["period_theory_real_fibre"] - 1.0,
-        "torque_oscillation": spread,
-        "status": "settled" if spread < 0.05 else "not_settled",
-    }
+def pour_context(scene: Scene) -> tuple[dict, System, dict]:
+    """(deck context, system, meta) of a pour; meta["plan"] is the shared pour plan
+    (plan.pour.pour_plan) with the layers' atom id ranges and what the worker needs besides."""
+    model = fibre_model(scene)
+    lay = model.layout
+    starts, axes, vel, layer_of = place(scene, lay.axis_length)
+    pl = layout(scene)
+    R, d = pl["R"], lay.d
+    box = np.array([[-R - d, R + d], [-R - d, R + d], [-2 * d, pl["top"]]])
+    moving = np.where((layer_of == 0)[:, None], vel, 0.0)  # parked fibres wait at rest
+    system = place_fibres(model, starts, axes, box, moving)
+    system.v_release = np.repeat(vel, lay.n_spheres, axis=0)
+    # atoms of a layer are contiguous (fibres are ordered by layer): id ranges, lowest centres
+    ns = lay.n_spheres
+    layers = layer_fibres(layer_of)
+    for layer in layers:
+        first, last = layer["fibres"][0] * ns, layer["fibres"][1] * ns  # atom index range [first, last)
+        layer.update(ids=f"{first + 1}:{last}", zmin=float(system.x[first:last, 2].min()))
+    # contacts: a body may touch the floor, the wall and several neighbours; assume 4 at once
+    dt, governs, limits = choose_timestep(scene["run"], model, contacts_per_body=4)
+    plan = pour_plan(scene, model.spec, dt)
+    c = scene["contact"]
+    ctx = base_context(scene, model, system, dt, "pour.lmp.j2", governs)
+    run = scene["run"]
+    ctx.update({
+        # rigid bodies: every fibre, parked ones at rest; a beam chain: the released spheres only
+        "integrate_group": "released" if model.kind == "beam" else "all", "moving_group": "released",
+        "n_fibres": system.n_fibres, "layers": layers,
+        "k_n": model.contact_k, "k_t": model.contact_k, "restitution": mech.restitution(c["damping"]),
+        "friction": c["friction"], "wall_friction": c["wall_friction"],
+        "vessel_radius": R, "vessel_height": scene["vessel"]["height"], "gravity": mech.G_ACCEL,
+        "dump_every": plan["dump_every"],
+    })
+    # the angular-velocity limit acts on rigid bodies (fibres or elements); a beam chain has none
+    w_fill, w_settle = run["omega_limit_fill"], run["omega_limit_settle"]
+    cap = ctx["rigid"] != "none" and (w_fill > 0 or w_settle > 0)
+    i_axial = model.body.i_axial if model.kind == "rigid" else 0.4 * model.element.mass * (d / 2) ** 2
+    per_body = lay.n_spheres if model.kind == "rigid" else max(lay.per_elem, 1)
+    ctx.update({
+        "omega_cap": cap, "omega_fill": w_fill if w_fill > 0 else 1e30,
+        # drags that take CAP_FRACTION of the spin per step: about the axis (torque on the spheres,
+        # from the body's axial inertia) and across it (forces against the spheres' rotation)
+        "cap_gamma": CAP_FRACTION * i_axial / (per_body * dt),
+        "cap_beta": CAP_FRACTION_ACROSS / dt,
+    })
+    plan.update({
+        "layers": layers, "model_kind": model.kind, "rigid_parked": "rigid_parked.txt",
+        # the worker sets v_wlim to this when the fill ends (1e30: no limit)
+        "omega_cap": cap, "wlim_settle": w_settle if w_settle > 0 else 1e30,
+        "n_fibres": system.n_fibres, "bonds": bool(len(system.bonds)), "bond_length": lay.spacing,
+    })
+    meta = {"model": model, "timestep_governs": governs, "timestep_limits": limits, "plan": plan}
+    return ctx, system, meta

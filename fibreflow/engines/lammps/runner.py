@@ -9,7 +9,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .lammps_lib import bin_dir
+from .lib import bin_dir
 
 
 class EngineError(RuntimeError):
@@ -25,7 +25,7 @@ class DeckResult:
 
 
 def worker_command(deck: str, log: str, ranks: int = 1, plan: str | None = None) -> list[str]:
-    cmd = [sys.executable, "-m", "fibreflow.engines.lammps_worker", deck, log] + ([plan] if plan else [])
+    cmd = [sys.executable, "-m", "fibreflow.engines.lammps.worker", deck, log] + ([plan] if plan else [])
     if ranks > 1:
         cmd = [str(bin_dir() / "mpiexec"), "-n", str(ranks)] + cmd
     return cmd

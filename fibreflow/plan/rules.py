@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field, fields
 
-from .errors import RunFileError, shown
+from ..errors import RunFileError, shown
 
 
 @dataclass

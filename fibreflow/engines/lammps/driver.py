@@ -1,0 +1,179 @@
+"""The LAMMPS engine behind fibreflow's engine interface (fibreflow.engines): render the deck and
+its inputs into the run directory, run it in a watched worker process, measure what it recorded,
+and leave summary.json. The analysis of a pour is the dispatcher's (fibreflow.run)."""
+from __future__ import annotations
+
+import json
+import platform
+import time
+from pathlib import Path
+
+from ... import __version__, dumps, rundir as rd
+from ...plan import single
+from ...render import render
+from ...scene import Scene, SceneError
+from .chain import chain_layout
+from .lib import lammps_version
+from .runner import EngineError, run_deck
+from .system import data_file_text, rigid_infile_text
+
+
+def check(scene: Scene) -> None:
+    """What this engine needs of a scene beyond its keys: a sphere chain that can be built."""
+    try:
+        chain_layout(scene["fibre"])
+    except ValueError as e:
+        raise SceneError(str(e)) from None
+
+
+def prepare(scene: Scene):
+    """(template, context, system, meta) for a scene; raises SceneError before anything is written."""
+    from . import decks
+
+    if scene.kind == "bend":
+        ctx, system, meta = decks.bend_context(scene)
+        return "bend.lmp.j2", ctx, system, meta
+    if scene.kind == "torsion":
+        ctx, system, meta = decks.torsion_context(scene)
+        return "torsion.lmp.j2", ctx, system, meta
+    ctx, system, meta = decks.pour_context(scene)
+    return "pour.lmp.j2", ctx, system, meta
+
+
+def write_inputs(scene: Scene, out: Path) -> tuple[str, dict, object, dict]:
+    """Render the deck and write deck, data file, rigid-body file and the resolved scene."""
+    template, ctx, system, meta = prepare(scene)
+    out.mkdir(parents=True, exist_ok=True)
+    rd.atomic_write(out / rd.SCENE, scene.to_toml())
+    rd.atomic_write(out / rd.DATA, data_file_text(system, f"fibreflow {__version__} scene {scene.name}"))
+    if ctx["rigid"] == "fibre":
+        rd.atomic_write(out / rd.RIGID, rigid_infile_text(system))
+        if scene.kind == "pour":  # every fibre where it is parked, with the velocity it is released with
+            rd.atomic_write(out / meta["plan"]["rigid_parked"], rigid_infile_text(system, velocities=system.v_release))
+    rd.atomic_write(out / rd.DECK, render(template, ctx))
+    return template, ctx, system, meta
+
+
+def base_summary(scene: Scene, system, ctx: dict, meta: dict, ranks: int) -> dict:
+    return {
+        "name": scene.name, "scene": scene.kind, "engine": "lammps",
+        "fibre_model": meta["model"].kind,
+        "n_fibres": system.n_fibres, "n_atoms": system.n_atoms, "n_bonds": len(system.bonds),
+        "timestep": ctx["timestep"], "timestep_governs": meta["timestep_governs"],
+        "timestep_limits": meta["timestep_limits"],
+        "contact_stiffness": meta["model"].contact_k,
+        "model_notes": meta["model"].notes,
+        "ranks": ranks,
+        "versions": {"fibreflow": __version__, "lammps": lammps_version(), "python": platform.python_version()},
+        "resolved_scene": scene.to_dict(),
+    }
+
+
+def resumable(out: Path, scene: Scene) -> dict | None:
+    """The checkpoint of an interrupted pour of this very scene, or None. A rigid run also needs
+    LAMMPS's body file beside its restart file."""
+    rigid = scene["fibre"]["model"] == "rigid"
+    return rd.resumable_checkpoint(out, scene.to_toml(), "lammps", ("", ".rigid") if rigid else ("",))
+
+
+def run(scene: Scene, out: Path, ranks: int = 1, resume: dict | None = None) -> dict:
+    """Run ``scene`` into ``out`` (a pour from the checkpoint ``resume`` if given)."""
+    out = Path(out)
+    if resume:
+        return _resume_pour(scene, out, ranks, resume)
+    template, ctx, system, meta = write_inputs(scene, out)
+    summary = base_summary(scene, system, ctx, meta, ranks)
+    if scene.kind == "pour":
+        for stale in rd.POUR_OUTPUTS:
+            (out / stale).unlink(missing_ok=True)
+        return _run_pour(scene, out, ranks, ctx, system, meta, summary, rd.DECK, rd.LOG)
+    steps = sum(v for k, v in ctx.items() if k.startswith("steps_"))
+    summary["steps"] = steps
+    t0 = time.perf_counter()
+    try:
+        res = run_deck(out, rd.DECK, rd.LOG, ranks=ranks, timeout=max(600.0, 1e-5 * steps * system.n_atoms))
+    except EngineError as e:
+        return _failed(out, summary, e, t0)
+    summary["wall_time_s"] = res.wall_time_s
+    summary["atom_steps_per_s"] = steps * system.n_atoms / res.wall_time_s
+    summary["simulated_time"] = steps * ctx["timestep"]
+    if scene.kind == "bend":
+        summary.update(single.measure_bend(out, meta))
+    else:
+        summary.update(single.measure_torsion(out, meta, scene))
+    rd.write_json(out / rd.SUMMARY, summary)
+    return summary
+
+
+def _resume_pour(scene: Scene, out: Path, ranks: int, state: dict) -> dict:
+    template, ctx, system, meta = prepare(scene)
+    ctx["restart_file"] = state["file"]
+    if ctx["rigid"] == "fibre":
+        # write_restart left, beside the restart, the bodies' exact mass properties where they are
+        # now (LAMMPS's FILE.rigid): the original infile would put them back where they started
+        ctx["rigid_file"] = state["file"] + ".rigid"
+    n = 1 + sum(1 for _ in out.glob("log.resume*.lammps"))
+    deck, log = f"resume{n}.lammps", f"log.resume{n}.lammps"
+    rd.atomic_write(out / deck, render(template, ctx))
+    dumps.truncate(out / rd.DUMP, state["step"])  # frames from the checkpoint on are written again
+    summary = base_summary(scene, system, ctx, meta, ranks)
+    summary["resumed_from_step"] = state["step"]
+    return _run_pour(scene, out, ranks, ctx, system, meta, summary, deck, log, resume=state)
+
+
+def _png(jpg: Path, png: Path) -> str | None:
+    """LAMMPS writes JPEG only: the snapshot becomes a PNG beside it (Pillow, via matplotlib)."""
+    if not jpg.exists():
+        return None
+    from PIL import Image
+
+    tmp = png.with_suffix(".tmp.png")
+    Image.open(jpg).save(tmp)
+    tmp.replace(png)
+    jpg.unlink()
+    return png.name
+
+
+def _failed(out: Path, summary: dict, error: Exception, t0: float) -> dict:
+    """A failed run still leaves its summary, with LAMMPS's reason."""
+    summary.update({"status": "failed", "reason": str(error), "wall_time_s": time.perf_counter() - t0})
+    rd.write_json(out / rd.SUMMARY, summary)
+    return summary
+
+
+def _run_pour(scene, out: Path, ranks: int, ctx: dict, system, meta: dict, summary: dict, deck: str, log: str,
+              resume: dict | None = None) -> dict:
+    from ...progress import pour_bar
+
+    plan = dict(meta["plan"], resume=resume)
+    rd.write_json(out / rd.PLAN, plan)
+    (out / rd.RESULT).unlink(missing_ok=True)
+    first_step = resume["step"] if resume else 0
+    bar, progress = pour_bar(scene.name, plan["timestep"], plan["max_steps"], first_step)
+
+    t0 = time.perf_counter()
+    try:
+        res = run_deck(out, deck, log, ranks=ranks, plan=rd.PLAN, progress=progress,
+                       timeout=max(600.0, 2e-5 * (plan["max_steps"] - first_step) * system.n_atoms / ranks))
+    except EngineError as e:
+        return _failed(out, summary, e, t0)
+    finally:
+        bar.close()
+    result = json.loads((out / rd.RESULT).read_text())
+    summary.update(result)
+    summary["wall_time_s"] = res.wall_time_s
+    summary["simulated_time"] = result["steps"] * plan["timestep"]
+    # steps run by this process (after a resume, those since the checkpoint)
+    summary["atom_steps_per_s"] = (result["steps"] - first_step) * system.n_atoms / res.wall_time_s
+    summary["warnings"] = res.warnings
+    r = scene["run"]
+    if r["omega_limit_fill"] == 0 and r["omega_limit_settle"] == 0:
+        summary["omega_limit"] = "off"
+    elif plan["omega_cap"]:
+        summary["omega_limit"] = (f"{r['omega_limit_fill']:g} rad/s while filling, {r['omega_limit_settle']:g} rad/s "
+                                  "after (0 = off), on each rigid body's spin")
+    else:
+        summary["omega_limit"] = "not applied: a beam chain has no rigid elements to limit"
+    summary["snapshot"] = _png(out / rd.SNAPSHOT_JPG, out / rd.SNAPSHOT)
+    rd.write_json(out / rd.SUMMARY, summary)
+    return summary

@@ -1,0 +1,62 @@
+"""The pour's plan, the same for both engines: which fibres form each layer, when the next is let
+go, how often the run is checked, dumped and checkpointed, and its stops (docs/model.md,
+"Pouring"). An engine adds its own index ranges and keeps the result as plan.json."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .. import mechanics as mech
+from ..scene import Scene
+from .fibre import FibreSpec
+from .fill import layout
+
+# the fill ends when the kinetic energy per fibre has fallen to this fraction of its peak: the last
+# layer has landed
+FILL_END_FRACTION = 0.02
+# the overlap the paper designs its contact stiffness for (Appendix A), over d: a warning above it
+WARN_OVERLAP = 0.05
+
+
+def fall_steps(scene: Scene, drop: float, dt: float) -> int:
+    """Steps a layer released at pour.initial_speed takes to fall ``drop`` under gravity."""
+    u0 = scene["pour"]["initial_speed"]
+    return math.ceil((-u0 + math.sqrt(u0 * u0 + 2 * mech.G_ACCEL * drop)) / mech.G_ACCEL / dt)
+
+
+def layer_fibres(layer_of: np.ndarray) -> list[dict]:
+    """Each layer's fibres (a contiguous range [first, last), fibres are ordered by layer)."""
+    out = []
+    for k in range(int(layer_of.max()) + 1 if len(layer_of) else 0):
+        fib = np.flatnonzero(layer_of == k)
+        out.append({"fibres": [int(fib[0]), int(fib[-1]) + 1], "n_fibres": int(len(fib))})
+    return out
+
+
+def pour_plan(scene: Scene, spec: FibreSpec, dt: float) -> dict:
+    """Everything the pour's rules (plan.rules.PourMonitor) and an engine's driver need, for the
+    time step ``dt``: release, fill end, cadence, stops. The engine adds "layers" with its own
+    index ranges (from ``layer_fibres``)."""
+    run, st, pr = scene["run"], scene["settle"], scene["pour"]
+    pl = layout(scene)
+    u0 = pr["initial_speed"]
+    chunk = max(1, round(run["check_interval"] / dt))
+    return {
+        "timestep": dt, "d": spec.d, "R": pl["R"], "drop": pl["drop"],
+        # the next layer is released when the kinetic energy per fibre is below release_fraction of
+        # a fibre's energy at impact, and not before it can have fallen its drop height (at the
+        # start of a tall fall the kinetic energy is below the bound too)
+        "release_ke": pr["release_fraction"] * 0.5 * spec.body.mass * (u0 * u0 + 2 * mech.G_ACCEL * pl["drop"]),
+        "release_min_steps": fall_steps(scene, pl["drop"], dt),
+        "fill_end_fraction": FILL_END_FRACTION,
+        "chunk_steps": chunk,
+        # restart files at whole chunks, so that a resumed run checks where the first one did
+        "checkpoint_chunks": max(1, round(run["checkpoint_interval"] / dt / chunk)),
+        "dump_chunks": max(1, round(run["dump_interval"] / dt / chunk)),
+        "dump_every": max(1, round(run["dump_interval"] / dt)),
+        "max_steps": math.ceil(run["max_time"] / dt), "hold_steps": math.ceil(st["hold_time"] / dt),
+        "ke_per_fibre": st["ke_per_fibre"], "max_speed": st["max_speed"],
+        "max_overlap": run["max_overlap"], "warn_overlap": WARN_OVERLAP, "max_bond_strain": run["max_bond_strain"],
+        "omega_fill": run["omega_limit_fill"], "omega_settle": run["omega_limit_settle"],
+    }

@@ -1,0 +1,85 @@
+"""What the single-fibre tests (the paper's Figs 2 and 3) measure, the same for both engines: the
+static tip deflection and period of the bend test, the reaction torque, twist and period of the
+torsion test, read from the series every engine records (docs/files.md)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .. import mechanics as mech
+from ..scene import Scene
+
+SAMPLES_PER_PERIOD = 200
+
+
+# ------------------------------------------------------------------ measurement
+def read_series(path) -> np.ndarray:
+    return np.loadtxt(path, comments="#", ndmin=2)
+
+
+def period_from_crossings(t: np.ndarray, y: np.ndarray) -> float:
+    """Mean spacing of the upward zero crossings of y(t) (linear interpolation)."""
+    idx = np.flatnonzero((y[:-1] < 0) & (y[1:] >= 0))
+    if len(idx) < 2:
+        return float("nan")
+    tc = t[idx] - y[idx] * (t[idx + 1] - t[idx]) / (y[idx + 1] - y[idx])
+    return float(np.mean(np.diff(tc)))
+
+
+def measure_bend(rundir, meta) -> dict:
+    dyn = read_series(rundir / "bend_dynamic.txt")
+    sta = read_series(rundir / "bend_static.txt")
+    th = meta["theory"]
+    period = period_from_crossings(dyn[:, 1], dyn[:, 3])
+    z0 = 0.0
+    delta = z0 - sta[-1, 2]
+    # settled: over the last tenth of the static phase the tip moved by < 1e-4 of the deflection
+    tail = sta[int(0.9 * len(sta)):, 2]
+    drift = float(np.ptp(tail)) / abs(delta) if delta else float("inf")
+    out = {
+        "measured": delta, "measured_name": "static tip deflection, m (downward)",
+        "theory": th["theory"], "theory_name": th["theory_name"],
+        "relative_error": delta / th["theory"] - 1.0,
+        "period_measured": period, "period_theory": th["period_theory"],
+        "period_theory_name": th["period_theory_name"],
+        "period_relative_error": period / th["period_theory"] - 1.0,
+        "static_drift": drift,
+        "status": "settled" if drift < 1e-4 else "not_settled",
+    }
+    if "theory_euler_bernoulli" in th:
+        out["theory_euler_bernoulli"] = th["theory_euler_bernoulli"]
+        out["relative_error_euler_bernoulli"] = delta / th["theory_euler_bernoulli"] - 1.0
+    return out
+
+
+def measure_torsion(rundir, meta, scene: Scene) -> dict:
+    """meta: "theory" (period_theory, period_theory_name, period_theory_real_fibre and the twisted
+    length), "kind" (joints or beam) and "twist_angle"."""
+    sta = read_series(rundir / "torsion_static.txt")
+    free = read_series(rundir / "torsion_free.txt")
+    th = meta["theory"]
+    f = scene["fibre"]
+    half = sta[len(sta) // 2:]
+    torque_clamp = float(np.mean(half[:, 2]))
+    torque_drive = float(np.mean(half[:, 3]))
+    torque = 0.5 * (torque_clamp - torque_drive)  # equal and opposite at rest
+    twist_theory = mech.shaft_twist(torque, th["length"], f["shear_modulus"], f["diameter"])
+    phi = meta["twist_angle"]
+    period = period_from_crossings(free[:, 1], free[:, 2])
+    spread = float(np.std(half[:, 2]) / abs(torque_clamp)) if torque_clamp else float("inf")
+    return {
+        "measured": phi, "measured_name": "prescribed twist of the far end, rad",
+        "theory": twist_theory,
+        "theory_name": ("T (n_elem - 1) L_e / (G J)" if meta["kind"] == "joints" else "T (L - d) / (G J)")
+        + " with T the measured reaction torque",
+        "relative_error": phi / twist_theory - 1.0 if twist_theory else float("inf"),
+        "torque_clamp": torque_clamp, "torque_drive": torque_drive,
+        "period_measured": period, "period_theory": th["period_theory"],
+        "period_theory_name": th["period_theory_name"],
+        "period_relative_error": period / th["period_theory"] - 1.0,
+        "period_theory_real_fibre": th["period_theory_real_fibre"],
+        "period_relative_error_real_fibre": period / th["period_theory_real_fibre"] - 1.0,
+        "torque_oscillation": spread,
+        "status": "settled" if spread < 0.05 else "not_settled",
+    }
