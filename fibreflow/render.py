@@ -54,3 +54,9 @@ def template_names() -> list[str]:
 
 def render(template: str, context: dict) -> str:
     return environment().get_template(template).render(**context)
+
+
+def render_blocks(template: str, context: dict) -> dict[str, str]:
+    """Each block of ``template`` rendered on its own (the worker's step files)."""
+    t = environment().get_template(template)
+    return {name: "".join(block(t.new_context(context))).strip("\n") + "\n" for name, block in t.blocks.items()}

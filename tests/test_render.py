@@ -83,15 +83,24 @@ def test_templates_refuse_missing_values(template):
 
 
 def test_each_lammps_command_is_written_once():
-    """A command keyword that starts a line appears in one template only (fix/compute ids aside)."""
+    """A command keyword that starts a line appears in one template only (fix/compute ids aside):
+    an id is defined in one place. Re-making a fix after its unfix, and changing a group
+    (union, subtract, delete), are not new definitions."""
     from importlib.resources import files
 
     seen = {}
     for name in template_names():
         text = re.sub(r"{#.*?#}", "", (files("fibreflow.templates") / name).read_text(), flags=re.S)
+        unfixed = set()
         for line in text.splitlines():
             words = line.split()
             if not words or words[0].startswith(("#", "{")):
+                continue
+            if words[0] == "unfix":
+                unfixed.add(words[1])
+            if words[0] == "fix" and words[1] in unfixed:
+                continue
+            if words[0] == "group" and len(words) > 2 and words[2] in ("union", "subtract", "intersect", "delete"):
                 continue
             if words[0] in ("fix", "compute", "variable", "unfix", "run", "group", "velocity"):
                 key = " ".join(words[:2])  # an id is defined in one place
@@ -100,6 +109,28 @@ def test_each_lammps_command_is_written_once():
             seen.setdefault(key, set()).add(name)
     repeated = {k: v for k, v in seen.items() if len(v) > 1 and not k.startswith(("unfix", "run"))}
     assert not repeated, repeated
+
+
+def test_the_lammps_engine_issues_no_command_but_variables_and_includes():
+    """Every LAMMPS command is in a template: the Python that talks to LAMMPS (the worker, the
+    driver, anything under engines/lammps/) only sets variables and includes rendered files."""
+    import ast
+
+    import fibreflow.engines.lammps as pkg
+
+    calls = 0
+    for path in Path(pkg.__file__).parent.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and \
+                    node.func.attr in ("command", "commands_string", "commands_list"):
+                calls += 1
+                assert node.func.attr == "command", f"{path.name}:{node.lineno}: {node.func.attr}"
+                arg = node.args[0]
+                head = arg.value if isinstance(arg, ast.Constant) else (
+                    arg.values[0].value if isinstance(arg, ast.JoinedStr) and isinstance(arg.values[0], ast.Constant) else "")
+                assert re.match(r"(variable \w+ (equal|string) |include )", head), \
+                    f"{path.name}:{node.lineno}: a LAMMPS command outside the templates: {head!r}"
+    assert calls >= 10
 
 
 def test_pour_deck_defines_few_groups_whatever_the_number_of_layers(tmp_path):

@@ -7,7 +7,8 @@ import math
 
 import numpy as np
 
-from ... import mechanics as mech
+from ... import dumps, mechanics as mech
+from ... import rundir as rd
 from ...plan.fill import layout, place
 from ...plan.pour import layer_fibres, pour_plan
 from ...plan.single import SAMPLES_PER_PERIOD
@@ -16,6 +17,9 @@ from .model import FibreModel, bond_coeff_values, fibre_model
 from .system import System, place_fibres
 from .timestep import choose_timestep
 
+# the worker's steps (templates/pour_steps.lmp.j2), each rendered to pour_<step>.lmp
+STEPS_TEMPLATE = "pour_steps.lmp.j2"
+STEPS = ("chunk", "release", "release_bodies", "checkpoint", "final")
 CAP_FRACTION = 0.05
 # across the fibre the drag is ten times gentler: at 0.05 per step it pumped energy into a resting
 # bed of 30 rigid fibres (they never settled; cause not found), at 0.005 the same bed settles
@@ -226,7 +230,9 @@ def pour_context(scene: Scene) -> tuple[dict, System, dict]:
         "k_n": model.contact_k, "k_t": model.contact_k, "restitution": mech.restitution(c["damping"]),
         "friction": c["friction"], "wall_friction": c["wall_friction"],
         "vessel_radius": R, "vessel_height": scene["vessel"]["height"], "gravity": mech.G_ACCEL,
-        "dump_every": plan["dump_every"],
+        "dump_every": plan["dump_every"], "dump_file": rd.DUMP, "final_dump": rd.FINAL_DUMP,
+        "dump_fields": dumps.LAMMPS_FIELDS, "dump_renames": dumps.LAMMPS_RENAMES,
+        "snapshot_jpg": rd.SNAPSHOT_JPG, "d": d,
     })
     # the angular-velocity limit acts on rigid bodies (fibres or elements); a beam chain has none
     w_fill, w_settle = run["omega_limit_fill"], run["omega_limit_settle"]
@@ -245,6 +251,7 @@ def pour_context(scene: Scene) -> tuple[dict, System, dict]:
         # the worker sets v_wlim to this when the fill ends (1e30: no limit)
         "omega_cap": cap, "wlim_settle": w_settle if w_settle > 0 else 1e30,
         "n_fibres": system.n_fibres, "bonds": bool(len(system.bonds)), "bond_length": lay.spacing,
+        "steps": {name: f"pour_{name}.lmp" for name in STEPS},
     })
     meta = {"model": model, "timestep_governs": governs, "timestep_limits": limits, "plan": plan}
     return ctx, system, meta

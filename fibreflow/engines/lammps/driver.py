@@ -10,7 +10,7 @@ from pathlib import Path
 
 from ... import __version__, dumps, rundir as rd
 from ...plan import single
-from ...render import render
+from ...render import render, render_blocks
 from ...scene import Scene, SceneError
 from .chain import chain_layout
 from .lib import lammps_version
@@ -51,7 +51,17 @@ def write_inputs(scene: Scene, out: Path) -> tuple[str, dict, object, dict]:
         if scene.kind == "pour":  # every fibre where it is parked, with the velocity it is released with
             rd.atomic_write(out / meta["plan"]["rigid_parked"], rigid_infile_text(system, velocities=system.v_release))
     rd.atomic_write(out / rd.DECK, render(template, ctx))
+    if scene.kind == "pour":
+        write_steps(out, ctx, meta["plan"])
     return template, ctx, system, meta
+
+
+def write_steps(out: Path, ctx: dict, plan: dict) -> None:
+    """The worker's steps of a pour, one file each (plan["steps"]), rendered from their template."""
+    from .decks import STEPS_TEMPLATE
+
+    for name, text in render_blocks(STEPS_TEMPLATE, ctx).items():
+        rd.atomic_write(out / plan["steps"][name], text)
 
 
 def base_summary(scene: Scene, system, ctx: dict, meta: dict, ranks: int) -> dict:
@@ -115,6 +125,7 @@ def _resume_pour(scene: Scene, out: Path, ranks: int, state: dict) -> dict:
     n = 1 + sum(1 for _ in out.glob("log.resume*.lammps"))
     deck, log = f"resume{n}.lammps", f"log.resume{n}.lammps"
     rd.atomic_write(out / deck, render(template, ctx))
+    write_steps(out, ctx, meta["plan"])
     dumps.truncate(out / rd.DUMP, state["step"])  # frames from the checkpoint on are written again
     summary = base_summary(scene, system, ctx, meta, ranks)
     summary["resumed_from_step"] = state["step"]

@@ -4,7 +4,9 @@ Started as a subprocess (``python -m fibreflow.engines.lammps.worker in.lammps l
 alone or under mpiexec, so that a LAMMPS error or abort can never take the caller down with it.
 With a plan (the pour scene) the deck only sets the system up and this worker drives the run in
 chunks: settling and overlap checks, progress lines (``PROGRESS step time ke_per_fibre vmax
-overlap``) on stdout, the final dump, and ``result.json``. Exit code 0 on success; on a LAMMPS
+overlap``) on stdout, the final dump, and ``result.json``. The worker issues no LAMMPS command of
+its own: it sets ``variable``s and ``include``s the step files rendered from
+templates/pour_steps.lmp.j2 (plan["steps"]). Exit code 0 on success; on a LAMMPS
 error the message goes to stderr and the code is 3.
 """
 from __future__ import annotations
@@ -22,17 +24,14 @@ def release(lmp, plan: dict, k: int, rank: int) -> int:
     their atoms at the next setup; rigid fibres are made anew from LAMMPS's own record of every
     body (FILE.rigid beside a restart file) with the released layer's lines moved and set going."""
     layer = plan["layers"][k]
+    steps = plan["steps"]
     shift = lmp.extract_variable("zmax") + plan["d"] + plan["drop"] - layer["zmin"]
-    # one short-lived group per release: LAMMPS allows 32 groups, a pour may have more layers
-    lmp.command(f"group layer id {layer['ids']}")
-    lmp.command(f"displace_atoms layer move 0.0 0.0 {shift!r} units box")
-    lmp.command("velocity layer set v_vx0 v_vy0 v_vz0")
-    lmp.command("group released union released layer")
-    lmp.command("group layer delete")
+    lmp.command(f"variable ff_ids string {layer['ids']}")
+    lmp.command(f"variable ff_shift equal {shift!r}")
+    lmp.command(f"include {steps['release']}")
     n_rel = sum(l["n_fibres"] for l in plan["layers"][: k + 1])
     lmp.command(f"variable nreleased equal {n_rel}")
     if plan["model_kind"] == "rigid":
-        lmp.command("write_restart release.tmp")
         if rank == 0:
             lines = [l for l in Path("release.tmp.rigid").read_text().splitlines() if l.strip() and l[0] != "#"]
             bodies = {int(l.split()[0]): l for l in lines[1:]}
@@ -43,8 +42,7 @@ def release(lmp, plan: dict, k: int, rank: int) -> int:
                 bodies[int(v[0])] = " ".join(v)
             Path("release_bodies.txt").write_text("# fibreflow: rigid bodies at a release\n"
                                                   f"{len(bodies)}\n" + "\n".join(bodies[i] for i in sorted(bodies)) + "\n")
-        lmp.command("unfix integrate")
-        lmp.command("fix integrate all rigid/small molecule infile release_bodies.txt reinit no")
+        lmp.command(f"include {steps['release_bodies']}")
     return n_rel
 
 
@@ -69,7 +67,9 @@ def drive(lmp, plan: dict, rank: int) -> dict:
     setup = True
     while step < plan["max_steps"]:
         n = min(plan["chunk_steps"], plan["max_steps"] - step)
-        lmp.command(f"run {n} pre {'yes' if setup else 'no'} post no")
+        lmp.command(f"variable ff_steps string {n}")
+        lmp.command(f"variable ff_pre string {'yes' if setup else 'no'}")
+        lmp.command(f"include {plan['steps']['chunk']}")
         setup = False
         step += n
         n_rel = mon.n_released
@@ -108,7 +108,8 @@ def drive(lmp, plan: dict, rank: int) -> dict:
             break
         if mon.checkpoint_due(step):
             ck = mon.checkpoint("restart", "", step)
-            lmp.command(f"write_restart {ck['file']}")
+            lmp.command(f"variable ff_restart string {ck['file']}")
+            lmp.command(f"include {plan['steps']['checkpoint']}")
             if rank == 0:
                 write_json(Path(CHECKPOINT), ck)
             setup = True
@@ -130,20 +131,15 @@ def main(argv: list[str]) -> int:
         if plan is not None:
             rank = lmp.extract_setting("world_rank")
             res = drive(lmp, plan, rank)
-            from fibreflow.rundir import FINAL_DUMP, RESULT, SNAPSHOT_JPG, write_json
+            from fibreflow.rundir import RESULT, write_json
 
-            lmp.command(f"write_dump all custom {FINAL_DUMP} id mol type i_elem x y z vx vy vz radius v_rel "
-                        "modify sort id colname i_elem elem colname v_rel released")
-            # a picture of the bed (LAMMPS writes JPEG; fibreflow converts it); one colour per fibre
-            # centred on the bed and zoomed to it: the box also holds the (empty) parking space above
+            # the final state and a picture of the bed, centred on it and zoomed to it: the box
+            # also holds the (empty) parking space above
             lo, hi = lmp.extract_box()[:2]
             top = max(lmp.extract_variable("zmax"), 2 * plan["R"])
-            zc = (0.5 * top - lo[2]) / (hi[2] - lo[2])
-            zoom = 0.8 * (hi[2] - lo[2]) / (1.3 * top)
-            lmp.command(f"write_dump all image {SNAPSHOT_JPG} mol type adiam {plan['d']!r} size 800 800 "
-                        f"view 75 -30 center s 0.5 0.5 {zc!r} zoom {zoom!r} box no 0.0 "
-                        + ("bond none none " if plan.get("bonds") else "") +
-                        "modify backcolor white amap min max cf 0.0 2 min blue max red")
+            lmp.command(f"variable ff_zc string {(0.5 * top - lo[2]) / (hi[2] - lo[2])!r}")
+            lmp.command(f"variable ff_zoom string {0.8 * (hi[2] - lo[2]) / (1.3 * top)!r}")
+            lmp.command(f"include {plan['steps']['final']}")
             if rank == 0:
                 write_json(Path(RESULT), res)
     except Exception as e:  # the lammps module raises a plain Exception carrying LAMMPS's message
