@@ -30,6 +30,20 @@ POUR_OUTPUTS = (CHECKPOINT, DUMP, FINAL_DUMP, RESULT, "restart.a", "restart.b", 
                 "restart.a.npz", "restart.b.npz")
 
 
+def summary_head(scene, engine: str, fibre_model: str, n_fibres: int, n_atoms: int, n_bonds: int, contact_k: float,
+                 notes: dict, ranks: int, versions: dict, **more) -> dict:
+    """What every summary.json starts with (docs/summary.md, "Every scene"), whichever engine ran."""
+    import platform
+
+    from . import __version__
+
+    return {"name": scene.name, "scene": scene.kind, "engine": engine, "fibre_model": fibre_model,
+            "n_fibres": n_fibres, "n_atoms": n_atoms, "n_bonds": n_bonds, **more,
+            "contact_stiffness": contact_k, "model_notes": notes, "ranks": ranks,
+            "versions": {"fibreflow": __version__, **versions, "python": platform.python_version()},
+            "resolved_scene": scene.to_dict()}
+
+
 def atomic_write(path: Path, text: str) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -20,6 +20,19 @@ def make_scene(**over):
     return resolve(copy.deepcopy(scene_dict(**over)))
 
 
+R = 0.105  # the small pours' vessel radius (Table 3's lambda = 10 vessel)
+
+
+def pour_scene(count=30, **fibre):
+    return resolve({
+        "name": "small", "scene": "pour", "seed": 3,
+        "fibre": {"aspect_ratio": 10.0, **fibre},
+        "vessel": {"diameter": 2 * R, "height": 2.0},
+        "pour": {"count": count},
+        "run": {"max_time": 3.0},
+    })
+
+
 @pytest.fixture
 def lammps_instance():
     from fibreflow.engines.lammps.lib import new_lammps
@@ -27,3 +40,17 @@ def lammps_instance():
     lmp = new_lammps(["-log", "none", "-screen", "none", "-nocite"])
     yield lmp
     lmp.close()
+
+
+def lammps_has(*styles: tuple[str, str]) -> bool:
+    """Whether this LAMMPS build has every (category, name) style."""
+    from fibreflow.engines.lammps.lib import has_style
+
+    return all(has_style(c, n) for c, n in styles)
+
+
+# what every LAMMPS deck of fibreflow needs (PyPI lammps[mpi] has them; a custom build may not)
+NEEDS_LAMMPS = pytest.mark.skipif(
+    not lammps_has(("atom", "bpm/sphere"), ("bond", "bpm/rotational"), ("pair", "granular"), ("fix", "rigid/small"),
+                   ("fix", "wall/gran/region")),
+    reason="this LAMMPS build lacks the BPM, GRANULAR or RIGID styles fibreflow's decks use")

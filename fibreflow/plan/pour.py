@@ -60,3 +60,10 @@ def pour_plan(scene: Scene, spec: FibreSpec, dt: float) -> dict:
         "max_overlap": run["max_overlap"], "warn_overlap": WARN_OVERLAP, "max_bond_strain": run["max_bond_strain"],
         "omega_fill": run["omega_limit_fill"], "omega_settle": run["omega_limit_settle"],
     }
+
+
+def omega_limit_text(run: dict, how: str) -> str:
+    """summary.json's "omega_limit": how the angular-velocity limit was applied (``how``), or off."""
+    if run["omega_limit_fill"] == 0 and run["omega_limit_settle"] == 0:
+        return "off"
+    return f"{run['omega_limit_fill']:g} rad/s while filling, {run['omega_limit_settle']:g} rad/s after (0 = off), {how}"

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ... import mechanics as mech
-from ...plan.fibre import fibre_body
+from ...plan.fibre import FibreSpec
 
 
 @dataclass(frozen=True)
@@ -33,17 +33,15 @@ class ChainLayout:
     bonds: np.ndarray  # (n_bonds, 2) sphere indices (0-based) of bonded pairs
 
 
-def chain_layout(fibre: dict) -> ChainLayout:
-    """Layout for a validated ``[fibre]`` table. Raises ValueError if it cannot be built."""
-    d = fibre["diameter"]
-    lam = fibre["aspect_ratio"]
-    n_elem = fibre["n_elem"]
-    target = fibre["sphere_spacing"] * d
-    L = lam * d
-    a = L - d
-    rigid = fibre["model"] == "rigid"
-    joints = fibre["flex_mode"] == "joints" and not rigid
-    if joints and n_elem > 1:
+def chain_layout(spec: FibreSpec, sphere_spacing: float) -> ChainLayout:
+    """The chain of a fibre (plan.fibre) whose spheres are about ``sphere_spacing`` diameters apart.
+    Raises ValueError if it cannot be built."""
+    d, n_elem, L = spec.d, spec.n_elem, spec.length
+    target = sphere_spacing * d
+    a = L - d  # the chain's own axis: its spheres sit from 0 to L - d
+    rigid = spec.kind == "rigid"
+    joints = spec.kind == "joints"
+    if joints:
         # Appendix A's joints sit at the element ends, k L_e. Each element holds m spheres; the two
         # facing spheres of neighbouring elements are a bond length g = L_e / m apart, centred on the
         # joint, so the middle elements' spheres are g apart too. The end elements reach the fibre's
@@ -62,7 +60,7 @@ def chain_layout(fibre: dict) -> ChainLayout:
             m += 1
         if m < 2:
             raise ValueError(
-                f"fibre.sphere_spacing = {fibre['sphere_spacing']!r}: an element of axis length "
+                f"fibre.sphere_spacing = {sphere_spacing!r}: an element of axis length "
                 f"{L_e:.4g} m would hold {m} sphere(s); joints mode needs at least 2 per element; "
                 f"allowed: sphere_spacing <= {L_e / 2 / d:.3g} for this fibre"
             )
@@ -72,7 +70,7 @@ def chain_layout(fibre: dict) -> ChainLayout:
         n = max(2, round(a / target) + 1) if a > 0 else 1
         if n > 1 and a / (n - 1) > d * (1 + 1e-9):
             n += 1
-    if joints and n_elem > 1:
+    if joints:
         g = L_e / m
         spacing = g  # the bond length at the joints
         s = np.concatenate([np.linspace(0.0 if e == 0 else e * L_e + g / 2,
@@ -95,13 +93,13 @@ def chain_layout(fibre: dict) -> ChainLayout:
     return ChainLayout(d, L, a, n_elem, a / n_elem, n, spacing, s, elem, m, joint_s, bonds)
 
 
-def lumped_masses(fibre: dict, lay: ChainLayout) -> np.ndarray:
+def lumped_masses(spec: FibreSpec, density: float, lay: ChainLayout) -> np.ndarray:
     """Sphere masses that reproduce the real fibre's mass and its distribution along the axis:
     each sphere takes the cylinder over half a spacing on either side; the end spheres also
     take their hemispherical caps. Their sum is the spherocylinder's mass exactly."""
-    d, rho = lay.d, fibre["density"]
+    d, rho = lay.d, density
     if lay.n_spheres == 1:
-        return np.array([fibre_body(fibre).mass])
+        return np.array([spec.body.mass])
     w = np.full(lay.n_spheres, lay.spacing)
     w[0] = w[-1] = lay.spacing / 2.0
     m = rho * mech.area(d) * w

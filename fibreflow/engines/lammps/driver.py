@@ -4,12 +4,13 @@ and leave summary.json. The analysis of a pour is the dispatcher's (fibreflow.ru
 from __future__ import annotations
 
 import json
-import platform
 import time
 from pathlib import Path
 
 from ... import __version__, dumps, rundir as rd
 from ...plan import single
+from ...plan.fibre import fibre_spec
+from ...plan.pour import omega_limit_text
 from ...render import render, render_blocks
 from ...scene import Scene, SceneError
 from .chain import chain_layout
@@ -21,7 +22,7 @@ from .system import data_file_text, rigid_infile_text
 def check(scene: Scene) -> None:
     """What this engine needs of a scene beyond its keys: a sphere chain that can be built."""
     try:
-        chain_layout(scene["fibre"])
+        chain_layout(fibre_spec(scene), scene["fibre"]["sphere_spacing"])
     except ValueError as e:
         raise SceneError(str(e)) from None
 
@@ -65,18 +66,11 @@ def write_steps(out: Path, ctx: dict, plan: dict) -> None:
 
 
 def base_summary(scene: Scene, system, ctx: dict, meta: dict, ranks: int) -> dict:
-    return {
-        "name": scene.name, "scene": scene.kind, "engine": "lammps",
-        "fibre_model": meta["model"].kind,
-        "n_fibres": system.n_fibres, "n_atoms": system.n_atoms, "n_bonds": len(system.bonds),
-        "timestep": ctx["timestep"], "timestep_governs": meta["timestep_governs"],
-        "timestep_limits": meta["timestep_limits"],
-        "contact_stiffness": meta["model"].contact_k,
-        "model_notes": meta["model"].notes,
-        "ranks": ranks,
-        "versions": {"fibreflow": __version__, "lammps": lammps_version(), "python": platform.python_version()},
-        "resolved_scene": scene.to_dict(),
-    }
+    m = meta["model"]
+    return rd.summary_head(scene, "lammps", m.kind, system.n_fibres, system.n_atoms, len(system.bonds), m.contact_k,
+                           m.notes, ranks, {"lammps": lammps_version()},
+                           timestep=ctx["timestep"], timestep_governs=meta["timestep_governs"],
+                           timestep_limits=meta["timestep_limits"])
 
 
 def resumable(out: Path, scene: Scene) -> dict | None:
@@ -177,14 +171,9 @@ def _run_pour(scene, out: Path, ranks: int, ctx: dict, system, meta: dict, summa
     # steps run by this process (after a resume, those since the checkpoint)
     summary["atom_steps_per_s"] = (result["steps"] - first_step) * system.n_atoms / res.wall_time_s
     summary["warnings"] = res.warnings
-    r = scene["run"]
-    if r["omega_limit_fill"] == 0 and r["omega_limit_settle"] == 0:
-        summary["omega_limit"] = "off"
-    elif plan["omega_cap"]:
-        summary["omega_limit"] = (f"{r['omega_limit_fill']:g} rad/s while filling, {r['omega_limit_settle']:g} rad/s "
-                                  "after (0 = off), on each rigid body's spin")
-    else:
-        summary["omega_limit"] = "not applied: a beam chain has no rigid elements to limit"
+    text = omega_limit_text(scene["run"], "on each rigid body's spin")
+    summary["omega_limit"] = text if plan["omega_cap"] or text == "off" else \
+        "not applied: a beam chain has no rigid elements to limit"
     summary["snapshot"] = _png(out / rd.SNAPSHOT_JPG, out / rd.SNAPSHOT)
     rd.write_json(out / rd.SUMMARY, summary)
     return summary

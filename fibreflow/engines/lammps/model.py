@@ -38,7 +38,7 @@ class FibreModel:
 def fibre_model(scene: Scene) -> FibreModel:
     f = scene["fibre"]
     spec = fibre_spec(scene)
-    lay = chain_layout(f)
+    lay = chain_layout(spec, f["sphere_spacing"])
     d, r = lay.d, lay.d / 2.0
     kind, body, elem, k = spec.kind, spec.body, spec.element, spec.contact_k
     notes: dict = {}
@@ -75,7 +75,7 @@ def fibre_model(scene: Scene) -> FibreModel:
         bond_types = [{**stiff, **damp}]
         type_of = np.ones(len(lay.bonds), int)
     else:  # beam
-        mass = lumped_masses(f, lay)
+        mass = lumped_masses(spec, f["density"], lay)
         stiff = mech.beam_bond_stiffness(E, G, d, lay.spacing)
         inertia = 0.4 * mass * r * r
         sets: dict[tuple, int] = {}

@@ -13,7 +13,7 @@ from ... import dumps, mechanics as mech
 from ... import rundir as rd
 from ...plan.fibre import fibre_spec
 from ...plan.fill import layout, place
-from ...plan.pour import layer_fibres, pour_plan
+from ...plan.pour import layer_fibres, omega_limit_text, pour_plan
 from ...scene import Scene
 from . import dump
 from .model import P_WLIM, choose_timestep, params, ref_model
@@ -193,10 +193,7 @@ def run_pour(scene: Scene, out: Path, summary: dict, resume: dict | None) -> dic
     summary["simulated_time"] = result["steps"] * plan["timestep"]
     summary["atom_steps_per_s"] = (result["steps"] - first) * state.n / wall if wall > 0 else float("nan")
     summary["fibre_steps_per_s"] = summary["atom_steps_per_s"] / m.n_elem
-    r = scene["run"]
-    summary["omega_limit"] = ("off" if r["omega_limit_fill"] == 0 and r["omega_limit_settle"] == 0 else
-                              f"{r['omega_limit_fill']:g} rad/s while filling, {r['omega_limit_settle']:g} rad/s "
-                              "after (0 = off), on each element: the paper's rescale")
+    summary["omega_limit"] = omega_limit_text(scene["run"], "on each element: the paper's rescale")
     summary["snapshot"] = snapshot(state, plan, out / rd.SNAPSHOT)
     rd.write_json(out / rd.SUMMARY, summary)
     return summary

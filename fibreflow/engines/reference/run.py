@@ -2,10 +2,8 @@
 directory as the LAMMPS engine's (docs/files.md), with elements where LAMMPS has atoms."""
 from __future__ import annotations
 
-import platform
 from pathlib import Path
 
-from ... import __version__
 from ... import rundir as rd
 from ...scene import Scene
 from . import pour, single
@@ -25,17 +23,9 @@ def base_summary(scene: Scene) -> dict:
 
     m = ref_model(scene)
     n_f = scene["pour"]["count"] if scene.kind == "pour" else 1
-    return {
-        "name": scene.name, "scene": scene.kind, "engine": "reference",
-        "fibre_model": m.kind,
-        # key names kept from the LAMMPS engine: atoms are elements here, bonds are joints
-        "n_fibres": n_f, "n_atoms": n_f * m.n_elem, "n_bonds": n_f * (m.n_elem - 1),
-        "counts_are": "elements and joints",
-        "contact_stiffness": m.contact_k, "model_notes": m.notes, "ranks": 1,
-        "versions": {"fibreflow": __version__, "lammps": None, "numba": numba.__version__,
-                     "python": platform.python_version()},
-        "resolved_scene": scene.to_dict(),
-    }
+    # key names kept from the LAMMPS engine: atoms are elements here, bonds are joints
+    return rd.summary_head(scene, "reference", m.kind, n_f, n_f * m.n_elem, n_f * (m.n_elem - 1), m.contact_k,
+                           m.notes, 1, {"lammps": None, "numba": numba.__version__}, counts_are="elements and joints")
 
 
 def run(scene: Scene, out: Path, ranks: int = 1, resume: dict | None = None) -> dict:

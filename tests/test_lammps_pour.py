@@ -1,6 +1,6 @@
 """Pour and settle on LAMMPS: small pours of each fibre model come to rest in the vessel with a
-bed height their fibre volume allows; the same seed gives the same bed; impossible scenes are
-refused before LAMMPS starts."""
+bed height their fibre volume allows; the same seed gives the same bed; the angular-velocity limit
+caps a spinning body; a killed run resumes to the same end; two ranks follow one."""
 import json
 import math
 
@@ -9,22 +9,13 @@ import pytest
 
 from fibreflow.engines.lammps.model import fibre_model
 from fibreflow.plan.fibre import fibre_body
-from fibreflow.plan.fill import place
 from fibreflow.dumps import read_frame as read_dump_frame
-from fibreflow.run import check, run_scene
+from fibreflow.run import run_scene
 from fibreflow.scene import SceneError, resolve
 
-R = 0.105
+from .conftest import NEEDS_LAMMPS, R, pour_scene
 
-
-def pour_scene(count=30, **fibre):
-    return resolve({
-        "name": "small", "scene": "pour", "seed": 3,
-        "fibre": {"aspect_ratio": 10.0, **fibre},
-        "vessel": {"diameter": 2 * R, "height": 2.0},
-        "pour": {"count": count},
-        "run": {"max_time": 3.0},
-    })
+pytestmark = NEEDS_LAMMPS
 
 
 PAPER_OMEGA = {"rigid": (4 * math.pi, 0.2 * math.pi), "flexible": (4 * math.pi, 4 * math.pi)}
@@ -75,48 +66,6 @@ def test_same_seed_same_bed(tmp_path):
     a = read_dump_frame(tmp_path / "a" / "final.dump")[1]
     b = read_dump_frame(tmp_path / "b" / "final.dump")[1]
     assert np.array_equal(a, b)
-
-
-def test_initial_fibres_do_not_touch_each_other_or_the_wall():
-    s = pour_scene(count=200)
-    m = fibre_model(s)
-    starts, axes, v, layer = place(s, m.layout.axis_length)
-    pts = (starts[:, None, :] + m.layout.s[None, :, None] * axes[:, None, :])
-    # layer 1 starts drop_height above the floor; the others wait parked above the vessel
-    low = pts[:, :, 2].min(axis=1)
-    L, d = 0.1, 0.01
-    assert np.allclose(low[layer == 0], s["pour"]["drop_height"] * L + d)
-    assert np.all(low[layer > 0] > s["vessel"]["height"])
-    assert layer.max() >= 1 and np.all(np.diff(layer) >= 0)
-    from scipy.spatial import cKDTree
-
-    flat = pts.reshape(-1, 3)
-    fib = np.repeat(np.arange(len(starts)), m.n_spheres)
-    pairs = cKDTree(flat).query_pairs(0.01 * 1.0001, output_type="ndarray")
-    assert not np.any(fib[pairs[:, 0]] != fib[pairs[:, 1]]), "spheres of two fibres overlap"
-    assert np.all(np.hypot(flat[:, 0], flat[:, 1]) + 0.005 < R)
-    assert np.all(flat[:, 2] > 0.005)
-    assert np.allclose(v[:, 2], -0.4)
-    # reproducible from the seed, different for another
-    again = place(s, m.layout.axis_length)
-    assert np.array_equal(again[0], starts)
-    other = resolve({**s.to_dict(), "seed": 4})
-    assert not np.array_equal(place(other, m.layout.axis_length)[0], starts)
-
-
-def test_refuses_more_fibres_than_the_fill_region_holds():
-    with pytest.raises(SceneError) as e:
-        check(resolve({"name": "x", "scene": "pour", "fibre": {"aspect_ratio": 10.0},
-                       "vessel": {"diameter": 0.21, "height": 0.5}, "pour": {"count": 2000}}))
-    msg = str(e.value)
-    assert "pour.count = 2000" in msg and "makes a bed up to" in msg and "vessel.height = 0.5" in msg
-    assert "allowed: count <=" in msg
-
-
-def test_refuses_a_vessel_narrower_than_a_fibre():
-    with pytest.raises(SceneError) as e:
-        check(resolve({"name": "x", "scene": "pour", "vessel": {"diameter": 0.015}}))
-    assert "vessel.diameter = 0.015" in str(e.value) and "0.02" in str(e.value)
 
 
 @pytest.mark.parametrize("model", ["rigid", "joints"])
@@ -174,18 +123,6 @@ def test_angular_velocity_limit_caps_a_spinning_body(tmp_path, model, lammps_ins
         # the limit acts on each element; a fibre tumbling as a whole keeps its elements co-rotating
         # through the joints, so its spin comes down more slowly than a rigid body's (docs/model.md)
         assert w2 < 0.2 * w1
-
-
-def test_truncate_dump_keeps_whole_frames_before_the_step(tmp_path):
-    from fibreflow.dumps import truncate as truncate_dump
-
-    frame = "ITEM: TIMESTEP\n{}\nITEM: NUMBER OF ATOMS\n2\nITEM: BOX BOUNDS ff ff ff\n0 1\n0 1\n0 1\nITEM: ATOMS id x\n1 0.1\n2 0.2\n"
-    p = tmp_path / "d.lammpstrj"
-    p.write_text(frame.format(0) + frame.format(100) + frame.format(200) + frame.format(300)[:-12])
-    assert truncate_dump(p, 200) == 2
-    assert p.read_text() == frame.format(0) + frame.format(100)
-    p.write_text(frame.format(0) + frame.format(100)[:-5])  # a frame cut short by a kill
-    assert truncate_dump(p, 10**9) == 1
 
 
 @pytest.mark.parametrize("model", ["joints", "rigid"])
@@ -270,6 +207,7 @@ def test_a_killed_worker_leaves_a_failed_summary_and_the_run_resumes(tmp_path):
     assert again["status"] == "settled" and again["resumed_from_step"] > 0
 
 
+@pytest.mark.mpi
 def test_two_ranks_follow_the_one_rank_trajectory_over_the_first_steps(tmp_path):
     """Domain decomposition changes only the order of floating-point sums: over the first 0.08 s
     (about 1400 steps, through the first impacts on the floor) the spheres stay within 1 um of

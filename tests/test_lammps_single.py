@@ -14,7 +14,9 @@ from fibreflow import rundir as rd
 from fibreflow.engines.lammps.lib import bin_dir
 from fibreflow.run import run_scene
 
-from .conftest import make_scene
+from .conftest import NEEDS_LAMMPS, make_scene
+
+pytestmark = NEEDS_LAMMPS
 
 
 def run(tmp_path, **over):

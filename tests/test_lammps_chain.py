@@ -2,11 +2,10 @@
 import numpy as np
 import pytest
 
-from fibreflow import mechanics as mech
 from fibreflow.engines.lammps.model import fibre_model
 from fibreflow.engines.lammps.system import place_fibres, rigid_infile_text
 from fibreflow.engines.lammps.chain import chain_layout
-from fibreflow.plan.fibre import element_body, fibre_body
+from fibreflow.plan.fibre import element_body, fibre_body, fibre_spec
 
 from .conftest import make_scene
 
@@ -15,7 +14,7 @@ from .conftest import make_scene
 @pytest.mark.parametrize("spacing", [0.25, 0.5, 1.0])
 def test_beam_chain_ends_at_fibre_ends_and_spacing_near_target(lam, spacing):
     s = make_scene(fibre={"aspect_ratio": lam, "flex_mode": "beam", "sphere_spacing": spacing})
-    lay = chain_layout(s["fibre"])
+    lay = chain_layout(fibre_spec(s), s["fibre"]["sphere_spacing"])
     d = 0.01
     assert lay.s[0] == 0.0 and lay.s[-1] == pytest.approx((lam - 1) * d)
     assert np.allclose(np.diff(lay.s), lay.spacing)
@@ -36,7 +35,7 @@ def test_joints_chain_has_its_joints_at_the_element_ends(lam, n_elem, spacing):
     on either side of it, the middle elements' spheres that far apart too, the end elements reaching
     the fibre's ends; no gap wider than d; the bond length the nearest to the target."""
     s = make_scene(fibre={"aspect_ratio": lam, "n_elem": n_elem, "sphere_spacing": spacing})
-    lay = chain_layout(s["fibre"])
+    lay = chain_layout(fibre_spec(s), s["fibre"]["sphere_spacing"])
     d, a = 0.01, (lam - 1) * 0.01
     L_e, m, g = a / n_elem, lay.per_elem, lay.spacing
     assert lay.s[0] == 0.0 and lay.s[-1] == pytest.approx(a)
@@ -56,7 +55,7 @@ def test_joints_chain_has_its_joints_at_the_element_ends(lam, n_elem, spacing):
 
 
 def test_joint_bonds_join_facing_end_spheres():
-    lay = chain_layout(make_scene(fibre={"n_elem": 5})["fibre"])
+    lay = chain_layout(fibre_spec(make_scene(fibre={"n_elem": 5})), 0.5)
     assert lay.per_elem * 5 == lay.n_spheres
     for (i, j), xj in zip(lay.bonds, lay.joint_s):
         assert lay.elem[j] == lay.elem[i] + 1
@@ -64,11 +63,22 @@ def test_joint_bonds_join_facing_end_spheres():
         assert xj == pytest.approx(0.5 * (lay.s[i] + lay.s[j]))
 
 
+def spherocylinder_by_hand(d=0.01, lam=20.0, rho=2700.0):
+    """(mass, axial, transverse inertia) of the real fibre, written out here: a cylinder of length
+    a = (lam - 1) d and two hemispheres (a sphere split in two, each half's centre 3r/8 from the
+    cylinder's end face)."""
+    r, a = d / 2, (lam - 1) * d
+    mc, ms = rho * np.pi * r * r * a, rho * 4 / 3 * np.pi * r**3
+    i_ax = mc * r * r / 2 + ms * 2 * r * r / 5
+    # each hemisphere about its own centre of mass: 83/320 m r^2 transverse, at a/2 + 3r/8
+    i_tr = mc * (a * a / 12 + r * r / 4) + ms * (83 / 320 * r * r + (a / 2 + 3 * r / 8) ** 2)
+    return mc + ms, i_ax, i_tr
+
+
 @pytest.mark.parametrize("mode", ["joints", "beam"])
 def test_mass_is_the_real_spherocylinders(mode):
-    s = make_scene(fibre={"flex_mode": mode})
-    m = fibre_model(s)
-    assert m.mass.sum() == pytest.approx(fibre_body(s["fibre"]).mass, rel=1e-12)
+    m = fibre_model(make_scene(fibre={"flex_mode": mode}))
+    assert m.mass.sum() == pytest.approx(spherocylinder_by_hand()[0], rel=1e-12)
 
 
 def test_element_spheres_carry_exact_transverse_inertia():
@@ -99,4 +109,8 @@ def test_rigid_infile_has_exact_inertia_for_any_axis():
     c = np.array([0.1, 0.2, 0.3]) + u[0] * m.layout.axis_length / 2
     assert vals[1:4] == pytest.approx(list(c))
     I = np.array([[vals[4], vals[7], vals[8]], [vals[7], vals[5], vals[9]], [vals[8], vals[9], vals[6]]])
-    assert np.allclose(I, mech.inertia_tensor(m.body, u[0]))
+    mass, i_ax, i_tr = spherocylinder_by_hand()
+    assert vals[0] == pytest.approx(mass, rel=1e-12)
+    # symmetric top: i_tr across the axis, i_ax along it
+    expect = i_tr * np.eye(3) + (i_ax - i_tr) * np.outer(u[0], u[0])
+    assert np.allclose(I, expect, rtol=1e-10, atol=0)

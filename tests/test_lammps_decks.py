@@ -18,10 +18,12 @@ from fibreflow.engines.lammps.lib import new_lammps
 from fibreflow.render import render, template_names
 from fibreflow.engines.lammps.driver import write_inputs
 
-from .conftest import make_scene
+from .conftest import NEEDS_LAMMPS, make_scene
 
-REF = Path(__file__).parent / "reference"
+REF = Path(__file__).parent / "golden_decks"
 VOLATILE = re.compile(r"^# fibreflow \S+:")  # the version line
+
+pytestmark = NEEDS_LAMMPS
 
 
 def mask(text: str) -> str:
@@ -76,10 +78,22 @@ def test_base_case_deck_matches_reference(tmp_path, kind):
     assert got == ref.read_text(), f"rendered {kind} deck differs from {ref}; if intended, rerun with FIBREFLOW_UPDATE_REFERENCE=1"
 
 
-@pytest.mark.parametrize("template", template_names())
-def test_templates_refuse_missing_values(template):
-    with pytest.raises(jinja2.UndefinedError):
-        render(template, {})
+def test_every_value_a_deck_uses_must_be_given():
+    """StrictUndefined: leaving out any one value a deck uses is an error, never a silent blank."""
+    from .test_rundir import deck_contexts
+
+    used = 0
+    for template, ctx in deck_contexts():
+        full = render(template, ctx)
+        for key in ctx:
+            rest = {k: v for k, v in ctx.items() if k != key}
+            try:
+                text = render(template, rest)
+            except jinja2.UndefinedError:
+                used += 1
+                continue
+            assert text == full, f"{template}: leaving out {key!r} changed the deck without an error"
+    assert used > 50
 
 
 def test_each_lammps_command_is_written_once():

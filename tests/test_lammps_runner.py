@@ -1,0 +1,37 @@
+"""The watched LAMMPS worker (engines/lammps/runner.py): LAMMPS's own error message comes back,
+and a run that does not finish in time is killed, never left hanging."""
+import pytest
+
+from fibreflow.engines.lammps.runner import EngineError, run_deck
+
+LJ = """units lj
+lattice fcc 0.8442
+region box block 0 5 0 5 0 5
+create_box 1 box
+create_atoms 1 box
+mass 1 1.0
+pair_style lj/cut 2.5
+pair_coeff * * 1.0 1.0
+velocity all create 1.0 5
+fix 1 all nve
+"""
+
+
+def test_lammps_error_message_is_raised(tmp_path):
+    (tmp_path / "in.bad").write_text(LJ + "fix 2 all no_such_style\nrun 10\n")
+    with pytest.raises(EngineError) as e:
+        run_deck(tmp_path, "in.bad", "log.bad", timeout=60)
+    assert "ERROR" in str(e.value) and "no_such_style" in str(e.value)
+
+
+def test_a_run_past_its_time_is_killed(tmp_path):
+    (tmp_path / "in.long").write_text(LJ + "run 100000000\n")
+    with pytest.raises(EngineError) as e:
+        run_deck(tmp_path, "in.long", "log.long", timeout=3)
+    assert "did not finish within 3 s" in str(e.value)
+
+
+def test_a_good_deck_runs(tmp_path):
+    (tmp_path / "in.ok").write_text(LJ + "run 10\n")
+    res = run_deck(tmp_path, "in.ok", "log.ok", timeout=60)
+    assert res.returncode == 0 and (tmp_path / "log.ok").read_text().count("Loop time") == 1
