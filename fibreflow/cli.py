@@ -94,6 +94,40 @@ def _cmd_plot(a) -> int:
     return 0
 
 
+def _cmd_sweep(a) -> int:
+    from .studies.pool import estimate_s, run_pool
+    from .studies.sweep import load_sweep
+
+    sw = load_sweep(a.file)
+    if a.jobs < 1 or a.np < 1:
+        raise SceneError(f"--jobs = {a.jobs}, --np = {a.np}: allowed: integers >= 1")
+    est = estimate_s(sw)
+    print(f"sweep {sw.name}: {len(sw.cases)} cases x {len(sw.engines)} engine(s) x {len(sw.seeds)} seeds = "
+          f"{len(sw.runs)} runs into {Path(a.out) / sw.name}; at most about {est / 3600:.2g} core-hours "
+          "(every run to its max_time at the engines' measured speed)")
+    if a.plan:
+        for r in sw.runs:
+            print(f"  {r.dirname}: {r.case}, {r.engine}, seed {r.seed}")
+        return 0
+    counts = run_pool(sw, Path(a.out), jobs=a.jobs, ranks=a.np, retry_failed=a.retry_failed)
+    print("runs: " + ", ".join(f"{v} {k}" for k, v in sorted(counts.items())))
+    return 0 if not counts.get("failed") else 1
+
+
+def _cmd_collect(a) -> int:
+    from .studies.collect import collect, write_csv
+
+    for d in a.dirs:
+        try:
+            runs, cases = collect(Path(d))
+        except (OSError, ValueError) as e:
+            raise SceneError(str(e)) from None
+        write_csv(Path(d) / "runs.csv", runs)
+        write_csv(Path(d) / "cases.csv", cases)
+        print(f"{d}: {len(runs)} runs, {len(cases)} cases: {Path(d) / 'runs.csv'}, {Path(d) / 'cases.csv'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="fibreflow", description="Packing of rigid and flexible fibres (LAMMPS)")
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -115,6 +149,17 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("dirs", nargs="+")
     q.add_argument("--last", action="store_true", help="the final state only, not every dump frame")
     q.set_defaults(func=_cmd_analyse)
+    q = sub.add_parser("sweep", help="run a sweep file: one run directory per case, engine and seed")
+    q.add_argument("file")
+    q.add_argument("--out", default="runs/out", help="the sweep's directory goes under this (default runs/out)")
+    q.add_argument("--jobs", type=int, default=1, help="runs at a time")
+    q.add_argument("--np", type=int, default=1, help="MPI ranks per LAMMPS run")
+    q.add_argument("--retry-failed", action="store_true", help="run failed runs again from the start")
+    q.add_argument("--plan", action="store_true", help="print the runs and the cost estimate, run nothing")
+    q.set_defaults(func=_cmd_sweep)
+    q = sub.add_parser("collect", help="statistics over seeds of each case of sweep directories (CSV)")
+    q.add_argument("dirs", nargs="+")
+    q.set_defaults(func=_cmd_collect)
     q = sub.add_parser("plot", help="PNG figures of analysed run directories")
     q.add_argument("dirs", nargs="+")
     q.set_defaults(func=_cmd_plot)

@@ -100,13 +100,32 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "pour": {
         "count": Key("int", 1000, 1, 10**6, doc="number of fibres poured"),
+        "fill": Key("str", "layers", choices=("stream", "column", "layers"),
+                    doc="stream: fibres arrive one by one at arrival_rate, each let go drop_height above the bed "
+                        "under it; column: the paper's column, all falling from the start, entering the simulation "
+                        "on their ballistic paths; layers: a layer at a time, each when the last has landed "
+                        "(docs/model.md, \"Pouring\")"),
+        "arrival_rate": _f(300.0, 0.0, 1e6, "stream: fibres arriving per second per m^2 of the vessel's "
+                           "cross-section", lo_open=True),
+        "pattern": Key("str", "random", choices=("random", "hex"),
+                       doc="stream: where the fibres arrive: anywhere in the cross-section, or on the sites of a "
+                           "hexagonal grid of pour.pitch visited in a random order each round"),
         "initial_speed": _f(0.40, 0.0, 100.0, "downward initial speed, m/s"),
         "horizontal_speed": _f(0.02, 0.0, 100.0, "spread of the random horizontal velocity component, m/s"),
         "pitch": _f(0.25, 0.0, 100.0, "least horizontal centre spacing of the falling fibres, in fibre lengths"),
-        "drop_height": _f(0.2, 0.0, 100.0, "height above the bed at which each layer is released, in fibre lengths"),
-        "release_fraction": _f(0.1, 0.0, 1.0, "the next layer is released when the kinetic energy per released "
-                               "fibre is below this fraction of a fibre's energy at impact", lo_open=True),
-        "tilt_deg": _f(5.0, 0.0, 30.0, "largest random tilt of a fibre from vertical, degrees"),
+        "drop_height": _f(0.2, 0.0, 1000.0, "layers and stream: height of the fibre's lowest point above the bed "
+                          "under it when it is let go; column: above the floor, of the lowest level; in fibre lengths"),
+        "column_spacing": _f(0.05, 0.0, 1000.0, "column: vertical distance between one fibre of the column and the "
+                             "next, in fibre lengths (the fibres take the sites of a hexagonal grid in turn)",
+                             lo_open=True),
+        "entry_gap": _f(1.0, 0.0, 100.0, "column: a falling fibre enters the simulation this many diameters (plus "
+                        "what the fastest fibre can move in a check) above the highest fibre under it", lo_open=True),
+        "ballistic": Key("bool", True, doc="column: a fibre in free flight waits outside the simulation on its exact "
+                         "path until it nears the bed; false: every fibre is integrated from the start"),
+        "release_fraction": _f(0.1, 0.0, 1.0, "layers: the next layer is released when the kinetic energy per "
+                               "released fibre is below this fraction of a fibre's energy at impact", lo_open=True),
+        "tilt_deg": _f(5.0, 0.0, 90.0, "largest tilt of a fibre from vertical, degrees (stream and column: "
+                       "directions uniform over the cone, 90 = every direction; layers: at most 30)"),
     },
     "settle": {
         "ke_per_fibre": _f(1e-7, 0.0, 1e3, "kinetic energy per fibre below which the bed is at rest, J",
@@ -312,6 +331,10 @@ def check_consistency(s: Scene) -> None:
     if s.data[""]["engine"] == "reference" and f["model"] == "flexible" and f["flex_mode"] == "beam":
         raise SceneError("fibre.flex_mode = 'beam': the reference engine models a flexible fibre as jointed "
                          "spherocylinders (the paper's Section 2.4); allowed with engine = 'reference': 'joints'")
+    p = s["pour"]
+    if s.kind == "pour" and p["fill"] == "layers" and p["tilt_deg"] > 30.0:
+        raise SceneError(f"pour.tilt_deg = {p['tilt_deg']!r}: a layer of fibres tilted more than 30 degrees does not "
+                         "fit its hexagonal grid; allowed with fill = 'layers': [0, 30]")
 
 
 def load_scene(path: str | Path) -> Scene:

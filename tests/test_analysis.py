@@ -89,6 +89,7 @@ def test_isotropic_orientations_give_s_near_zero_and_a_cosine_distribution():
     centres = 0.5 * (o["hist_edges_deg"][1:] + o["hist_edges_deg"][:-1])
     expected = np.cos(np.radians(centres)) * math.pi / 180  # density per degree of the angle to horizontal
     assert np.allclose(o["hist_density"], expected, atol=0.1 * expected.max())
+    assert o["share_within_30_deg"] == pytest.approx(math.sin(math.radians(30)), abs=0.01)  # sin 30 = 1/2
 
 
 def test_all_horizontal_gives_s_minus_one_half():
@@ -96,7 +97,7 @@ def test_all_horizontal_gives_s_minus_one_half():
     ph = rng.uniform(0, 2 * math.pi, 50)
     ff = frame([chain([0, 0, 0.05], [math.cos(p), math.sin(p), 0], 0.09, 10, i + 1) for i, p in enumerate(ph)])
     o = orientation(ff)
-    assert o["s2"] == pytest.approx(-0.5)
+    assert o["s2"] == pytest.approx(-0.5) and o["share_within_30_deg"] == 1.0
     assert np.allclose(np.diag(o["orientation_tensor"])[2], 0.0)
 
 

@@ -96,6 +96,7 @@ def analyse(rundir: Path, every_frame: bool = True) -> dict:
                         ("orientation_tensor", "1"), ("end_to_end_over_contour", "1")):
             o.create_dataset(k, data=ori[k]).attrs["unit"] = unit
         o.attrs.update({"s2": ori["s2"], "mean_angle_deg": ori["mean_angle_deg"],
+                        "share_within_30_deg": ori["share_within_30_deg"],
                         "contacts_per_fibre": cpf})
         perf = h5.create_group("performance")
         for k in ("wall_time_s", "atom_steps_per_s", "steps", "timestep", "simulated_time", "ranks", "n_atoms",
@@ -106,7 +107,8 @@ def analyse(rundir: Path, every_frame: bool = True) -> dict:
 
     headline = {"vf_sensor": float(last.results.vf_sensor[0]), "vf_sensor_err": float(last.results.vf_sensor_err[0]),
                 "vf_bed": float(last.results.vf_bed[0]), "bed_height": H, "s2": ori["s2"],
-                "mean_angle_deg": ori["mean_angle_deg"], "contacts_per_fibre": cpf}
+                "mean_angle_deg": ori["mean_angle_deg"], "share_within_30_deg": ori["share_within_30_deg"],
+                "contacts_per_fibre": cpf}
     if summary:
         summary.update(headline)
         rd.write_json(rundir / rd.SUMMARY, summary)

@@ -14,7 +14,8 @@ def orientation(ff: FibreFrame) -> dict:
     """Angle of each fibre's central element to the horizontal, its distribution in 5-degree bins
     (a probability density per degree), the order parameter S = <P2(cos phi)> about the vertical
     (phi the angle to vertical: 0 isotropic, -0.5 all horizontal, 1 all vertical), the orientation
-    tensor <u u>, and end-to-end over contour length."""
+    tensor <u u>, the share within 30 degrees of the horizontal (isotropic: 1/2), and end-to-end over
+    contour length."""
     u = ff.central_axes()
     ang = np.degrees(angle_to_horizontal(u))
     edges = np.arange(0.0, 90.0 + BIN_DEG, BIN_DEG)
@@ -25,6 +26,8 @@ def orientation(ff: FibreFrame) -> dict:
     ee = np.linalg.norm(ff.end_to_end(), axis=1) / np.maximum(ff.contour_length(), 1e-15)
     return {"angles_deg": ang, "hist_edges_deg": edges, "hist_density": hist, "s2": S,
             "orientation_tensor": Q, "mean_angle_deg": float(ang.mean()) if len(ang) else float("nan"),
+            # the paper's "near horizontal": the share of central elements within 30 degrees of it
+            "share_within_30_deg": float(np.mean(ang < 30.0)) if len(ang) else float("nan"),
             "end_to_end_over_contour": ee}
 
 

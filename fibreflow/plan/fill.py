@@ -67,20 +67,33 @@ def check_pour(scene: Scene) -> None:
     if v["diameter"] < 2 * d:
         raise SceneError(f"vessel.diameter = {v['diameter']!r}: narrower than two fibre diameters "
                          f"(2 d = {2 * d:g} m); allowed: > {2 * d:g}")
+    if p["fill"] != "layers":
+        check_fits(scene)
+        if p["fill"] == "column":
+            column_plan(scene)  # refuses a column that does not fit
     lay = layout(scene)
-    if lay["per_layer"] == 0:
+    if p["fill"] == "layers" and lay["per_layer"] == 0:
         raise SceneError(f"vessel.diameter = {v['diameter']!r}: not one vertical fibre fits in the cross-section "
                          f"with tilt {p['tilt_deg']:g} deg; allowed: a wider vessel or a smaller pour.tilt_deg")
     vol = p["count"] * spec.body.volume
     bed = vol / (LOOSEST_BED * math.pi * lay["R"] ** 2)
-    need = bed + lay["drop"] + lay["L"] + d
-    if need > v["height"]:
+    above = lay["drop"] + lay["L"] + d  # where the last fibre is let go, above the bed
+    if bed + above > v["height"]:
+        one = spec.body.volume / (LOOSEST_BED * math.pi * lay["R"] ** 2)
+        fit = int((v["height"] - above) / one)
         raise SceneError(
             f"pour.count = {p['count']}: {vol:.3g} m^3 of fibre makes a bed up to {bed:.3g} m high (packing "
-            f"fraction {LOOSEST_BED}) and the last layer is released {lay['drop'] + lay['L']:.3g} m above it, "
-            f"{need:.3g} m in all, above vessel.height = {v['height']:g} m; allowed: "
-            f"count <= {int(p['count'] * (v['height'] - lay['drop'] - lay['L'] - d) / bed)} or a taller vessel"
-        )
+            f"fraction {LOOSEST_BED}) and the last fibre is let go {above:.3g} m above it, "
+            f"{bed + above:.3g} m in all, above vessel.height = {v['height']:g} m; allowed: "
+            + (f"count <= {fit} or a taller vessel" if fit >= 1 else
+               f"a vessel taller than {above + one:.3g} m (one fibre and its drop do not fit)"))
+    if p["fill"] == "stream":
+        rate = p["arrival_rate"] * math.pi * lay["R"] ** 2
+        if p["count"] / rate >= scene["run"]["max_time"]:
+            raise SceneError(f"pour.arrival_rate = {p['arrival_rate']!r}: {p['count']} fibres arrive over "
+                             f"{p['count'] / rate:.3g} s, not before run.max_time = {scene['run']['max_time']:g} s; "
+                             f"allowed: arrival_rate > {p['count'] / scene['run']['max_time'] / (math.pi * lay['R'] ** 2):.3g} "
+                             "or a longer max_time")
 
 
 def place(scene: Scene, axis_length: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -110,3 +123,106 @@ def place(scene: Scene, axis_length: float) -> tuple[np.ndarray, np.ndarray, np.
     v[:, :2] = rng.uniform(-1.0, 1.0, (n, 2)) * p["horizontal_speed"]
     v[:, 2] = -p["initial_speed"]
     return np.array(starts), np.array(axes), v, np.array(layer_of)
+
+
+# ---------------------------------------------------------------- stream and column
+def cone_axes(rng: np.random.Generator, n: int, tilt: float) -> np.ndarray:
+    """n unit axes, directions uniform over the cone of half-angle ``tilt`` about +z (90 degrees:
+    every direction; a fibre's two ends are alike, so a hemisphere is all of them)."""
+    cos_t = 1.0 - rng.random(n) * (1.0 - math.cos(tilt))
+    sin_t = np.sqrt(np.maximum(0.0, 1.0 - cos_t * cos_t))
+    ph = rng.random(n) * 2 * math.pi
+    return np.column_stack([sin_t * np.cos(ph), sin_t * np.sin(ph), cos_t])
+
+
+def _room(R: float, d: float, axis_length: float, axes: np.ndarray) -> np.ndarray:
+    """How far from the vessel's axis each fibre's centre may be, its ends and caps inside the wall."""
+    return R - d / 2.0 - 0.25 * d - 0.5 * axis_length * np.hypot(axes[:, 0], axes[:, 1])
+
+
+def check_fits(scene: Scene) -> None:
+    """A fibre tilted as far as the scene allows must fit the vessel's cross-section."""
+    p, spec = scene["pour"], fibre_spec(scene)
+    R = scene["vessel"]["diameter"] / 2.0
+    t = math.radians(p["tilt_deg"])
+    if _room(R, spec.d, spec.axis_length, np.array([[math.sin(t), 0.0, math.cos(t)]]))[0] <= 0:
+        widest = 2 * (spec.d / 2 + 0.25 * spec.d + 0.5 * spec.axis_length * math.sin(math.radians(p["tilt_deg"])))
+        most = math.degrees(math.asin(min(1.0, max(0.0, (R - 0.75 * spec.d) / (0.5 * spec.axis_length)))))
+        raise SceneError(f"pour.tilt_deg = {p['tilt_deg']!r}: a fibre tilted that far is {widest:.3g} m wide, wider "
+                         f"than the vessel (vessel.diameter = {scene['vessel']['diameter']!r}); allowed: tilt_deg < "
+                         f"{most:.3g} or a wider vessel")
+
+
+def stream_plan(scene: Scene) -> dict:
+    """The stream (pour.fill = "stream"): fibre i arrives at i / (arrival_rate x area), at a place
+    of the cross-section (pour.pattern), with an axis in the cone of pour.tilt_deg and the initial
+    velocity; where it is let go (drop_height above the bed under it) is decided when it arrives
+    (plan.feed). Returns the centres' x, y, the axes, velocities and arrival times."""
+    p, spec = scene["pour"], fibre_spec(scene)
+    R = scene["vessel"]["diameter"] / 2.0
+    n = p["count"]
+    rng = np.random.default_rng(scene.data[""]["seed"])
+    axes = cone_axes(rng, n, math.radians(p["tilt_deg"]))
+    room = _room(R, spec.d, spec.axis_length, axes)
+    if p["pattern"] == "random":
+        r = room * np.sqrt(rng.random(n))
+        ph = rng.random(n) * 2 * math.pi
+        xy = np.column_stack([r * np.cos(ph), r * np.sin(ph)])
+    else:  # the sites of a hexagonal grid inside the narrowest room, each round in a new order
+        sites = _grid(float(room.min()), p["pitch"] * spec.length)
+        if len(sites) == 0:
+            raise SceneError(f"pour.pitch = {p['pitch']!r}: no site of the grid fits the vessel; allowed: a smaller "
+                             "pitch or pour.pattern = 'random'")
+        rounds = math.ceil(n / len(sites))
+        xy = np.concatenate([sites[rng.permutation(len(sites))] for _ in range(rounds)])[:n]
+    v = np.zeros((n, 3))
+    v[:, :2] = rng.uniform(-1.0, 1.0, (n, 2)) * p["horizontal_speed"]
+    v[:, 2] = -p["initial_speed"]
+    rate = p["arrival_rate"] * math.pi * R * R  # fibres per second
+    return {"xy": xy, "axes": axes, "v": v, "arrival": np.arange(n) / rate, "duration": n / rate, "rate": rate}
+
+
+def column_plan(scene: Scene) -> dict:
+    """The paper's column (pour.fill = "column"): fibre i starts pour.column_spacing x i fibre lengths
+    above the lowest (whose lowest point is drop_height above the floor), on the sites of a
+    hexagonal grid of pour.pitch taken in turn, every fibre in the cone of pour.tilt_deg, all falling
+    from the start at the initial velocity. Fibres on one site are a whole fibre apart; with
+    pour.ballistic the sites are also far enough apart that two fibres drifting at the random
+    horizontal speeds cannot meet in their fall (a fibre waiting outside the simulation must not).
+    Returns each fibre's first end-sphere centre, axis and velocity at t = 0."""
+    p, spec, v_ = scene["pour"], fibre_spec(scene), scene["vessel"]
+    d, L, R = spec.d, spec.length, v_["diameter"] / 2.0
+    n = p["count"]
+    rng = np.random.default_rng(scene.data[""]["seed"])
+    tilt = math.radians(p["tilt_deg"])
+    sway = spec.axis_length * math.sin(tilt)
+    u0 = p["initial_speed"]
+    dz = p["column_spacing"] * L
+    z_top = p["drop_height"] * L + d + (n - 1) * dz + L
+    t_fall = (-u0 + math.sqrt(u0 * u0 + 2 * 9.81 * z_top)) / 9.81  # the longest fall
+    drift = 2 * math.sqrt(2) * p["horizontal_speed"] * t_fall if p["ballistic"] else 0.0
+    pitch = max(1.5 * d + sway + drift, p["pitch"] * L)
+    room = R - d / 2.0 - sway / 2.0 - 0.25 * d
+    sites = _grid(room, pitch) if room > 0 else np.zeros((0, 2))
+    if len(sites) == 0:
+        raise SceneError(f"pour.pitch = {p['pitch']!r}: no site of the column's grid (pitch {pitch:.3g} m) fits the "
+                         f"vessel; allowed: a smaller pitch, tilt or horizontal_speed, or a wider vessel")
+    least = (L + d) / (len(sites) * L)
+    if p["column_spacing"] < least:
+        raise SceneError(f"pour.column_spacing = {p['column_spacing']!r}: the column's {len(sites)} sites (pitch "
+                         f"{pitch:.3g} m) would put two fibres of one site closer than a fibre's length; allowed: "
+                         f">= {least:.4g}")
+    if z_top > v_["height"]:
+        raise SceneError(f"pour.count = {n}: the column ({n} fibres {dz:.3g} m apart, pour.column_spacing = "
+                         f"{p['column_spacing']!r}) reaches {z_top:.3g} m, above vessel.height = {v_['height']:g} m; "
+                         "allowed: a smaller column_spacing or count, or a taller vessel")
+    order = sites[rng.permutation(len(sites))]
+    axes = cone_axes(rng, n, tilt)
+    xy = order[np.arange(n) % len(sites)]
+    low = p["drop_height"] * L + d + np.arange(n) * dz  # each fibre's lowest end-sphere centre
+    centres = np.column_stack([xy, low + spec.axis_length * axes[:, 2] / 2])
+    starts = centres - axes * spec.axis_length / 2
+    v = np.zeros((n, 3))
+    v[:, :2] = rng.uniform(-1.0, 1.0, (n, 2)) * p["horizontal_speed"]
+    v[:, 2] = -u0
+    return {"starts": starts, "axes": axes, "v": v, "top": z_top, "pitch": pitch, "sites": len(sites)}

@@ -10,7 +10,7 @@ import numpy as np
 from .. import mechanics as mech
 from ..scene import Scene
 from .fibre import FibreSpec
-from .fill import layout
+from .fill import column_plan, layout, stream_plan
 
 # the fill ends when the kinetic energy per fibre has fallen to this fraction of its peak: the last
 # layer has landed
@@ -59,7 +59,24 @@ def pour_plan(scene: Scene, spec: FibreSpec, dt: float) -> dict:
         "ke_per_fibre": st["ke_per_fibre"], "max_speed": st["max_speed"],
         "max_overlap": run["max_overlap"], "warn_overlap": WARN_OVERLAP, "max_bond_strain": run["max_bond_strain"],
         "omega_fill": run["omega_limit_fill"], "omega_settle": run["omega_limit_settle"],
+        "fill": pr["fill"], "count": pr["count"],
     }
+
+
+def feed_plan(scene: Scene, spec: FibreSpec) -> dict:
+    """What the feeder (plan.feed) of a stream or a column needs, as plan.json keeps it."""
+    pr = scene["pour"]
+    base = {"fill": pr["fill"], "d": spec.d, "axis_length": spec.axis_length, "drop": pr["drop_height"] * spec.length,
+            "entry_gap": pr["entry_gap"], "cell": spec.d}
+    if pr["fill"] == "stream":
+        sp = stream_plan(scene)
+        # resting: slower than half the speed a fibre arrives with
+        impact = math.sqrt(pr["initial_speed"] ** 2 + 2 * mech.G_ACCEL * base["drop"])
+        return {**base, "xy": sp["xy"], "axes": sp["axes"], "v": sp["v"], "arrival": sp["arrival"],
+                "rest_speed": 0.5 * impact, "duration": sp["duration"]}
+    cp = column_plan(scene)
+    return {**base, "starts": cp["starts"], "axes": cp["axes"], "v": cp["v"], "rest_speed": 0.0,
+            "ballistic": pr["ballistic"], "top": cp["top"]}
 
 
 def omega_limit_text(run: dict, how: str) -> str:

@@ -23,6 +23,7 @@ class PourMonitor:
     layers_released: int = 1
     last_release_step: int = 0
     release_steps: list = field(default_factory=list)
+    entered: list = field(default_factory=list)  # stream and column: the fibres in the simulation
     warnings: list = field(default_factory=list)
     extra: dict = field(default_factory=dict)  # an engine's own counters, kept in checkpoints
 
@@ -34,23 +35,36 @@ class PourMonitor:
         for k in ("file", "step"):
             state.pop(k, None)
         mon = cls(plan, **state)
-        if mon.layers_released > mon.n_layers:
-            raise RunFileError(f"checkpoint.json: layers_released = {mon.layers_released}: beyond this scene's "
-                               f"{mon.n_layers} layers")
+        if mon.layered and mon.layers_released > mon.n_layers or len(mon.entered) > plan.get("count", 0) and not mon.layered:
+            raise RunFileError(f"checkpoint.json: layers_released = {mon.layers_released}, {len(mon.entered)} fibres "
+                               f"entered: beyond this scene's {mon.n_layers} layers or {plan.get('count')} fibres")
         return mon
 
     @property
+    def layered(self) -> bool:
+        return self.plan.get("fill", "layers") == "layers"
+
+    @property
     def n_layers(self) -> int:
-        return len(self.plan["layers"])
+        return len(self.plan["layers"]) if self.layered else 0
 
     @property
     def filling(self) -> bool:
-        """Layers are still parked."""
-        return self.layers_released < self.n_layers
+        """Fibres are still waiting to enter (parked layers, or a stream or column not all in)."""
+        if self.layered:
+            return self.layers_released < self.n_layers
+        return len(self.entered) < self.plan["count"]
 
     @property
     def n_released(self) -> int:
-        return sum(l["n_fibres"] for l in self.plan["layers"][: self.layers_released])
+        if self.layered:
+            return sum(l["n_fibres"] for l in self.plan["layers"][: self.layers_released])
+        return len(self.entered)
+
+    def entered_now(self, step: int) -> None:
+        """Fibres of a stream or a column entered at this check (the feeder appended them)."""
+        self.last_release_step = step
+        self.ke_peak = 0.0
 
     def warn(self, message: str) -> None:
         self.warnings.append(message)
@@ -77,7 +91,7 @@ class PourMonitor:
     def release_due(self, step: int, ke: float) -> bool:
         """The last layer has landed (kinetic energy per fibre below the bound, and it has had the
         time to fall its drop height): release the next."""
-        return (self.filling and ke < self.plan["release_ke"]
+        return (self.layered and self.filling and ke < self.plan["release_ke"]
                 and step - self.last_release_step >= self.plan.get("release_min_steps", 0))
 
     def released(self, step: int) -> None:
@@ -119,7 +133,8 @@ class PourMonitor:
                 "max_bond_strain": self.worst_strain, "overlap_warning": self.warned,
                 "fill_end_time": None if self.fill_end_step is None else self.fill_end_step * p["timestep"],
                 "layers_released": self.layers_released, "layers": self.n_layers,
-                "release_steps": self.release_steps, "warnings": self.warnings}
+                "release_steps": self.release_steps, "warnings": self.warnings,
+                "fibres_released": self.n_released}
 
 
 # what checkpoint.json may hold, besides "file" and "step": the monitor's counters, and the engines'
@@ -127,7 +142,7 @@ class PourMonitor:
 _COUNTERS = {"held": "count", "worst": "number", "worst_strain": "number", "warned": "bool", "chunks": "count",
              "next_file": ("a", "b"), "fill_end_step": "count|null", "ke_peak": "number",
              "layers_released": "count", "last_release_step": "count", "release_steps": "counts",
-             "warnings": "texts", "extra": "extra"}
+             "entered": "counts", "warnings": "texts", "extra": "extra"}
 _EXTRA = {"worst_bend": "number", "worst_twist": "number", "warned_joint": "bool"}
 assert set(_COUNTERS) == {f.name for f in fields(PourMonitor)} - {"plan"}
 

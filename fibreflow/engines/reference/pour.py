@@ -13,7 +13,8 @@ from ... import dumps, mechanics as mech
 from ... import rundir as rd
 from ...plan.fibre import fibre_spec
 from ...plan.fill import layout, place
-from ...plan.pour import layer_fibres, omega_limit_text, pour_plan
+from ...plan.feed import Feeder, TopMap
+from ...plan.pour import feed_plan, layer_fibres, omega_limit_text, pour_plan
 from ...scene import Scene
 from . import dump
 from .model import P_WLIM, choose_timestep, params, ref_model
@@ -21,12 +22,28 @@ from .state import State, fibre_elements
 
 
 def initial_state(scene: Scene):
-    """(state, model, plan) of a pour: layer 0 at its release height, the rest parked and inactive."""
+    """(state, model, plan) of a pour. Layers: layer 0 at its release height, the rest parked and
+    inactive. Stream and column: every fibre waits inactive outside the simulation (a column
+    integrated from the start, pour.ballistic = false, has them all active where they start)."""
     m = ref_model(scene)
     axis = m.n_elem * m.L_e
-    starts, axes, vel, layer_of = place(scene, axis)
+    fill = scene["pour"]["fill"]
+    spec = fibre_spec(scene)
     pl = layout(scene)
     R, d = pl["R"], m.d
+    feed = feed_plan(scene, spec) if fill != "layers" else None
+    if fill == "layers":
+        starts, axes, vel, layer_of = place(scene, axis)
+        top = pl["top"]
+    elif fill == "stream":
+        axes, vel = feed["axes"], feed["v"]
+        starts = np.column_stack([feed["xy"], np.zeros(len(axes))]) - axes * axis / 2
+        layer_of = np.ones(len(axes), int)  # none active until it arrives
+        top = scene["vessel"]["height"]
+    else:
+        starts, axes, vel = feed["starts"], feed["axes"], feed["v"]
+        layer_of = np.zeros(len(axes), int) if not feed["ballistic"] else np.ones(len(axes), int)
+        top = feed["top"]
     el = fibre_elements(m, starts, axes, vel)
     ne = m.n_elem
     active = np.repeat(layer_of == 0, ne).astype(np.uint8)
@@ -37,16 +54,16 @@ def initial_state(scene: Scene):
     w_fill = run["omega_limit_fill"]
     prm = params(m, scene, dt, vessel_radius=R, floor=True, gravity=mech.G_ACCEL, omega_limit=w_fill)
     state = State(active=active, mode=np.zeros(len(active)), prm=prm, **el)
-    layers = layer_fibres(layer_of)
+    layers = layer_fibres(layer_of) if fill == "layers" else []
     a, b = state.ends()
     for layer in layers:
         lo, hi = layer["fibres"][0] * ne, layer["fibres"][1] * ne  # element index range [lo, hi)
         layer.update(elements=[int(lo), int(hi)], zmin=float(min(a[lo:hi, 2].min(), b[lo:hi, 2].min())))
-    plan = pour_plan(scene, fibre_spec(scene), dt)
+    plan = pour_plan(scene, spec, dt)
     plan.update({
-        "layers": layers,
+        "layers": layers, "feed": feed,
         "warn_bend": math.radians(run["warn_joint_bend_deg"]), "warn_twist": math.radians(run["warn_joint_twist_deg"]),
-        "box": [[-R - d, R + d], [-R - d, R + d], [-2 * d, pl["top"]]],
+        "box": [[-R - d, R + d], [-R - d, R + d], [-2 * d, top]],
         "timestep_governs": governs, "timestep_limits": limits,
     })
     return state, m, plan, v_release
@@ -79,7 +96,38 @@ def _release(state: State, plan: dict, k: int, v_release: np.ndarray) -> None:
     state.refresh()
 
 
-def drive(state: State, plan: dict, out: Path, v_release: np.ndarray, resume: dict | None, progress) -> dict:
+def top_map(state: State, plan: dict) -> TopMap:
+    """Where the active elements are, seen from above: points along each axis no further apart than
+    a cell, and which elements are at rest (their fastest point slower than the plan's bound)."""
+    feed = plan["feed"]
+    on = np.flatnonzero(state.active)
+    if not len(on):
+        return TopMap.empty(plan["R"], feed["cell"])
+    a, b = state.ends()
+    k = max(2, int(math.ceil(2 * state.prm[2] / feed["cell"])) + 1)
+    s = np.linspace(0.0, 1.0, k)
+    pts = (a[on, None, :] + s[None, :, None] * (b[on] - a[on])[:, None, :]).reshape(-1, 3)
+    fast = np.linalg.norm(state.v[on], axis=1) + np.linalg.norm(state.omega()[on], axis=1) * state.prm[2]
+    resting = np.repeat(fast < feed["rest_speed"], k)
+    return TopMap.of_points(plan["R"], feed["cell"], pts, pts[:, 2], resting)
+
+
+def _feed(state: State, m, plan: dict, feeder: Feeder, mon, vmax: float, chunk_time: float) -> None:
+    """Let the stream's or column's due fibres into the simulation, each on its own path."""
+    due = feeder.due(state.step * plan["timestep"], chunk_time, top_map(state, plan), vmax)
+    for f, start, axis, vel in due:
+        el = fibre_elements(m, start[None], axis[None], vel[None])
+        sl = slice(f * m.n_elem, (f + 1) * m.n_elem)
+        for key in ("x", "u", "p", "v", "L"):
+            getattr(state, key)[sl] = el[key]
+        state.whist[sl] = 0.0
+        state.active[sl] = 1
+    if due:
+        mon.entered_now(state.step)
+        state.refresh()
+
+
+def drive(state: State, model, plan: dict, out: Path, v_release: np.ndarray, resume: dict | None, progress) -> dict:
     """Chunks until settled, failed or max_steps, by the same rules as the LAMMPS worker
     (fibreflow.plan.rules); checkpoints restart.a.npz and restart.b.npz alternately, then
     checkpoint.json naming the good one."""
@@ -94,7 +142,13 @@ def drive(state: State, plan: dict, out: Path, v_release: np.ndarray, resume: di
     settle_limit = plan["omega_settle"] if plan["omega_settle"] > 0 else math.inf
     if mon.fill_end_step is not None:
         state.prm[P_WLIM] = settle_limit
+    feeder = Feeder(plan["feed"], mon.entered) if plan["feed"] else None
+    if feeder and plan["feed"].get("ballistic") is False and not resume:  # the whole column from the start
+        mon.entered.extend(range(plan["count"]))
+        feeder.waiting[:] = False
     if not resume:
+        if feeder and mon.filling:
+            _feed(state, model, plan, feeder, mon, 0.0, 0.0)
         dump.append_frame(out / rd.DUMP, state, box)
     status, reason = "max_time", "max_time reached before the bed was at rest"
     while state.step < plan["max_steps"]:
@@ -119,6 +173,8 @@ def drive(state: State, plan: dict, out: Path, v_release: np.ndarray, resume: di
         if mon.release_due(state.step, ke):
             _release(state, plan, mon.layers_released, v_release)
             mon.released(state.step)
+        if feeder and mon.filling:
+            _feed(state, model, plan, feeder, mon, vmax, n * plan["timestep"])
         if mon.fill_over(state.step, ke, filling):
             state.prm[P_WLIM] = settle_limit  # from now on the settle limit
         if mon.settled(n, ke, vmax, filling):
@@ -184,7 +240,7 @@ def run_pour(scene: Scene, out: Path, summary: dict, resume: dict | None) -> dic
 
     t0 = time.perf_counter()
     try:
-        result = drive(state, plan, out, v_release, resume, progress)
+        result = drive(state, m, plan, out, v_release, resume, progress)
     finally:
         bar.close()
     wall = time.perf_counter() - t0

@@ -1,0 +1,63 @@
+"""Collecting a sweep: every run's summary.json into one table per run (CSV) and, per case, the
+mean, standard deviation and 95% confidence interval over seeds of each measure (CSV, Markdown)."""
+from __future__ import annotations
+
+import csv
+import math
+import statistics
+from pathlib import Path
+
+from .. import rundir as rd
+from .pool import SWEEP_FILE, run_dir, state_of
+from .sweep import ci95_half, load_sweep
+
+MEASURES = ("vf_sensor", "vf_bed", "s2", "share_within_30_deg", "mean_angle_deg", "contacts_per_fibre",
+            "max_overlap_over_d", "simulated_time", "fill_end_time", "wall_time_s")
+
+
+def collect(sweep_dir: Path) -> tuple[list[dict], list[dict]]:
+    """(rows per run, rows per case) of a sweep directory."""
+    sweep_dir = Path(sweep_dir)
+    sweep = load_sweep(sweep_dir / SWEEP_FILE) if (sweep_dir / SWEEP_FILE).exists() else None
+    if sweep is None:
+        raise FileNotFoundError(f"{sweep_dir}: no {SWEEP_FILE}; is it a sweep directory?")
+    runs = []
+    for r in sweep.runs:
+        d = run_dir(sweep_dir.parent, sweep, r)
+        s = rd.read_summary(d) if d.exists() else None
+        row = {"case": r.case, "engine": r.engine, "seed": r.seed, "dir": d.name, "state": state_of(d),
+               "status": (s or {}).get("status"), **{k: str(v) for k, v in r.varied.items()}}
+        for m in MEASURES:
+            row[m] = (s or {}).get(m)
+        runs.append(row)
+    cases = []
+    for case in sweep.cases:
+        for engine in sweep.engines:
+            rows = [x for x in runs if x["case"] == case and x["engine"] == engine]
+            ok = [x for x in rows if x["status"] == "settled"]
+            c = {"case": case, "engine": engine, "runs": len(rows), "settled": len(ok),
+                 "failed": sum(x["status"] == "failed" for x in rows)}
+            for m in MEASURES:
+                vals = [x[m] for x in ok if isinstance(x[m], (int, float)) and math.isfinite(x[m])]
+                c[m] = statistics.mean(vals) if vals else math.nan
+                c[m + "_sd"] = statistics.stdev(vals) if len(vals) > 1 else math.nan
+                c[m + "_ci95"] = ci95_half(vals)
+            cases.append(c)
+    return runs, cases
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    tmp = Path(path).with_suffix(".tmp")
+    with open(tmp, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+    tmp.replace(path)
+
+
+def pm(c: dict, m: str, digits: int = 3) -> str:
+    v, h = c[m], c[m + "_ci95"]
+    if not math.isfinite(v):
+        return "-"
+    return f"{v:.{digits}f}" + (f" ± {h:.{digits}f}" if math.isfinite(h) else "")

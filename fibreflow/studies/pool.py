@@ -1,0 +1,122 @@
+"""Running a sweep on this machine: a pool of workers, each run in its own process (``fibreflow run
+DIR``), finished runs skipped, interrupted ones resumed from their checkpoints, a failed run recorded
+with its reason and retried only on request, never blocking the others."""
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+from pathlib import Path
+
+from .. import rundir as rd
+from .sweep import Sweep
+
+# measured throughput for the plan's cost estimate (benchmarks/engines.py, one core): fibre-steps
+# per second of a flexible lambda = 10 chain; an upper bound, as runs end when the bed is at rest
+FIBRE_STEPS_PER_S = {"lammps": 2.1e5, "reference": 1.3e6}
+SWEEP_FILE = "sweep.toml"
+
+
+def run_dir(out: Path, sweep: Sweep, run) -> Path:
+    return Path(out) / sweep.name / run.dirname
+
+
+def state_of(d: Path) -> str:
+    """done, failed, started (a checkpoint or partial files) or new."""
+    try:
+        s = rd.read_summary(d)
+    except Exception:  # a summary cut short: run it again from its checkpoint
+        s = None
+    if s:
+        return "failed" if s.get("status") == "failed" else "done"
+    return "started" if (d / rd.CHECKPOINT).exists() else "new"
+
+
+def estimate_s(sweep: Sweep) -> float:
+    """Upper bound of the sweep's cost in core-seconds (every run to its max_time)."""
+    from ..engines import engine  # noqa: F401  (engines import only when run)
+    from ..plan.fibre import fibre_spec
+
+    total = 0.0
+    for r in sweep.runs:
+        sc = r.scene
+        n = sc["pour"]["count"] if sc.kind == "pour" else 1
+        dt = sc["run"]["timestep"] if sc["run"]["timestep"] != "auto" else 5e-5
+        steps = sc["run"]["max_time"] / dt if sc.kind == "pour" else 2e5
+        total += n * steps / FIBRE_STEPS_PER_S[r.engine] * (fibre_spec(sc).bodies_per_fibre / 3)
+    return total
+
+
+def prepare(sweep: Sweep, out: Path) -> list[tuple[object, Path]]:
+    """Each run's directory with its resolved scene (a directory already holding another scene is
+    refused by ``fibreflow run``, which names it)."""
+    base = Path(out) / sweep.name
+    base.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(sweep.path, base / SWEEP_FILE)
+    shutil.copyfile(sweep.base, base / "base_scene.toml")
+    dirs = []
+    for r in sweep.runs:
+        d = run_dir(out, sweep, r)
+        d.mkdir(parents=True, exist_ok=True)
+        if not (d / rd.SCENE).exists():
+            rd.atomic_write(d / rd.SCENE, r.scene.to_toml())
+        dirs.append((r, d))
+    return dirs
+
+
+def run_pool(sweep: Sweep, out: Path, jobs: int = 1, ranks: int = 1, retry_failed: bool = False,
+             log=print) -> dict:
+    """Run every run of the sweep that is not done; returns {state: count} at the end."""
+    todo = [(r, d) for r, d in prepare(sweep, out)
+            if state_of(d) in ("new", "started") or (retry_failed and state_of(d) == "failed")]
+    # every case's first seed first, so that a sweep stopped half-way has seen every case
+    todo.sort(key=lambda rd_: sweep.seeds.index(rd_[0].seed))
+    done0 = len(sweep.runs) - len(todo)
+    log(f"sweep {sweep.name}: {len(sweep.runs)} runs, {done0} already finished or failed, {len(todo)} to run "
+        f"on {jobs} worker(s) of {ranks} rank(s)")
+    procs: dict = {}
+    stop = False
+
+    def one(r, d):
+        cmd = [sys.executable, "-m", "fibreflow.cli", "run", str(d), "--np", str(ranks)]
+        if retry_failed and state_of(d) == "failed":
+            cmd.append("--force")
+        with open(d / "run.out", "a") as fh:
+            p = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, start_new_session=True)
+            procs[d] = p
+            rc = p.wait()
+        procs.pop(d, None)
+        return r, d, rc
+
+    t0 = time.monotonic()
+    finished = 0
+    try:
+        with ThreadPoolExecutor(max_workers=jobs) as ex:
+            futs = {ex.submit(one, r, d) for r, d in todo}
+            while futs:
+                ready, futs = wait(futs, return_when=FIRST_COMPLETED)
+                for f in ready:
+                    r, d, rc = f.result()
+                    finished += 1
+                    el = time.monotonic() - t0
+                    eta = el / finished * (len(todo) - finished)
+                    log(f"[{finished}/{len(todo)}] {d.name}: {state_of(d)} (exit {rc}); {el:.0f} s so far, "
+                        f"about {eta:.0f} s left")
+                if stop:
+                    break
+    except KeyboardInterrupt:
+        for p in list(procs.values()):
+            try:
+                os.killpg(p.pid, signal.SIGINT)
+            except ProcessLookupError:
+                pass
+        raise
+    counts: dict = {}
+    for r in sweep.runs:
+        s = state_of(run_dir(out, sweep, r))
+        counts[s] = counts.get(s, 0) + 1
+    return counts
