@@ -97,8 +97,8 @@ def test_every_value_a_deck_uses_must_be_given():
 
 
 def test_each_lammps_command_is_written_once():
-    """A command keyword that starts a line appears in one template only (fix/compute ids aside):
-    an id is defined in one place. Re-making a fix after its unfix, and changing a group
+    """A command is written in one template only: an id (fix, compute, variable, group) is defined in
+    one place, and no other command line is repeated in another template. Re-making a fix after its unfix, and changing a group
     (union, subtract, delete), are not new definitions."""
     from importlib.resources import files
 
@@ -118,8 +118,8 @@ def test_each_lammps_command_is_written_once():
                 continue
             if words[0] in ("fix", "compute", "variable", "unfix", "run", "group", "velocity"):
                 key = " ".join(words[:2])  # an id is defined in one place
-            else:
-                key = words[0]
+            else:  # any other command: the same line (values aside) in one place
+                key = re.sub(r"{{.*?}}", "<value>", " ".join(words))
             seen.setdefault(key, set()).add(name)
     repeated = {k: v for k, v in seen.items() if len(v) > 1 and not k.startswith(("unfix", "run"))}
     assert not repeated, repeated

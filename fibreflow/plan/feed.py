@@ -21,6 +21,7 @@ import numpy as np
 from .. import mechanics as mech
 
 NONE = -1e30  # a cell with no fibre
+ATTEMPTS = 20  # places a stream's fibre tries when a moving fibre is in the way
 
 
 @dataclass
@@ -31,21 +32,25 @@ class TopMap:
     y0: float
     cell: float
     all_top: np.ndarray  # (nx, ny), m
-    rest_top: np.ndarray  # (nx, ny): of the fibres that are at rest (slower than the plan's bound)
+    ground_top: np.ndarray  # (nx, ny): of the points not falling (v_z above -fall_speed): what is there
+    fall_top: np.ndarray | None = None  # (nx, ny): of the falling points: fibres just let go, on their way
 
     @classmethod
     def empty(cls, R: float, cell: float) -> "TopMap":
         n = int(math.ceil(2 * R / cell)) + 1
-        return cls(-R, -R, cell, np.full((n, n), NONE), np.full((n, n), NONE))
+        return cls(-R, -R, cell, np.full((n, n), NONE), np.full((n, n), NONE), np.full((n, n), NONE))
 
     @classmethod
-    def of_points(cls, R: float, cell: float, x: np.ndarray, z: np.ndarray, resting: np.ndarray) -> "TopMap":
-        """From points (x, y in ``x[:, :2]``) with heights z; ``resting`` marks the slow ones."""
+    def of_points(cls, R: float, cell: float, x: np.ndarray, z: np.ndarray, falling: np.ndarray) -> "TopMap":
+        """From points (x, y in ``x[:, :2]``) with heights z; ``falling`` marks those moving down
+        faster than the plan's fall speed."""
         m = cls.empty(R, cell)
         i, j = m._index(x[:, 0], x[:, 1])
         np.maximum.at(m.all_top, (i, j), z)
-        np.maximum.at(m.rest_top, (i[resting], j[resting]), z[resting])
+        np.maximum.at(m.ground_top, (i[~falling], j[~falling]), z[~falling])
+        np.maximum.at(m.fall_top, (i[falling], j[falling]), z[falling])
         return m
+
 
     def _index(self, x, y):
         n = self.all_top.shape[0]
@@ -57,15 +62,45 @@ class TopMap:
         (i0, j0), (i1, j1) = self._index(lo[0], lo[1]), self._index(hi[0], hi[1])
         return slice(int(i0), int(i1) + 1), slice(int(j0), int(j1) + 1)
 
-    def highest(self, lo: np.ndarray, hi: np.ndarray, resting: bool = False) -> float:
+    def dilated(self, which: str, reach: float) -> np.ndarray:
+        """The map with every cell taking the highest value within ``reach`` of it: what a fibre
+        axis over that cell could touch (two axes touch at a diameter)."""
+        from scipy.ndimage import maximum_filter
+
+        k = int(math.ceil(reach / self.cell))
+        yy, xx = np.mgrid[-k:k + 1, -k:k + 1]
+        disc = (xx * xx + yy * yy) * self.cell * self.cell <= (reach + self.cell) ** 2
+        return maximum_filter(getattr(self, which + "_top"), footprint=disc, mode="constant", cval=NONE)
+
+    def cells_of(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self._index(xy[:, 0], xy[:, 1])
+
+    def highest(self, lo: np.ndarray, hi: np.ndarray, which: str = "all") -> float:
         w = self.window(lo, hi)
-        a = (self.rest_top if resting else self.all_top)[w]
+        a = getattr(self, which + "_top")[w]
         return float(a.max()) if a.size else NONE
 
     def add(self, lo: np.ndarray, hi: np.ndarray, z: float) -> None:
-        """A fibre just let go, up to height z over the box lo..hi (still moving: not resting)."""
+        """A fibre just let go, up to height z over the box lo..hi (on its way down: falling)."""
         w = self.window(lo, hi)
         np.maximum(self.all_top[w], z, out=self.all_top[w])
+        np.maximum(self.fall_top[w], z, out=self.fall_top[w])
+
+
+def approach(z: np.ndarray, vz: np.ndarray, v_fall: float, dt: float) -> np.ndarray:
+    """How high a point can reach, seen from a fibre falling at v_fall, over the next dt: its height
+    plus what it gains on the fibre (v_z - v_fall, if it closes in). A fibre falling on the same path
+    as the waiting one gains nothing; the bed gains the waiting fibre's fall. The column's entry rule
+    reads the map of these (``TopMap.all_top``)."""
+    return z + np.maximum(vz - v_fall, 0.0) * dt
+
+
+def axis_points(start: np.ndarray, axis: np.ndarray, axis_length: float, cell: float) -> tuple[np.ndarray, np.ndarray]:
+    """(s, points) along a fibre's axis from its first end-sphere centre, no further apart than a
+    cell seen from above."""
+    n = max(2, int(math.ceil(axis_length * math.hypot(axis[0], axis[1]) / cell)) + 1)
+    s = np.linspace(0.0, axis_length, n)
+    return s, start[None, :] + s[:, None] * axis[None, :]
 
 
 def footprint(start: np.ndarray, axis: np.ndarray, axis_length: float, reach: float) -> tuple[np.ndarray, np.ndarray]:
@@ -90,56 +125,92 @@ class Feeder:
         self.axes = np.asarray(plan["axes"], float)
         self.v0 = np.asarray(plan["v"], float)
 
-    def due(self, t: float, chunk_time: float, tops: TopMap, vmax: float) -> list[tuple[int, np.ndarray, np.ndarray,
-                                                                                         np.ndarray]]:
-        """(fibre, first end-sphere centre, axis, velocity) of each fibre to enter now, at time t."""
-        out = self._stream(t, tops) if self.kind == "stream" else self._column(t, chunk_time, tops, vmax)
+    def due(self, t: float, chunk_time: float, tops, vmax: float) -> list[tuple[int, np.ndarray, np.ndarray,
+                                                                            np.ndarray]]:
+        """(fibre, first end-sphere centre, axis, velocity) of each fibre to enter now, at time t.
+        ``tops(v_fall, dt)`` is the engine's TopMap: of the heights themselves for the stream
+        (v_fall None), of what each point can reach against a fibre falling at v_fall over dt for the
+        column (``approach``)."""
+        if self.kind == "stream":
+            out = self._stream(t, tops(None, 0.0))
+        else:
+            out = self._column(t, chunk_time, tops, vmax)
         for f, *_ in out:
             self.waiting[f] = False
             self.entered.append(int(f))
         return out
 
     def _stream(self, t: float, tops: TopMap):
+        """Each due fibre at its planned place, drop_height above whatever is under it that is not
+        falling (the bed, and fibres toppling or bouncing on it), or, where a falling fibre (one let
+        go just before, on its way down) is in the way, at another place of the cross-section drawn
+        for it (reproducibly: from the seed, the fibre and the time); if none of ATTEMPTS is free, it
+        waits for the next check. A fibre is never let go above a falling one: no towers."""
         p, d = self.plan, self.d
-        reach = d + tops.cell  # another fibre's radius and ours, and a cell's slack
+        reach = d + tops.cell  # two axes a diameter apart touch; a cell's slack
+        ground, fall = tops.dilated("ground", reach), tops.dilated("fall", reach)
         out = []
         for f in np.flatnonzero(self.waiting & (np.asarray(p["arrival"]) <= t + 1e-12)):
             u = self.axes[f]
-            centre = np.array([*p["xy"][f], 0.0])
-            start0 = centre - u * self.axis_length / 2
-            lo, hi = footprint(start0, u, self.axis_length, reach)
-            bed = tops.highest(lo, hi, resting=True)
-            low = max(bed + d, d / 2) + p["drop"]  # the lowest end-sphere centre when let go
-            if tops.highest(lo, hi) + d >= low:
-                continue  # a moving fibre is where this one would go: the next check
-            start = start0 + np.array([0.0, 0.0, low - start0[2] - min(0.0, u[2]) * self.axis_length])
-            tops.add(lo, hi, low + u[2] * self.axis_length if u[2] > 0 else low)
+            rng = None
+            for attempt in range(ATTEMPTS):
+                if attempt == 0:
+                    xy = np.asarray(p["xy"][f], float)
+                else:
+                    rng = rng or np.random.default_rng([int(p["seed"]), int(f), int(round(t * 1e6))])
+                    room = p["R"] - 0.75 * d - 0.5 * self.axis_length * math.hypot(u[0], u[1])
+                    r, ph = room * math.sqrt(rng.random()), 2 * math.pi * rng.random()
+                    xy = np.array([r * math.cos(ph), r * math.sin(ph)])
+                start0 = np.array([*xy, 0.0]) - u * self.axis_length / 2
+                sk, pts = axis_points(start0, u, self.axis_length, tops.cell)
+                cells = tops.cells_of(pts)
+                rise = sk * u[2]  # each point's height above the fibre's lowest end-sphere centre
+                # drop_height between the fibre and the bed under each of its points
+                low = max(float(np.max(ground[cells] - rise)) + d, d / 2) + p["drop"]
+                if float(np.max(fall[cells] - rise)) + d < low:
+                    break
+            else:
+                continue  # no free place now: the next check
+            start = start0 + np.array([0.0, 0.0, low - start0[2]])
+            # the fibre just let go is falling: later fibres of this check keep off it
+            k = int(math.ceil(reach / tops.cell))
+            for (i, j), z in zip(zip(*cells), low + rise):
+                sl = (slice(max(i - k, 0), i + k + 1), slice(max(j - k, 0), j + k + 1))
+                np.maximum(fall[sl], z, out=fall[sl])
             out.append((int(f), start, u, self.v0[f].copy()))
         return out
 
-    def _column(self, t: float, dt: float, tops: TopMap, vmax: float):
-        """Enter each waiting fibre whose lowest point, one check ahead on its path, would be within
-        the entry gap (plus the fastest fibre's displacement in a check) of anything under it."""
+    def _column(self, t: float, dt: float, tops, vmax: float):
+        """Enter each waiting fibre whose lowest point would come within the entry gap of anything
+        under it before the next check: every column fibre falls at the same speed v(t), so the map
+        is of what each point can gain on that fall (``approach``), and the waiting fibre's own
+        acceleration over dt is added to the gap."""
         p, d, g = self.plan, self.d, mech.G_ACCEL
         idx = np.flatnonzero(self.waiting)
         if not len(idx):
             return []
         starts = np.asarray(p["starts"], float)[idx]
         low0 = starts[:, 2] + np.minimum(0.0, self.axes[idx, 2]) * self.axis_length
-        ahead = t + dt
-        low_ahead = low0 + self.v0[idx, 2] * ahead - 0.5 * g * ahead * ahead
-        margin = p["entry_gap"] * d + vmax * dt + d
-        floor = d / 2 + margin - d
-        glob = float(tops.all_top.max())
-        cand = (low_ahead <= glob + margin) | (low_ahead <= floor)
+        low_now = low0 + self.v0[idx, 2] * t - 0.5 * g * t * t
+        v_fall = float(self.v0[idx[0], 2] - g * t)  # the same for every fibre of the column
+        tm = tops(v_fall, dt)
+        reach = tm.all_top
+        margin = p["entry_gap"] * d + d + 0.5 * g * dt * dt  # axis points a diameter apart touch
+        floor = d / 2 + p["entry_gap"] * d - v_fall * dt + 0.5 * g * dt * dt
+        glob = float(reach.max())
+        cand = (low_now <= glob + margin) | (low_now <= floor)
         out = []
+        dil = None
+        drift_max = float(np.hypot(self.v0[:, 0], self.v0[:, 1]).max()) * dt
         for k in np.flatnonzero(cand):
             f = idx[k]
             u = self.axes[f]
-            s_ahead = starts[k] + self.v0[f] * ahead + np.array([0.0, 0.0, -0.5 * g * ahead * ahead])
-            drift = float(np.hypot(*self.v0[f, :2])) * dt
-            lo, hi = footprint(s_ahead, u, self.axis_length, d + tops.cell + vmax * dt + drift)
-            if low_ahead[k] <= tops.highest(lo, hi) + margin or low_ahead[k] <= floor:
+            s_now = starts[k] + self.v0[f] * t + np.array([0.0, 0.0, -0.5 * g * t * t])
+            if dil is None:
+                dil = tm.dilated("all", d + tm.cell + vmax * dt + drift_max)
+            sk, pts = axis_points(s_now, u, self.axis_length, tm.cell)
+            near = float(np.max(dil[tm.cells_of(pts)] - (sk * u[2] + low0[k] - starts[k, 2])))
+            if low_now[k] <= near + margin or low_now[k] <= floor:
                 start = starts[k] + self.v0[f] * t + np.array([0.0, 0.0, -0.5 * g * t * t])
                 vel = self.v0[f] + np.array([0.0, 0.0, -g * t])
                 out.append((int(f), start, u, vel))

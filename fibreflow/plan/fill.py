@@ -207,11 +207,13 @@ def column_plan(scene: Scene) -> dict:
     if len(sites) == 0:
         raise SceneError(f"pour.pitch = {p['pitch']!r}: no site of the column's grid (pitch {pitch:.3g} m) fits the "
                          f"vessel; allowed: a smaller pitch, tilt or horizontal_speed, or a wider vessel")
-    least = (L + d) / (len(sites) * L)
+    # fibres of one site a fibre's length apart, and (waiting outside the simulation) more than the
+    # entry gap, or the one behind would enter with the one ahead, the whole column at once
+    least = (L + d + (p["entry_gap"] * d * 1.01 if p["ballistic"] else 0.0)) / (len(sites) * L)
     if p["column_spacing"] < least:
         raise SceneError(f"pour.column_spacing = {p['column_spacing']!r}: the column's {len(sites)} sites (pitch "
-                         f"{pitch:.3g} m) would put two fibres of one site closer than a fibre's length; allowed: "
-                         f">= {least:.4g}")
+                         f"{pitch:.3g} m) would put two fibres of one site closer than a fibre's length"
+                         + (" and the entry gap" if p["ballistic"] else "") + f"; allowed: >= {least:.4g}")
     if z_top > v_["height"]:
         raise SceneError(f"pour.count = {n}: the column ({n} fibres {dz:.3g} m apart, pour.column_spacing = "
                          f"{p['column_spacing']!r}) reaches {z_top:.3g} m, above vessel.height = {v_['height']:g} m; "

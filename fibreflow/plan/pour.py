@@ -60,6 +60,8 @@ def pour_plan(scene: Scene, spec: FibreSpec, dt: float) -> dict:
         "max_overlap": run["max_overlap"], "warn_overlap": WARN_OVERLAP, "max_bond_strain": run["max_bond_strain"],
         "omega_fill": run["omega_limit_fill"], "omega_settle": run["omega_limit_settle"],
         "fill": pr["fill"], "count": pr["count"],
+        # a column integrated from the start (pour.ballistic = false): every fibre is in from step 0
+        "all_in": pr["fill"] == "column" and not pr["ballistic"],
     }
 
 
@@ -67,15 +69,16 @@ def feed_plan(scene: Scene, spec: FibreSpec) -> dict:
     """What the feeder (plan.feed) of a stream or a column needs, as plan.json keeps it."""
     pr = scene["pour"]
     base = {"fill": pr["fill"], "d": spec.d, "axis_length": spec.axis_length, "drop": pr["drop_height"] * spec.length,
-            "entry_gap": pr["entry_gap"], "cell": spec.d}
+            "entry_gap": pr["entry_gap"], "cell": spec.d, "R": scene["vessel"]["diameter"] / 2.0,
+            "seed": scene.data[""]["seed"]}
     if pr["fill"] == "stream":
         sp = stream_plan(scene)
-        # resting: slower than half the speed a fibre arrives with
+        # falling: moving down faster than half the speed a fibre arrives with
         impact = math.sqrt(pr["initial_speed"] ** 2 + 2 * mech.G_ACCEL * base["drop"])
         return {**base, "xy": sp["xy"], "axes": sp["axes"], "v": sp["v"], "arrival": sp["arrival"],
-                "rest_speed": 0.5 * impact, "duration": sp["duration"]}
+                "fall_speed": 0.5 * impact, "duration": sp["duration"]}
     cp = column_plan(scene)
-    return {**base, "starts": cp["starts"], "axes": cp["axes"], "v": cp["v"], "rest_speed": 0.0,
+    return {**base, "starts": cp["starts"], "axes": cp["axes"], "v": cp["v"], "fall_speed": 1e30,
             "ballistic": pr["ballistic"], "top": cp["top"]}
 
 

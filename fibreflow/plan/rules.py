@@ -35,6 +35,8 @@ class PourMonitor:
         for k in ("file", "step"):
             state.pop(k, None)
         mon = cls(plan, **state)
+        if plan.get("all_in") and not mon.entered:
+            mon.entered = list(range(plan["count"]))
         if mon.layered and mon.layers_released > mon.n_layers or len(mon.entered) > plan.get("count", 0) and not mon.layered:
             raise RunFileError(f"checkpoint.json: layers_released = {mon.layers_released}, {len(mon.entered)} fibres "
                                f"entered: beyond this scene's {mon.n_layers} layers or {plan.get('count')} fibres")
@@ -134,7 +136,8 @@ class PourMonitor:
                 "fill_end_time": None if self.fill_end_step is None else self.fill_end_step * p["timestep"],
                 "layers_released": self.layers_released, "layers": self.n_layers,
                 "release_steps": self.release_steps, "warnings": self.warnings,
-                "fibres_released": self.n_released}
+                "fibres_released": self.n_released,
+                "last_entry_time": self.last_release_step * p["timestep"]}
 
 
 # what checkpoint.json may hold, besides "file" and "step": the monitor's counters, and the engines'

@@ -10,7 +10,8 @@ import numpy as np
 from ... import dumps, mechanics as mech
 from ... import rundir as rd
 from ...plan.fill import layout, place
-from ...plan.pour import layer_fibres, pour_plan
+from ...plan.fill import LOOSEST_BED
+from ...plan.pour import feed_plan, layer_fibres, pour_plan
 from ...plan.single import SAMPLES_PER_PERIOD
 from ...scene import Scene
 from .model import FibreModel, bond_coeff_values, fibre_model
@@ -19,7 +20,7 @@ from .timestep import choose_timestep
 
 # the worker's steps (templates/pour_steps.lmp.j2), each rendered to pour_<step>.lmp
 STEPS_TEMPLATE = "pour_steps.lmp.j2"
-STEPS = ("chunk", "release", "release_bodies", "checkpoint", "final")
+STEPS = ("chunk", "release", "release_bodies", "enter", "bodies", "checkpoint", "final")
 CAP_FRACTION = 0.05
 # across the fibre the drag is ten times gentler: at 0.05 per step it pumped energy into a resting
 # bed of 30 rigid fibres (they never settled; cause not found), at 0.005 the same bed settles
@@ -133,7 +134,7 @@ def base_context(scene: Scene, model: FibreModel, system: System, dt: float, tem
         "skin": 0.2 * lay.d, "timestep": dt,
         "timestep_note": ("set in the scene" if governs == "set in the scene" else
                           f"auto: {scene['run']['timestep_safety']:g} x the {governs} limit"), "thermo_interval": scene["run"]["thermo_interval"],
-        "contacts": scene.kind == "pour", "gravity": 0.0, "thermo_columns": " v_ke_fibre c_vmax v_zmax" if scene.kind == "pour" else "",
+        "contacts": scene.kind == "pour", "gravity": 0.0, "integrate_at_start": True, "feeding": False, "thermo_columns": " v_ke_fibre c_vmax v_zmax" if scene.kind == "pour" else "",
     }
 
 
@@ -199,34 +200,79 @@ def torsion_context(scene: Scene) -> tuple[dict, System, dict]:
     return ctx, system, meta
 
 
+def park(n: int, model: FibreModel, R: float, z0: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """(first-sphere centres, axes, top) of n fibres parked upright above ``z0``, on a hexagonal grid
+    too close for any two to be neighbours (pitch 1.5 d > the pair cut-off d plus skin), layer upon
+    layer: where a stream's or a column's fibres wait before they enter. They are not integrated,
+    take no part in contacts and their bonds are off (templates/pour.lmp.j2), so they cost nothing."""
+    from ...plan.fill import _grid
+
+    d, L = model.layout.d, model.layout.length
+    pts = _grid(R - d, 1.5 * d)
+    layer_h = L + 2 * d
+    k = np.arange(n)
+    z = z0 + (k // len(pts)) * layer_h
+    starts = np.column_stack([pts[k % len(pts)], z])
+    axes = np.tile([0.0, 0.0, 1.0], (n, 1))
+    return starts, axes, float(z0 + (n - 1) // len(pts) * layer_h + L + 2 * d)
+
+
 def pour_context(scene: Scene) -> tuple[dict, System, dict]:
     """(deck context, system, meta) of a pour; meta["plan"] is the shared pour plan
     (plan.pour.pour_plan) with the layers' atom id ranges and what the worker needs besides."""
     model = fibre_model(scene)
     lay = model.layout
-    starts, axes, vel, layer_of = place(scene, lay.axis_length)
     pl = layout(scene)
     R, d = pl["R"], lay.d
-    box = np.array([[-R - d, R + d], [-R - d, R + d], [-2 * d, pl["top"]]])
+    fill = scene["pour"]["fill"]
+    feed = None if fill == "layers" else feed_plan(scene, model.spec)
+    whole_column = fill == "column" and not feed["ballistic"]
+    if fill == "layers":
+        starts, axes, vel, layer_of = place(scene, lay.axis_length)
+        top = pl["top"]
+    elif whole_column:  # every fibre in the simulation from the start, where the column has it
+        starts, axes, vel = feed["starts"], feed["axes"], feed["v"]
+        layer_of = np.zeros(len(axes), int)
+        top = feed["top"] + lay.d
+    else:  # parked above everything the bed can reach, until each enters
+        spec = model.spec
+        loose = scene["pour"]["count"] * spec.body.volume / (LOOSEST_BED * math.pi * R * R)
+        # a stream's fibres enter just above the bed; a column's anywhere below the column's top
+        z0 = (min(loose, scene["vessel"]["height"]) + feed["drop"] + 3 * lay.length if fill == "stream"
+              else feed["top"]) + 2 * d
+        starts, axes, top = park(scene["pour"]["count"], model, R, z0)
+        vel = np.zeros_like(starts)
+        layer_of = np.ones(len(axes), int)
+    box = np.array([[-R - d, R + d], [-R - d, R + d], [-2 * d, top]])
     moving = np.where((layer_of == 0)[:, None], vel, 0.0)  # parked fibres wait at rest
     system = place_fibres(model, starts, axes, box, moving)
     system.v_release = np.repeat(vel, lay.n_spheres, axis=0)
-    # atoms of a layer are contiguous (fibres are ordered by layer): id ranges, lowest centres
     ns = lay.n_spheres
-    layers = layer_fibres(layer_of)
-    for layer in layers:
-        first, last = layer["fibres"][0] * ns, layer["fibres"][1] * ns  # atom index range [first, last)
-        layer.update(ids=f"{first + 1}:{last}", zmin=float(system.x[first:last, 2].min()))
+    if fill == "layers":
+        # atoms of a layer are contiguous (fibres are ordered by layer): id ranges, lowest centres
+        layers = layer_fibres(layer_of)
+        for layer in layers:
+            first, last = layer["fibres"][0] * ns, layer["fibres"][1] * ns  # atom index range [first, last)
+            layer.update(ids=f"{first + 1}:{last}", zmin=float(system.x[first:last, 2].min()))
+        first_ids = layers[0]["ids"]
+        n_first = layers[0]["n_fibres"]
+    else:
+        layers = []
+        first_ids = f"1:{system.n_atoms}" if whole_column else ""
+        n_first = system.n_fibres if whole_column else 0
     # contacts: a body may touch the floor, the wall and several neighbours; assume 4 at once
     dt, governs, limits = choose_timestep(scene["run"], model, contacts_per_body=4)
     plan = pour_plan(scene, model.spec, dt)
     c = scene["contact"]
     ctx = base_context(scene, model, system, dt, "pour.lmp.j2", governs)
     run = scene["run"]
+    feeding = feed is not None and not whole_column
     ctx.update({
-        # rigid bodies: every fibre, parked ones at rest; a beam chain: the released spheres only
-        "integrate_group": "released" if model.kind == "beam" else "all", "moving_group": "released",
-        "n_fibres": system.n_fibres, "layers": layers,
+        # rigid bodies: every fibre, parked ones at rest; a beam chain: the released spheres only. A
+        # stream's or column's waiting fibres are not integrated: the bodies are made as they enter
+        "integrate_group": "released" if model.kind == "beam" or whole_column else "all", "moving_group": "released",
+        "integrate_at_start": not feeding, "feeding": feeding,
+        "n_fibres": system.n_fibres, "layers": layers, "first_ids": first_ids, "n_first": n_first,
         "k_n": model.contact_k, "k_t": model.contact_k, "restitution": mech.restitution(c["damping"]),
         "friction": c["friction"], "wall_friction": c["wall_friction"],
         "vessel_radius": R, "vessel_height": scene["vessel"]["height"], "gravity": mech.G_ACCEL,
@@ -234,6 +280,11 @@ def pour_context(scene: Scene) -> tuple[dict, System, dict]:
         "dump_fields": dumps.LAMMPS_FIELDS, "dump_renames": dumps.LAMMPS_RENAMES,
         "snapshot_jpg": rd.SNAPSHOT_JPG, "d": d,
     })
+    if feeding:  # the height map the feeder reads (plan.feed.TopMap): cells of feed["cell"] over the cross-section
+        n_cells = int(math.ceil(2 * R / feed["cell"])) + 1
+        ctx.update({"map_x0": -R, "map_x1": -R + n_cells * feed["cell"], "map_cell": feed["cell"],
+                    "fall_speed": min(feed["fall_speed"], 1e6)})
+        feed = dict(feed, map_cells=n_cells, R=R, ceiling=float(z0 - d))
     # the angular-velocity limit acts on rigid bodies (fibres or elements); a beam chain has none
     w_fill, w_settle = run["omega_limit_fill"], run["omega_limit_settle"]
     cap = ctx["rigid"] != "none" and (w_fill > 0 or w_settle > 0)
@@ -252,6 +303,8 @@ def pour_context(scene: Scene) -> tuple[dict, System, dict]:
         "omega_cap": cap, "wlim_settle": w_settle if w_settle > 0 else 1e30,
         "n_fibres": system.n_fibres, "bonds": bool(len(system.bonds)), "bond_length": lay.spacing,
         "steps": {name: f"pour_{name}.lmp" for name in STEPS},
+        "feed": feed if feeding else None, "chain_s": lay.s.tolist(), "spheres": ns,
+        "body": {"mass": model.body.mass, "i_axial": model.body.i_axial, "i_transverse": model.body.i_transverse},
     })
     meta = {"model": model, "timestep_governs": governs, "timestep_limits": limits, "plan": plan}
     return ctx, system, meta

@@ -46,6 +46,63 @@ def release(lmp, plan: dict, k: int, rank: int) -> int:
     return n_rel
 
 
+def feed(lmp, plan: dict, feeder, mon, vmax: float, chunk_time: float, step: int, rank: int) -> bool:
+    """Let the stream's or column's due fibres in (plan.feed); returns whether any entered. Their
+    atoms are placed with the library's scatter calls (data, like the variables), then the step files
+    turn their bonds on, add them to the released group and make the rigid bodies anew."""
+    import ctypes
+
+    import numpy as np
+    from lammps import LMP_STYLE_GLOBAL, LMP_TYPE_VECTOR
+
+    from fibreflow.engines.lammps.entries import atoms_of, body_lines
+    from fibreflow.plan.feed import NONE, TopMap
+
+    f = plan["feed"]
+    n = f["map_cells"]
+    first = not mon.entered  # no rigid body yet
+
+    def cells(name):
+        vec = np.array(lmp.numpy.extract_compute(name, LMP_STYLE_GLOBAL, LMP_TYPE_VECTOR), float)
+        if vec.size != n * n:
+            raise RuntimeError(f"the height map has {vec.size} cells, fibreflow expects {n * n}")
+        vec[vec < -1e19] = NONE  # an empty cell
+        return vec.reshape(n, n)
+
+    def tops(v_fall, dt):
+        if v_fall is None:
+            return TopMap(-f["R"], -f["R"], f["cell"], cells("celltop"), cells("cellground"), cells("cellfall"))
+        lmp.command(f"variable ff_vw equal {v_fall!r}")
+        lmp.command(f"variable ff_dt equal {dt!r}")
+        return TopMap(-f["R"], -f["R"], f["cell"], cells("cellreach"), cells("cellground"))
+
+    entries = feeder.due(step * plan["timestep"], chunk_time, tops, max(vmax, 0.0))
+    if not entries:
+        return False
+    ids, x, v, ranges = atoms_of(plan, entries)
+    if x[:, 2].max() > f["ceiling"]:
+        raise RuntimeError(f"a fibre would enter at {x[:, 2].max():.4g} m, in the parked fibres' space above "
+                           f"{f['ceiling']:.4g} m: the bed is higher than the plan allows for")
+    k = len(ids)
+    c_ids = (ctypes.c_int * k)(*ids.tolist())
+    lmp.scatter_atoms_subset("x", 1, 3, k, c_ids, (ctypes.c_double * (3 * k))(*x.ravel().tolist()))
+    lmp.scatter_atoms_subset("v", 1, 3, k, c_ids, (ctypes.c_double * (3 * k))(*v.ravel().tolist()))
+    lmp.command(f"variable ff_ids string \"{ranges}\"")
+    lmp.command(f"include {plan['steps']['enter']}")
+    if plan["model_kind"] == "rigid" and rank == 0:
+        bodies = {}
+        if not first:  # the bodies already in, where they are now (LAMMPS's record at the write_restart)
+            lines = [l for l in Path("release.tmp.rigid").read_text().splitlines() if l.strip() and l[0] != "#"]
+            bodies = {int(l.split()[0]): l for l in lines[1:]}
+        bodies.update(body_lines(plan, entries))
+        Path("release_bodies.txt").write_text("# fibreflow: rigid bodies at an entry\n"
+                                              f"{len(bodies)}\n" + "\n".join(bodies[i] for i in sorted(bodies)) + "\n")
+    lmp.command(f"include {plan['steps']['bodies']}")
+    lmp.command(f"variable nreleased equal {mon.n_released}")
+    mon.entered_now(step)
+    return True
+
+
 def drive(lmp, plan: dict, rank: int) -> dict:
     """Run in chunks until settled, failed or max_steps. Every ``checkpoint_chunks`` chunks a
     restart file is written, alternately restart.a and restart.b, and only then checkpoint.json
@@ -65,6 +122,16 @@ def drive(lmp, plan: dict, rank: int) -> dict:
     status, reason = "max_time", "max_time reached before the bed was at rest"
     bonds = plan.get("bonds", False)
     setup = True
+    feeder = None
+    if plan.get("feed"):
+        from fibreflow.plan.feed import Feeder
+
+        feeder = Feeder(plan["feed"], mon.entered)
+        if mon.filling and step == 0:  # the first fibres enter before the first step
+            lmp.command("variable ff_steps string 0")
+            lmp.command("variable ff_pre string yes")
+            lmp.command(f"include {plan['steps']['chunk']}")
+            feed(lmp, plan, feeder, mon, 0.0, 0.0, step, rank)
     while step < plan["max_steps"]:
         n = min(plan["chunk_steps"], plan["max_steps"] - step)
         lmp.command(f"variable ff_steps string {n}")
@@ -73,7 +140,7 @@ def drive(lmp, plan: dict, rank: int) -> dict:
         setup = False
         step += n
         n_rel = mon.n_released
-        ke = lmp.extract_compute("ke", 0, 0) / n_rel
+        ke = lmp.extract_compute("ke", 0, 0) / n_rel if n_rel else 0.0
         vmax = lmp.extract_compute("vmax", 0, 0)
         dmin = lmp.extract_compute("dmin", 0, 0)
         zmin = lmp.extract_variable("zmin")
@@ -100,6 +167,8 @@ def drive(lmp, plan: dict, rank: int) -> dict:
         if mon.release_due(step, ke):
             release(lmp, plan, mon.layers_released, rank)
             mon.released(step)
+            setup = True
+        if feeder and mon.filling and feed(lmp, plan, feeder, mon, vmax, n * plan["timestep"], step, rank):
             setup = True
         if mon.fill_over(step, ke, filling) and plan.get("omega_cap"):
             lmp.command(f"variable wlim equal {plan['wlim_settle']!r}")  # from now on the settle limit

@@ -13,7 +13,7 @@ from ... import dumps, mechanics as mech
 from ... import rundir as rd
 from ...plan.fibre import fibre_spec
 from ...plan.fill import layout, place
-from ...plan.feed import Feeder, TopMap
+from ...plan.feed import Feeder, TopMap, approach
 from ...plan.pour import feed_plan, layer_fibres, omega_limit_text, pour_plan
 from ...scene import Scene
 from . import dump
@@ -96,9 +96,10 @@ def _release(state: State, plan: dict, k: int, v_release: np.ndarray) -> None:
     state.refresh()
 
 
-def top_map(state: State, plan: dict) -> TopMap:
-    """Where the active elements are, seen from above: points along each axis no further apart than
-    a cell, and which elements are at rest (their fastest point slower than the plan's bound)."""
+def top_map(state: State, plan: dict, v_fall: float | None = None, dt: float = 0.0) -> TopMap:
+    """Where the active elements are, seen from above (plan.feed): points along each axis no further
+    apart than a cell, which of them are falling (moving down faster than the plan's fall speed),
+    and with ``v_fall`` the heights each point can reach against a fibre falling at that speed."""
     feed = plan["feed"]
     on = np.flatnonzero(state.active)
     if not len(on):
@@ -107,14 +108,18 @@ def top_map(state: State, plan: dict) -> TopMap:
     k = max(2, int(math.ceil(2 * state.prm[2] / feed["cell"])) + 1)
     s = np.linspace(0.0, 1.0, k)
     pts = (a[on, None, :] + s[None, :, None] * (b[on] - a[on])[:, None, :]).reshape(-1, 3)
-    fast = np.linalg.norm(state.v[on], axis=1) + np.linalg.norm(state.omega()[on], axis=1) * state.prm[2]
-    resting = np.repeat(fast < feed["rest_speed"], k)
-    return TopMap.of_points(plan["R"], feed["cell"], pts, pts[:, 2], resting)
+    # the points' vertical speeds: the centre's and the rotation's
+    w = state.omega()[on]
+    rel = (pts.reshape(len(on), k, 3) - state.x[on, None, :])
+    vz = (state.v[on, None, 2] + np.cross(w[:, None, :], rel)[..., 2]).reshape(-1)
+    falling = vz < -feed["fall_speed"]
+    z = pts[:, 2] if v_fall is None else approach(pts[:, 2], vz, v_fall, dt)
+    return TopMap.of_points(plan["R"], feed["cell"], pts, z, falling)
 
 
 def _feed(state: State, m, plan: dict, feeder: Feeder, mon, vmax: float, chunk_time: float) -> None:
     """Let the stream's or column's due fibres into the simulation, each on its own path."""
-    due = feeder.due(state.step * plan["timestep"], chunk_time, top_map(state, plan), vmax)
+    due = feeder.due(state.step * plan["timestep"], chunk_time, lambda v, dt: top_map(state, plan, v, dt), vmax)
     for f, start, axis, vel in due:
         el = fibre_elements(m, start[None], axis[None], vel[None])
         sl = slice(f * m.n_elem, (f + 1) * m.n_elem)
@@ -142,10 +147,7 @@ def drive(state: State, model, plan: dict, out: Path, v_release: np.ndarray, res
     settle_limit = plan["omega_settle"] if plan["omega_settle"] > 0 else math.inf
     if mon.fill_end_step is not None:
         state.prm[P_WLIM] = settle_limit
-    feeder = Feeder(plan["feed"], mon.entered) if plan["feed"] else None
-    if feeder and plan["feed"].get("ballistic") is False and not resume:  # the whole column from the start
-        mon.entered.extend(range(plan["count"]))
-        feeder.waiting[:] = False
+    feeder = Feeder(plan["feed"], mon.entered) if plan["feed"] and not plan["all_in"] else None
     if not resume:
         if feeder and mon.filling:
             _feed(state, model, plan, feeder, mon, 0.0, 0.0)
