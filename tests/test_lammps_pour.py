@@ -59,6 +59,37 @@ def test_small_pour_settles_in_the_vessel(tmp_path, fibre):
     assert all(Image.open(tmp_path / n).size[0] > 300 for n in names)
 
 
+@pytest.mark.parametrize("fibre", [{"model": "rigid"}, {"flex_mode": "joints"}, {"flex_mode": "beam"}],
+                         ids=["rigid", "joints", "beam"])
+def test_a_stream_enters_every_fibre_and_its_waiting_fibres_cost_nothing(tmp_path, fibre):
+    """A stream on LAMMPS: every fibre enters and the bed comes to rest in the vessel. Until a fibre
+    enters it waits parked where it was put: never integrated (its atoms do not move), bonds off,
+    out of contact."""
+    raw = pour_scene(**fibre).to_dict()
+    raw["pour"].update({"fill": "stream", "arrival_rate": 2000.0, "tilt_deg": 90.0})
+    raw["run"].update({"dump_interval": 0.01})
+    s = resolve(raw)
+    out = run_scene(s, tmp_path)
+    assert out["status"] == "settled" and out["fibres_released"] == 30, out.get("reason")
+    cols, data = read_dump_frame(tmp_path / "final.dump")
+    x, y, z = (data[:, cols.index(c)] for c in "xyz")
+    assert np.all(np.hypot(x, y) <= R) and np.all(z >= 0.0) and np.all(data[:, cols.index("released")] == 1)
+    # the first frame: the first fibre in, every other one where the data file parks it
+    text = (tmp_path / "dump.lammpstrj").read_text().split("ITEM: TIMESTEP")[1]
+    rows = np.array([r.split() for r in text.strip().splitlines()[8:]], float)
+    parked = rows[rows[:, cols.index("released")] == 0]
+    assert len(parked) and np.all(parked[:, cols.index("vz")] == 0.0)
+    from fibreflow.engines.lammps.driver import prepare
+
+    _, _, system, _ = prepare(s)
+    ids = parked[:, 0].astype(int) - 1
+    # (dump text keeps 6 digits)
+    assert np.allclose(parked[:, [cols.index(c) for c in "xyz"]], system.x[ids], rtol=1e-5, atol=0), "a waiting fibre moved"
+    log = (tmp_path / "log.lammps").read_text()
+    if fibre.get("model") != "rigid":
+        assert "turned off" in log  # the waiting fibres' bonds
+
+
 def test_same_seed_same_bed(tmp_path):
     s = pour_scene(count=20)
     run_scene(s, tmp_path / "a")

@@ -210,7 +210,7 @@ def column_plan(scene: Scene) -> dict:
     # fibres of one site a fibre's length apart, and (waiting outside the simulation) more than the
     # entry gap, or the one behind would enter with the one ahead, the whole column at once
     least = (L + d + (p["entry_gap"] * d * 1.01 if p["ballistic"] else 0.0)) / (len(sites) * L)
-    if p["column_spacing"] < least:
+    if n > len(sites) and p["column_spacing"] < least:
         raise SceneError(f"pour.column_spacing = {p['column_spacing']!r}: the column's {len(sites)} sites (pitch "
                          f"{pitch:.3g} m) would put two fibres of one site closer than a fibre's length"
                          + (" and the entry gap" if p["ballistic"] else "") + f"; allowed: >= {least:.4g}")

@@ -1,0 +1,120 @@
+"""The stream and the column (fibreflow.plan.fill, plan.feed): where fibres arrive, that a fibre
+waiting outside the simulation on its ballistic path is where integration would have put it, that
+fibres enter no earlier than they arrive and never inside another, and that a scene that cannot
+be fed is refused naming the key."""
+import math
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from fibreflow import mechanics as mech
+from fibreflow.plan.fill import column_plan, stream_plan
+from fibreflow.run import check
+from fibreflow.scene import SceneError, resolve
+
+
+def stream_scene(**pour):
+    return resolve({"name": "s", "scene": "pour", "engine": "reference", "fibre": {"aspect_ratio": 10.0},
+                    "vessel": {"diameter": 0.21, "height": 2.0},
+                    "pour": {"count": 40, "fill": "stream", "arrival_rate": 2000.0, "tilt_deg": 90.0, **pour},
+                    "run": {"max_time": 4.0}})
+
+
+def test_stream_arrives_at_the_rate_in_the_cone_and_inside_the_vessel():
+    s = stream_scene(count=4000, tilt_deg=60.0)
+    sp = stream_plan(s)
+    area = math.pi * 0.105**2
+    assert np.allclose(np.diff(sp["arrival"]), 1 / (2000.0 * area))
+    u = sp["axes"]
+    assert np.allclose(np.linalg.norm(u, axis=1), 1.0) and np.all(u[:, 2] >= math.cos(math.radians(60)) - 1e-12)
+    # directions uniform over the cone: cos(theta) uniform on [cos 60, 1]
+    assert stats.kstest(u[:, 2], stats.uniform(loc=0.5, scale=0.5).cdf).pvalue > 0.01
+    # every fibre's ends inside the wall
+    half = 0.045 * np.hypot(u[:, 0], u[:, 1])
+    assert np.all(np.hypot(*sp["xy"].T) + half + 0.005 < 0.105)
+    hexes = stream_plan(stream_scene(count=50, pattern="hex", pitch=0.5, tilt_deg=0.0))["xy"]
+    d = np.hypot(*(hexes[:, None, :] - hexes[None, :, :]).transpose(2, 0, 1))
+    assert np.all((d < 1e-12) | (d > 0.05 - 1e-9)), "hexagonal sites 0.5 L = 0.05 m apart"
+
+
+def test_a_waiting_fibre_is_where_integration_puts_it():
+    """Free flight under gravity: the reference engine's kick-drift-kick integrates a constant force
+    exactly, so a fibre integrated from the start and the ballistic path of the feeder agree to
+    round-off (bit for bit is not to be had: a sum of steps against a closed form)."""
+    from fibreflow.engines.reference.model import params, ref_model
+    from fibreflow.engines.reference.state import State, fibre_elements
+
+    s = resolve({"name": "c", "scene": "pour", "engine": "reference", "fibre": {"aspect_ratio": 10.0},
+                 "vessel": {"diameter": 0.21, "height": 3.0},
+                 "pour": {"count": 1, "fill": "column", "initial_speed": 0.4, "horizontal_speed": 0.05,
+                          "drop_height": 20.0}})
+    cp = column_plan(s)
+    m = ref_model(s)
+    dt = 5e-5
+    el = fibre_elements(m, cp["starts"], cp["axes"], cp["v"])
+    st = State(active=np.ones(3), mode=np.zeros(3), prm=params(m, s, dt, vessel_radius=0.105, floor=True,
+                                                                 gravity=mech.G_ACCEL), **el)
+    st.run(8000)
+    t = 8000 * dt
+    start = cp["starts"][0] + cp["v"][0] * t + np.array([0.0, 0.0, -0.5 * mech.G_ACCEL * t * t])
+    expect = fibre_elements(m, start[None], cp["axes"], (cp["v"][0] + [0, 0, -mech.G_ACCEL * t])[None])
+    assert np.allclose(st.x, expect["x"], rtol=0, atol=1e-12)
+    assert np.allclose(st.v, expect["v"], rtol=0, atol=1e-12)
+
+
+def test_stream_fibres_enter_after_they_arrive_and_never_inside_another(monkeypatch, tmp_path):
+    from fibreflow.engines.reference import pour as rpour
+    from fibreflow.geometry import segment_segment_closest
+    from fibreflow.run import run_scene
+
+    seen = []
+    orig = rpour._feed
+
+    def watch(state, m, plan, feeder, mon, vmax, chunk_time):
+        before = set(mon.entered)
+        a, b = state.ends()
+        on = state.active.astype(bool)
+        orig(state, m, plan, feeder, mon, vmax, chunk_time)
+        t = state.step * plan["timestep"]
+        a2, b2 = state.ends()
+        for f in [f for f in mon.entered if f not in before]:
+            mine = slice(f * m.n_elem, (f + 1) * m.n_elem)
+            gap = np.inf
+            if on.any():
+                for i in range(mine.start, mine.stop):
+                    dist = segment_segment_closest(np.repeat(a2[i:i + 1], on.sum(), 0), np.repeat(b2[i:i + 1], on.sum(), 0),
+                                                   a[on], b[on])[4]
+                    gap = min(gap, float(dist.min()))
+            seen.append((f, t, gap))
+
+    monkeypatch.setattr(rpour, "_feed", watch)
+    s = stream_scene()
+    out = run_scene(s, tmp_path)
+    arrival = stream_plan(s)["arrival"]
+    assert out["fibres_released"] == 40 and sorted(f for f, _, _ in seen) == list(range(40))
+    assert all(t >= arrival[f] - 1e-9 for f, t, _ in seen)
+    assert min(g for _, _, g in seen) >= 0.01, "a fibre let go inside another"
+
+
+@pytest.mark.parametrize("pour,fragments", [
+    ({"column_spacing": -1.0}, ["pour.column_spacing = -1.0", "(0, 1000]"]),
+    ({"column_spacing": 0.01}, ["pour.column_spacing = 0.01", "allowed: >="]),
+    ({"tilt_deg": 90.0, "fill": "layers"}, ["pour.tilt_deg = 90.0", "[0, 30]"]),
+    ({"arrival_rate": 1.0, "fill": "stream"}, ["pour.arrival_rate = 1.0", "max_time"]),
+    ({"entry_gap": 0.0}, ["pour.entry_gap = 0.0", "(0, 100]"]),
+])
+def test_a_fill_that_cannot_be_fed_is_refused_naming_the_key(pour, fragments):
+    raw = {"name": "x", "scene": "pour", "fibre": {"aspect_ratio": 10.0}, "vessel": {"diameter": 0.21, "height": 3.0},
+           "pour": {"count": 100, "fill": "column", **pour}}
+    with pytest.raises(SceneError) as e:
+        check(resolve(raw))
+    for f in fragments:
+        assert f in str(e.value), str(e.value)
+
+
+def test_horizontal_fibres_wider_than_the_vessel_are_refused():
+    with pytest.raises(SceneError) as e:
+        check(resolve({"name": "x", "scene": "pour", "fibre": {"aspect_ratio": 30.0}, "vessel": {"diameter": 0.21},
+                       "pour": {"count": 10, "fill": "stream", "tilt_deg": 90.0}, "run": {"max_time": 100.0}}))
+    assert "pour.tilt_deg = 90.0" in str(e.value) and "allowed: tilt_deg <" in str(e.value)
