@@ -10,23 +10,39 @@ from .scene import SceneError, base_case_toml, load_scene
 
 
 def _cmd_init(a) -> int:
+    import re
+
     path = Path(a.path)
     if path.exists() and not a.force:
         raise SceneError(f"{path} exists; use --force to overwrite it")
-    path.write_text(base_case_toml(name=path.stem.replace(" ", "_") or "base_case", scene=a.scene))
+    if not path.parent.is_dir():
+        raise SceneError(f"{path.parent}: no such folder; allowed: a file in an existing folder")
+    # a name the scene's own validation takes: letters, digits, '_', '.', '-', starting with one of the first two
+    name = re.sub(r"[^A-Za-z0-9_.-]+", "_", path.stem).strip("_.-")[:64] or "base_case"
+    try:
+        path.write_text(base_case_toml(name=name, scene=a.scene))
+    except OSError as e:
+        raise SceneError(f"{path}: cannot be written: {e.strerror}") from None
     print(f"wrote {path}")
     return 0
 
 
 def _cmd_validate(a) -> int:
+    """Every file is checked; each bad one is reported (exit 2 if any)."""
     from .run import check
 
+    bad = 0
     for p in a.scenes:
-        s = load_scene(p)
-        check(s)
+        try:
+            s = load_scene(p)
+            check(s)
+        except FibreflowError as e:
+            print(f"error: {e}", file=sys.stderr)
+            bad += 1
+            continue
         print(f"{p}: ok ({s.kind}, {s['fibre']['model']}"
               + (f" {s['fibre']['flex_mode']}" if s['fibre']['model'] == 'flexible' else "") + ")")
-    return 0
+    return 2 if bad else 0
 
 
 def _cmd_run(a) -> int:
@@ -41,25 +57,39 @@ def _cmd_run(a) -> int:
         out = Path(a.out) if a.out else Path("runs") / "out" / scene.name
     if a.np < 1:
         raise SceneError(f"--np = {a.np}: allowed: an integer >= 1")
-    s = run_scene(scene, out, ranks=a.np, force=a.force)
+    try:
+        s = run_scene(scene, out, ranks=a.np, force=a.force, log=print)
+    except KeyboardInterrupt:
+        print(f"\ninterrupted; resume with `fibreflow run {out}`", file=sys.stderr)
+        return 130
     if "resumed_from_step" in s:
         print(f"{out}: resumed from the checkpoint at step {s['resumed_from_step']}")
     if s.get("_skipped"):
         print(f"{out}: already finished ({s['status']}); use --force to run again")
+    for w in (s.get("lammps_warnings") or {}).get("messages", []):
+        print(f"LAMMPS warning: {w}", file=sys.stderr)
     if s["status"] == "failed":
         print(f"run failed: {s.get('reason')}\nresults so far: {out}", file=sys.stderr)
         return 1
     if "measured" in s:
         print(f"{s['scene']} ({s['fibre_model']}): measured {s['measured']:.6g}, theory {s['theory']:.6g} "
               f"({s['theory_name']}), relative error {s['relative_error']:+.3%}")
-        print(f"period: measured {s['period_measured']:.6g} s, theory {s['period_theory']:.6g} s "
-              f"({s['period_theory_name']}), relative error {s['period_relative_error']:+.2%}")
+        if s.get("period_measured") is None:
+            print(f"period: not measured: {s.get('period_measured_note')}")
+        else:
+            print(f"period: measured {s['period_measured']:.6g} s, theory {s['period_theory']:.6g} s "
+                  f"({s['period_theory_name']}), relative error {s['period_relative_error']:+.2%}")
     if "bed_height" in s:
-        print(f"pour: {s['n_fibres']} fibres, bed height {s['bed_height']:.4g} m after {s['simulated_time']:.3g} s "
-              f"simulated; worst overlap {s['max_overlap_over_d']:.3g} d")
+        n = s.get("fibres_released", s["n_fibres"])
+        print(f"pour: {n} of {s['n_fibres']} fibres in, bed height {s['bed_height']:.4g} m after "
+              f"{s['simulated_time']:.3g} s simulated; worst overlap {s['max_overlap_over_d']:.3g} d")
     if "vf_sensor" in s:
         _print_packing(s)
     print(f"status {s['status']}, {s['steps']} steps in {s['wall_time_s']:.1f} s; results in {out}/summary.json")
+    if s["status"] == "incomplete":
+        print(f"the fill did not finish: {s.get('reason')} (run.allow_partial_fill = true accepts it)",
+              file=sys.stderr)
+        return 1
     return 0
 
 

@@ -20,17 +20,20 @@ def check(scene: Scene) -> None:
     engine(scene.data[""]["engine"]).check(scene)
 
 
-def run_scene(scene: Scene, out: Path, ranks: int = 1, force: bool = False) -> dict:
-    """Run ``scene`` into ``out``. A finished run (any status but ``failed``) of the same scene is
-    not rerun; a pour that was interrupted resumes from its last checkpoint; ``force`` starts over."""
+def run_scene(scene: Scene, out: Path, ranks: int = 1, force: bool = False, log=None) -> dict:
+    """Run ``scene`` into ``out``. A directory holding another scene's run, or files fibreflow did not
+    write, is refused (``rundir.claim``; ``force`` replaces fibreflow's files). A finished run (any
+    status but ``failed``) of the same scene is not rerun; a pour that was interrupted resumes from
+    its last usable checkpoint; ``force`` starts over."""
     out = Path(out)
     check(scene)
-    done = rd.read_summary(out)
+    held = rd.claim(out, scene, force)
+    done = rd.read_summary(out) if held == "same" else None
     if done and not force and done.get("status") != "failed" and done.get("resolved_scene") == scene.to_dict():
         done["_skipped"] = True
         return done
     eng = engine(scene.data[""]["engine"])
-    resume = None if force or scene.kind != "pour" else eng.resumable(out, scene)
+    resume = None if force or held != "same" or scene.kind != "pour" else eng.resumable(out, scene, log)
     summary = eng.run(scene, out, ranks=ranks, resume=resume)
     if scene.kind == "pour":
         from .analysis.analyse import analyse, final_bed_height

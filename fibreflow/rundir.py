@@ -5,8 +5,11 @@ is renamed into place.
 """
 from __future__ import annotations
 
+import hashlib
 import json
+import math
 import os
+import re
 import tempfile
 from pathlib import Path
 
@@ -21,13 +24,22 @@ SUMMARY = "summary.json"
 PLAN = "plan.json"
 RESULT = "result.json"
 CHECKPOINT = "checkpoint.json"
+PREV_CHECKPOINT = "checkpoint.prev.json"  # the one before, whose restart file is the other of the two
+OWNER = "run.json"  # which scene this directory holds: written first, checked on every run
 DUMP = "dump.lammpstrj"
 FINAL_DUMP = "final.dump"
 SNAPSHOT_JPG = "snapshot.jpg"
 SNAPSHOT = "snapshot.png"
 # what a fresh pour removes first: the outputs of an earlier pour in the same directory (both engines)
-POUR_OUTPUTS = (CHECKPOINT, DUMP, FINAL_DUMP, RESULT, "restart.a", "restart.b", "restart.a.rigid", "restart.b.rigid",
-                "restart.a.npz", "restart.b.npz")
+POUR_OUTPUTS = (CHECKPOINT, PREV_CHECKPOINT, DUMP, FINAL_DUMP, RESULT, "restart.a", "restart.b", "restart.a.rigid",
+                "restart.b.rigid", "restart.a.npz", "restart.b.npz")
+# every name fibreflow writes in a run directory (docs/files.md); anything else is someone else's
+OURS = re.compile(r"(in\.lammps|data\.fibres|rigid_bodies\.txt|rigid_parked\.txt|release_bodies\.txt|log\.lammps|"
+                  r"scene\.toml|summary\.json|plan\.json|result\.json|checkpoint(\.prev|\.bad)?\.json|run\.json|"
+                  r"dump\.lammpstrj|final\.dump|snapshot\.(png|jpg)|results\.h5(\.tmp)?|run\.out|"
+                  r"restart\.[ab](\.rigid|\.npz)?|release\.tmp(\.rigid)?|(log\.)?resume\d+\.lammps|pour_\w+\.lmp|"
+                  r"(bend|torsion)_\w+\.txt|(orientation|packing_vs_time|profiles|bed_side)\.png|"
+                  r"\..+\.tmp|\.snapshot\.tmp\.png|\..*\.npz\.tmp)")
 
 
 def summary_head(scene, engine: str, fibre_model: str, n_fibres: int, n_atoms: int, n_bonds: int, contact_k: float,
@@ -44,11 +56,21 @@ def summary_head(scene, engine: str, fibre_model: str, n_fibres: int, n_atoms: i
             "resolved_scene": scene.to_dict()}
 
 
+def _umask() -> int:
+    m = os.umask(0)
+    os.umask(m)
+    return m
+
+
 def atomic_write(path: Path, text: str) -> None:
+    """Write ``text`` to a temporary name beside ``path`` and rename it into place (a symbolic link
+    at ``path`` is replaced, never followed). The file gets the mode any new file would (group and
+    others may read it), not the temporary file's 0600."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.fchmod(fd, 0o666 & ~_umask())
         with os.fdopen(fd, "w") as fh:
             fh.write(text)
             fh.flush()
@@ -72,8 +94,27 @@ def _jsonable(o):
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
+def _finite(o, path: str, bad: list):
+    """o with every non-finite number replaced by null (its place noted in ``bad``): strict JSON."""
+    if isinstance(o, float) and not math.isfinite(o):
+        bad.append(path)
+        return None
+    if isinstance(o, dict):
+        return {k: _finite(v, f"{path}.{k}" if path else str(k), bad) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_finite(v, f"{path}[{i}]", bad) for i, v in enumerate(o)]
+    return o
+
+
 def write_json(path: Path, data: dict) -> None:
-    atomic_write(path, json.dumps(data, indent=2, sort_keys=False, default=_jsonable) + "\n")
+    """Strict JSON (no NaN or Infinity): a value that is not a finite number is written as null, and
+    a table's ``null_keys`` lists where (a producer that knows why adds a ``<key>_note``)."""
+    text = json.dumps(data, default=_jsonable)  # numpy values to plain ones first
+    bad: list = []
+    clean = _finite(json.loads(text), "", bad)
+    if bad and isinstance(clean, dict):
+        clean["null_keys"] = sorted(set(clean.get("null_keys", [])) | set(bad))
+    atomic_write(path, json.dumps(clean, indent=2, sort_keys=False, allow_nan=False) + "\n")
 
 
 def _no_constant(name: str):
@@ -108,15 +149,132 @@ def read_summary(rundir: Path) -> dict | None:
 RESTART_FILES = {"lammps": ("restart.a", "restart.b"), "reference": ("restart.a.npz", "restart.b.npz")}
 
 
-def resumable_checkpoint(rundir: Path, scene_toml: str, engine: str, suffixes: tuple[str, ...] = ("",)) -> dict | None:
-    """checkpoint.json of an interrupted run of this very scene (its scene.toml is ``scene_toml``),
-    validated (``plan.rules.check_checkpoint``), whose restart file exists with each of
-    ``suffixes`` appended, or None."""
+MAGIC = {"lammps": b"LammpS RestartT", "reference": b"PK\x03\x04"}  # a LAMMPS restart file; a numpy .npz
+
+
+def _restart_ok(path: Path, engine: str) -> bool:
+    """The restart file is there, fibreflow's kind, and (a .npz) whole."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(len(MAGIC[engine]))
+    except OSError:
+        return False
+    if head != MAGIC[engine]:
+        return False
+    if engine == "reference":
+        import zipfile
+
+        try:
+            with zipfile.ZipFile(path) as z:
+                return z.testzip() is None
+        except (zipfile.BadZipFile, OSError, EOFError):
+            return False
+    return True
+
+
+def rotate_checkpoint(rundir: Path) -> None:
+    """Before a new restart file is written over the older of the two: the newest checkpoint becomes
+    the previous one (its restart file is the other, kept), so a kill at any moment, or a restart
+    file found corrupt on resuming, leaves one good checkpoint to go on from."""
+    ck = Path(rundir) / CHECKPOINT
+    if ck.exists():
+        os.replace(ck, Path(rundir) / PREV_CHECKPOINT)
+
+
+def resumable_checkpoint(rundir: Path, scene_toml: str, engine: str, suffixes: tuple[str, ...] = ("",),
+                         log=None) -> dict | None:
+    """The newest usable checkpoint of an interrupted run of this very scene (its scene.toml is
+    ``scene_toml``): checkpoint.json, or if its restart file is missing or unreadable the previous one
+    (said through ``log``), each validated (``plan.rules.check_checkpoint``) with its restart file
+    there with each of ``suffixes`` appended. None when there is no checkpoint; RunFileError when
+    there are checkpoints and none is usable (nothing is started over silently)."""
     from .plan.rules import check_checkpoint
 
     rundir = Path(rundir)
-    ck, sc = rundir / CHECKPOINT, rundir / SCENE
-    if not ck.exists() or not sc.exists() or sc.read_text() != scene_toml:
+    sc = rundir / SCENE
+    names = [n for n in (CHECKPOINT, PREV_CHECKPOINT) if (rundir / n).exists()]
+    if not names or not sc.exists() or sc.read_text() != scene_toml:
         return None
-    state = check_checkpoint(read_json(ck), RESTART_FILES[engine], where=str(ck))
-    return state if all((rundir / (state["file"] + x)).is_file() for x in suffixes) else None
+    why = []
+    for name in names:
+        state = check_checkpoint(read_json(rundir / name), RESTART_FILES[engine], where=str(rundir / name))
+        if all(_restart_ok(rundir / (state["file"] + x), engine) if not x else (rundir / (state["file"] + x)).is_file()
+               for x in suffixes):
+            if why:  # the unusable newest is set aside, so that the next rotation keeps this good one
+                os.replace(rundir / CHECKPOINT, rundir / "checkpoint.bad.json")
+                os.replace(rundir / name, rundir / CHECKPOINT)
+                if log:
+                    log(f"{rundir}: {why[0]} (kept as checkpoint.bad.json); going on from the previous checkpoint "
+                        f"({state['file']}, step {state['step']})")
+            return state
+        why.append(f"{name} names {state['file']}, which is missing or unreadable")
+    raise RunFileError(f"{rundir}: " + "; ".join(why) + "; no checkpoint is usable: use --force to start over")
+
+
+# ---------------------------------------------------------------- which scene a directory holds
+def scene_hash(scene) -> str:
+    return hashlib.sha256(scene.to_toml().encode()).hexdigest()[:16]
+
+
+def _changed(old: dict, new: dict, prefix: str = "") -> list[str]:
+    out = []
+    for k in sorted(set(old) | set(new)):
+        a, b = old.get(k), new.get(k)
+        if isinstance(a, dict) and isinstance(b, dict):
+            out += _changed(a, b, f"{prefix}{k}.")
+        elif a != b:
+            out.append(f"{prefix}{k} {shown(repr(a), 30)} -> {shown(repr(b), 30)}")
+    return out
+
+
+def claim(rundir: Path, scene, force: bool = False) -> str:
+    """Make ``rundir`` the run directory of ``scene``, or refuse (RunFileError naming the directory
+    and what is in it). Returns "new" (nothing there), "same" (a run of this very scene: finish or
+    resume it) or "replaced" (``force``: fibreflow's files of another run removed, anything else
+    left). A directory never silently changes hands: run.json records the scene's content hash."""
+    rundir = Path(rundir)
+    if rundir.exists() and not rundir.is_dir():
+        raise RunFileError(f"{rundir}: is a file, not a directory; allowed: a directory for the run (--out)")
+    try:
+        rundir.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise RunFileError(f"{rundir}: cannot be made: {e.strerror}") from None
+    if not os.access(rundir, os.W_OK | os.X_OK):
+        raise RunFileError(f"{rundir}: not writable; allowed: a directory you may write in (--out)")
+    entries = sorted(os.listdir(rundir))
+    for name in entries:
+        if OURS.fullmatch(name) and (rundir / name).is_symlink():
+            raise RunFileError(f"{rundir / name}: is a symbolic link; fibreflow writes only its own regular "
+                               "files in a run directory and will not write through a link")
+    mine = {"scene_sha256": scene_hash(scene), "name": scene.name, "scene": scene.to_dict()}
+    owner = None
+    if OWNER in entries:
+        owner = read_json(rundir / OWNER)
+        if not (isinstance(owner, dict) and isinstance(owner.get("scene_sha256"), str)
+                and isinstance(owner.get("scene"), dict)):
+            raise RunFileError(f"{rundir / OWNER}: not a run record fibreflow wrote; use --force to start over")
+    foreign = [n for n in entries if not OURS.fullmatch(n)]
+    if owner is not None and owner["scene_sha256"] == mine["scene_sha256"]:
+        return "same"
+    if owner is None and set(entries) <= {"run.out"}:  # empty (a sweep's log aside)
+        write_json(rundir / OWNER, mine)
+        return "new"
+    if owner is None and (rundir / SCENE).exists() and not foreign \
+            and (rundir / SCENE).read_bytes() == scene.to_toml().encode():
+        write_json(rundir / OWNER, mine)  # a run directory from before run.json, of this very scene
+        return "same"
+    if not force:
+        if owner is not None:
+            what = _changed(owner["scene"], mine["scene"])
+            raise RunFileError(f"{rundir}: holds a run of another scene ({shown(owner.get('name'))!r}; changed: "
+                               + "; ".join(what[:8]) + ("; ..." if len(what) > 8 else "")
+                               + "); use --force to start over with this one, or another --out")
+        listing = ", ".join(shown(n, 40) for n in (foreign or entries)[:6]) + (", ..." if len(entries) > 6 else "")
+        raise RunFileError(f"{rundir}: holds files fibreflow did not write for this scene ({listing}); choose "
+                           "another --out, or --force to write this run there (fibreflow's files are replaced, "
+                           "no other is touched)")
+    for name in entries:
+        if OURS.fullmatch(name) and (rundir / name).is_file():
+            (rundir / name).unlink()
+    write_json(rundir / OWNER, mine)
+    return "replaced"

@@ -20,7 +20,7 @@ except ModuleNotFoundError:  # Python < 3.11
     import tomli as tomllib  # type: ignore
 
 
-from .errors import FibreflowError
+from .errors import FibreflowError, shown
 
 
 class SceneError(FibreflowError):
@@ -93,6 +93,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "checkpoint_interval": _f(0.25, 1e-6, 1e4, "pour: simulated time between restart files, s"),
         "omega_limit_fill": _f(0.0, 0.0, 1e4, "pour: angular-velocity limit while filling, rad/s (0 = off)"),
         "omega_limit_settle": _f(0.0, 0.0, 1e4, "pour: angular-velocity limit while settling, rad/s (0 = off)"),
+        "allow_partial_fill": Key("bool", False, doc="pour: a run that reaches max_time before every fibre is in "
+                                  "ends as max_time (exit 0) instead of incomplete (exit 1)"),
     },
     "vessel": {
         "diameter": _f(0.41, 1e-4, 100.0, "inner diameter of the cylindrical vessel, m"),
@@ -137,7 +139,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "cell_radius_fraction": _f(0.5, 0.0, 1.0, "sensor cell radius over the vessel radius", lo_open=True),
         "cell_z_fractions": Key("pair", [0.25, 0.75], 0.0, 1.0,
                                 doc="sensor cell from z = a H to z = b H, H the bed height ([0.25, 0.75]: the paper's cell; "
-                                    "[0.125, 0.875] doubles its height)"),
+                                    "[0.125, 0.875] makes it 1.5 times as tall, [0, 1] doubles it)"),
         "grid_spacing": _f(0.01, 1e-4, 1.0, "sample point spacing, in fibre lengths (the paper: about 0.01)"),
         "grids": Key("int", 5, 2, 100, doc="jittered sample grids; their scatter gives the uncertainty"),
         "profile_bins": Key("int", 20, 2, 1000, doc="bins of the vertical and radial packing profiles"),
@@ -200,7 +202,7 @@ def _check_value(section: str, name: str, k: Key, value: Any) -> Any:
     if k.kind in ("str", "name"):
         if not isinstance(value, str):
             raise bad(f"expected a string, got {type(value).__name__}")
-        if k.kind == "name" and not NAME_RE.match(value):
+        if k.kind == "name" and not NAME_RE.fullmatch(value):
             raise SceneError(
                 f"{where} = {value!r}: only letters, digits, '_', '.', '-' (1-64 characters, "
                 "starting with a letter or digit) are allowed, so that no value can reach LAMMPS as a command"
@@ -280,6 +282,9 @@ def resolve(raw: dict, source: str | None = None) -> Scene:
     data: dict[str, dict] = {}
     for section, keys in SCHEMA.items():
         given = raw if section == "" else raw.get(section, {})
+        if section and isinstance(given, list) and all(isinstance(g, dict) for g in given):
+            raise SceneError(f"[[{section}]]: [{section}] is a single table; allowed: one [{section}] section, "
+                             f"not an array of tables")
         if section and not isinstance(given, dict):
             raise SceneError(f"[{section}] must be a table, got {type(given).__name__}")
         out = {}
@@ -291,13 +296,17 @@ def resolve(raw: dict, source: str | None = None) -> Scene:
             else:
                 out[name] = copy.deepcopy(k.default)
         for name in given:
-            if section == "" and isinstance(given[name], dict):
+            if section == "" and (isinstance(given[name], dict) or name in SCHEMA and name != ""):
                 if name not in SCHEMA:
-                    raise SceneError(f"[{name}] is not a known section; known: "
+                    raise SceneError(f"[{shown(name)}] is not a known section; known: "
                                      + ", ".join(f"[{s}]" for s in SCHEMA if s))
                 continue
+            if section == "" and isinstance(given[name], list) and given[name] and all(
+                    isinstance(g, dict) for g in given[name]):
+                raise SceneError(f"[[{shown(name)}]] is not a known section; known: "
+                                 + ", ".join(f"[{s}]" for s in SCHEMA if s))
             if name not in keys:
-                raise SceneError(f"{_where(section, name)} is not a known key; known keys of "
+                raise SceneError(f"{_where(section, shown(name))} is not a known key; known keys of "
                                  f"{'the top level' if not section else '[' + section + ']'}: "
                                  + ", ".join(keys))
         data[section] = out
@@ -310,12 +319,6 @@ def check_consistency(s: Scene) -> None:
     """Checks that involve several keys. What needs the fibre's derived quantities (the pour fits
     the vessel, the engine can build its model) is checked by fibreflow.run.check."""
     f = s["fibre"]
-    nu = f["young_modulus"] / (2.0 * f["shear_modulus"]) - 1.0
-    if not (-1.0 < nu <= 0.5):
-        raise SceneError(
-            f"fibre.shear_modulus = {f['shear_modulus']!r}: with young_modulus = {f['young_modulus']!r} "
-            f"Poisson's ratio E/2G - 1 = {nu:.3g}; allowed: G in [E/3, E/2) (ratio in (-1, 0.5])"
-        )
     if s.kind in ("bend", "torsion"):
         sec = s[s.kind]
         if f["model"] == "rigid":
@@ -340,9 +343,11 @@ def check_consistency(s: Scene) -> None:
 def load_scene(path: str | Path) -> Scene:
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_bytes().decode("utf-8")
     except OSError as e:
         raise SceneError(f"cannot read scene file {path}: {e.strerror}") from None
+    except UnicodeDecodeError:
+        raise SceneError(f"{path}: not a text file (not UTF-8); allowed: a TOML scene file") from None
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
@@ -435,7 +440,9 @@ def schema_markdown() -> str:
             out.append(f"| `{name}` | {default} | {_range_text(k)} | {k.doc} |")
         out.append("")
     out += ["## Rules across keys", "",
-            "- Poisson's ratio E/(2G) - 1 must lie in (-1, 0.5].",
+            "- E and G are independent (fibres are transversely isotropic: carbon E 230 GPa with G 15-25 GPa):",
+            "  G enters the torsion joints, and in `beam` mode Cowper's shear factor 6(1+v)/(7+6v) with",
+            "  v = E/2G - 1, an isotropic formula (finite for any positive E and G).",
             "- `joints` mode needs at least 2 spheres per element (`sphere_spacing` small enough).",
             "- `bend` and `torsion` need a flexible fibre; in `joints` mode n_elem >= 3 and the clamp is the first element.",
             "- String values are choices from a fixed list, or (`name`) letters, digits, `_ . -` only: no value can",

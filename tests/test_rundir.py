@@ -130,3 +130,95 @@ def test_no_string_that_could_change_a_command_reaches_any_deck(value):
                 render(template, _replace(ctx, path, value))
             checked += 1
     assert checked > 30
+
+
+# ---------------------------------------------------------------- a run directory belongs to one scene
+TINY = 'name = "{name}"\nscene = "pour"\nengine = "reference"\nseed = {seed}\n[fibre]\naspect_ratio = 10.0\n' \
+       '[vessel]\ndiameter = 0.21\nheight = 1.0\n[pour]\ncount = 6\n[run]\nmax_time = 2.0\ncheckpoint_interval = 0.02\n'
+
+
+def _run(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "fibreflow.cli", "run", *map(str, args)], cwd=cwd,
+                          capture_output=True, text=True, timeout=300)
+
+
+def test_another_scene_is_refused_and_force_replaces_it(tmp_path):
+    (tmp_path / "a.toml").write_text(TINY.format(name="a", seed=1))
+    (tmp_path / "b.toml").write_text(TINY.format(name="b", seed=2))
+    assert _run("a.toml", "--out", "X", cwd=tmp_path).returncode == 0
+    first = (tmp_path / "X" / "final.dump").read_bytes()
+    r = _run("b.toml", "--out", "X", cwd=tmp_path)
+    assert r.returncode == 2 and "holds a run of another scene ('a'" in r.stderr and "seed 1 -> 2" in r.stderr
+    assert (tmp_path / "X" / "final.dump").read_bytes() == first, "the other run was touched"
+    assert _run("b.toml", "--out", "X", "--force", cwd=tmp_path).returncode == 0
+    assert (tmp_path / "X" / "final.dump").read_bytes() != first
+
+
+def test_two_scenes_of_one_name_do_not_share_the_default_directory(tmp_path):
+    (tmp_path / "a.toml").write_text(TINY.format(name="same", seed=1))
+    (tmp_path / "b.toml").write_text(TINY.format(name="same", seed=2))
+    assert _run("a.toml", cwd=tmp_path).returncode == 0
+    r = _run("b.toml", cwd=tmp_path)
+    assert r.returncode == 2 and "runs/out/same" in r.stderr
+
+
+def test_a_folder_with_the_users_own_files_is_refused(tmp_path):
+    (tmp_path / "scene.toml").write_text("# my notes\n" + TINY.format(name="mine", seed=1))
+    r = _run("scene.toml", "--out", ".", cwd=tmp_path)
+    assert r.returncode == 2 and "did not write" in r.stderr
+    assert (tmp_path / "scene.toml").read_text().startswith("# my notes")
+
+
+def test_an_edited_scene_is_refused_naming_what_changed(tmp_path):
+    (tmp_path / "a.toml").write_text(TINY.format(name="a", seed=1))
+    assert _run("a.toml", "--out", "X", cwd=tmp_path).returncode == 0
+    sc = tmp_path / "X" / "scene.toml"
+    sc.write_text(sc.read_text().replace("count = 6", "count = 8"))
+    r = _run("X", cwd=tmp_path)
+    assert r.returncode == 2 and "pour.count 6 -> 8" in r.stderr
+    assert _run("X", "--force", cwd=tmp_path).returncode == 0
+    assert json.loads((tmp_path / "X" / "summary.json").read_text())["n_fibres"] == 8
+
+
+def test_out_that_is_a_file_or_a_link_is_refused(tmp_path):
+    (tmp_path / "a.toml").write_text(TINY.format(name="a", seed=1))
+    (tmp_path / "F").write_text("x")
+    r = _run("a.toml", "--out", "F", cwd=tmp_path)
+    assert r.returncode == 2 and "is a file" in r.stderr and "Traceback" not in r.stderr
+    (tmp_path / "L").mkdir()
+    (tmp_path / "target").write_text("precious\n")
+    (tmp_path / "L" / "dump.lammpstrj").symlink_to(tmp_path / "target")
+    r = _run("a.toml", "--out", "L", cwd=tmp_path)
+    assert r.returncode == 2 and "symbolic link" in r.stderr
+    assert (tmp_path / "target").read_text() == "precious\n"
+
+
+def test_a_corrupt_restart_falls_back_to_the_previous_checkpoint(tmp_path):
+    (tmp_path / "a.toml").write_text(TINY.format(name="a", seed=1))
+    assert _run("a.toml", "--out", "X", cwd=tmp_path).returncode == 0
+    x = tmp_path / "X"
+    end = (x / "final.dump").read_bytes()
+    assert (x / "checkpoint.prev.json").exists()
+    # as if killed after the last checkpoint: no summary, and the newest restart file cut short
+    for f in ("summary.json", "final.dump", "results.h5"):
+        (x / f).unlink()
+    newest = json.loads((x / "checkpoint.json").read_text())["file"]
+    (x / newest).write_bytes((x / newest).read_bytes()[:100])
+    r = _run("X", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "going on from the previous checkpoint" in r.stdout
+    assert (x / "final.dump").read_bytes() == end  # the same end, bit for bit
+    (x / "summary.json").unlink()
+    for f in ("checkpoint.json", "checkpoint.prev.json"):
+        state = json.loads((x / f).read_text())
+        (x / state["file"]).unlink()
+    r = _run("X", cwd=tmp_path)
+    assert r.returncode == 2 and "no checkpoint is usable" in r.stderr
+
+
+def test_result_files_are_readable_by_others(tmp_path):
+    p = tmp_path / "f.json"
+    rd.write_json(p, {"a": float("nan"), "b": [1.0, float("inf")]})
+    assert p.stat().st_mode & 0o044 == 0o044
+    data = json.loads(p.read_text())  # strict JSON: no NaN
+    assert data["a"] is None and data["b"] == [1.0, None] and data["null_keys"] == ["a", "b[1]"]

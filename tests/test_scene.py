@@ -28,7 +28,11 @@ BAD = [
     ("bad timestep word", GOOD + '[run]\ntimestep = "fast"\n', ["run.timestep = 'fast'", '"auto"']),
     ("timestep too large", GOOD + "[run]\ntimestep = 1.0\n", ["run.timestep = 1.0", "(0, 0.01]"]),
     ("spacing too small", GOOD + "[fibre]\nsphere_spacing = 0.01\n", ["fibre.sphere_spacing = 0.01", "[0.1, 1]"]),
-    ("impossible Poisson ratio", GOOD + "[fibre]\nshear_modulus = 1e6\n", ["fibre.shear_modulus = 1000000.0", "Poisson"]),
+    ("shear modulus out of range", GOOD + "[fibre]\nshear_modulus = 0.0\n", ["fibre.shear_modulus = 0.0", "[1, 1e+13]"]),
+    ("name ending in a newline", 'name = "x\\n"\nscene = "bend"\n', ["name = 'x\\n'", "no value can reach LAMMPS"]),
+    ("array of tables", GOOD + "[[pour]]\ncount = 3\n", ["[[pour]]", "single table"]),
+    ("unknown array of tables", GOOD + "[[fibres]]\ncount = 3\n", ["[[fibres]] is not a known section"]),
+    ("terminal escape in a key", GOOD + '"\\u001b[2J" = 1\n', ["\\x1b[2J is not a known key"]),
     ("command injection in name", 'name = "x\\nshell rm -rf /"\nscene = "bend"\n', ["name = ", "no value can reach LAMMPS"]),
     ("injection via name with spaces", 'name = "a b"\nscene = "bend"\n', ["only letters, digits"]),
     ("rigid fibre in bend", GOOD + '[fibre]\nmodel = "rigid"\n', ["fibre.model = 'rigid'", "flexible"]),
@@ -124,3 +128,35 @@ def test_every_shipped_scene_file_is_valid():
     assert len(files) >= 10
     for f in files:
         load_scene(f)
+
+
+def test_real_fibres_with_a_small_shear_modulus_are_accepted():
+    """Carbon (E 230 GPa, G 15 GPa) and flax (50 and 2.5 GPa) are transversely isotropic: E and G are
+    independent."""
+    for E, G in ((230e9, 15e9), (50e9, 2.5e9)):
+        s = loads_scene(GOOD + f"[fibre]\nyoung_modulus = {E!r}\nshear_modulus = {G!r}\nflex_mode = \"beam\"\n")
+        assert s["fibre"]["shear_modulus"] == G
+
+
+def test_a_binary_scene_file_is_a_clear_error(tmp_path):
+    p = tmp_path / "bin.toml"
+    p.write_bytes(b"\xff\xfe\x00name")
+    r = _cli("validate", str(p))
+    assert r.returncode == 2 and "not a text file" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_validate_reports_every_file(tmp_path):
+    good, bad = tmp_path / "good.toml", tmp_path / "bad.toml"
+    good.write_text(GOOD)
+    bad.write_text(GOOD + "[fibre]\nn_elem = 4\n")
+    r = _cli("validate", str(bad), str(good))
+    assert r.returncode == 2 and "good.toml: ok" in r.stdout and "fibre.n_elem = 4" in r.stderr
+
+
+def test_init_refuses_a_missing_folder_and_derives_a_valid_name(tmp_path):
+    r = _cli("init", str(tmp_path / "nope" / "s.toml"))
+    assert r.returncode == 2 and "nope" in r.stderr and "Traceback" not in r.stderr
+    p = tmp_path / "my scene (v2).toml"
+    r = _cli("init", str(p))
+    assert r.returncode == 0
+    assert _cli("validate", str(p)).returncode == 0

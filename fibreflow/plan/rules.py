@@ -131,6 +131,10 @@ class PourMonitor:
 
     def result(self, status: str, reason: str, steps: int) -> dict:
         p = self.plan
+        if status == "max_time" and self.filling and not p.get("allow_partial_fill", False):
+            status = "incomplete"  # not a bed of the scene's fibres: said so, never exit 0 silently
+            reason = (f"max_time reached with {self.n_released} of {p.get('count', self.n_released)} fibres in "
+                      "the simulation")
         return {"status": status, "reason": reason, "steps": steps, "max_overlap_over_d": self.worst,
                 "max_bond_strain": self.worst_strain, "overlap_warning": self.warned,
                 "fill_end_time": None if self.fill_end_step is None else self.fill_end_step * p["timestep"],

@@ -27,6 +27,16 @@ def period_from_crossings(t: np.ndarray, y: np.ndarray) -> float:
     return float(np.mean(np.diff(tc)))
 
 
+def _period_note(out: dict, section: str) -> dict:
+    """A period that could not be measured is null, with the reason (summary.json is strict JSON)."""
+    if not math.isfinite(out["period_measured"]):
+        for k in [k for k in out if k.startswith("period_") and "error" in k] + ["period_measured"]:
+            out[k] = None
+        out["period_measured_note"] = (f"fewer than two upward zero crossings in the recorded oscillation; "
+                                       f"record more periods ({section}.periods >= 2)")
+    return out
+
+
 def measure_bend(rundir, meta) -> dict:
     dyn = read_series(rundir / "bend_dynamic.txt")
     sta = read_series(rundir / "bend_static.txt")
@@ -50,7 +60,7 @@ def measure_bend(rundir, meta) -> dict:
     if "theory_euler_bernoulli" in th:
         out["theory_euler_bernoulli"] = th["theory_euler_bernoulli"]
         out["relative_error_euler_bernoulli"] = delta / th["theory_euler_bernoulli"] - 1.0
-    return out
+    return _period_note(out, "bend")
 
 
 def measure_torsion(rundir, meta, scene: Scene) -> dict:
@@ -68,7 +78,7 @@ def measure_torsion(rundir, meta, scene: Scene) -> dict:
     phi = meta["twist_angle"]
     period = period_from_crossings(free[:, 1], free[:, 2])
     spread = float(np.std(half[:, 2]) / abs(torque_clamp)) if torque_clamp else float("inf")
-    return {
+    out = {
         "measured": phi, "measured_name": "prescribed twist of the far end, rad",
         "theory": twist_theory,
         "theory_name": ("T (n_elem - 1) L_e / (G J)" if meta["kind"] == "joints" else "T (L - d) / (G J)")
@@ -83,3 +93,4 @@ def measure_torsion(rundir, meta, scene: Scene) -> dict:
         "torque_oscillation": spread,
         "status": "settled" if spread < 0.05 else "not_settled",
     }
+    return _period_note(out, "torsion")

@@ -61,8 +61,10 @@ def prepare(sweep: Sweep, out: Path) -> list[tuple[object, Path]]:
     dirs = []
     for r in sweep.runs:
         d = run_dir(out, sweep, r)
-        d.mkdir(parents=True, exist_ok=True)
-        if not (d / rd.SCENE).exists():
+        if d.exists() and not (d / rd.OWNER).exists() and state_of(d) == "new":
+            (d / rd.SCENE).unlink(missing_ok=True)  # prepared but never run (before run.json): prepared anew
+        held = rd.claim(d, r.scene)  # refuses a directory holding another scene's run, naming it
+        if held == "new" or not (d / rd.SCENE).exists():
             rd.atomic_write(d / rd.SCENE, r.scene.to_toml())
         dirs.append((r, d))
     return dirs

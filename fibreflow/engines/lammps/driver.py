@@ -73,11 +73,11 @@ def base_summary(scene: Scene, system, ctx: dict, meta: dict, ranks: int) -> dic
                            timestep_limits=meta["timestep_limits"])
 
 
-def resumable(out: Path, scene: Scene) -> dict | None:
+def resumable(out: Path, scene: Scene, log=None) -> dict | None:
     """The checkpoint of an interrupted pour of this very scene, or None. A rigid run also needs
     LAMMPS's body file beside its restart file."""
     rigid = scene["fibre"]["model"] == "rigid"
-    return rd.resumable_checkpoint(out, scene.to_toml(), "lammps", ("", ".rigid") if rigid else ("",))
+    return rd.resumable_checkpoint(out, scene.to_toml(), "lammps", ("", ".rigid") if rigid else ("",), log)
 
 
 def run(scene: Scene, out: Path, ranks: int = 1, resume: dict | None = None) -> dict:

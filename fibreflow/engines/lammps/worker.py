@@ -110,7 +110,7 @@ def drive(lmp, plan: dict, rank: int) -> dict:
     checkpoint starts with a full setup, as a resumed run does, so a resumed run repeats the
     uninterrupted one."""
     from fibreflow.plan.rules import PourMonitor
-    from fibreflow.rundir import CHECKPOINT, write_json
+    from fibreflow.rundir import CHECKPOINT, rotate_checkpoint, write_json
 
     d, R = plan["d"], plan["R"]
     mon = PourMonitor.resume(plan, plan.get("resume"))
@@ -177,6 +177,8 @@ def drive(lmp, plan: dict, rank: int) -> dict:
             break
         if mon.checkpoint_due(step):
             ck = mon.checkpoint("restart", "", step)
+            if rank == 0:
+                rotate_checkpoint(Path("."))
             lmp.command(f"variable ff_restart string {ck['file']}")
             lmp.command(f"include {plan['steps']['checkpoint']}")
             if rank == 0:

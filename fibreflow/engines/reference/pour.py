@@ -184,6 +184,7 @@ def drive(state: State, model, plan: dict, out: Path, v_release: np.ndarray, res
             break
         if mon.checkpoint_due(state.step):
             ck = mon.checkpoint("restart", ".npz", state.step)
+            rd.rotate_checkpoint(out)
             state.save(out / ck["file"])
             rd.write_json(out / rd.CHECKPOINT, ck)
     if mon.chunks % plan["dump_chunks"] != 0:  # the last state is always in the dump

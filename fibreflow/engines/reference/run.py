@@ -14,8 +14,8 @@ def check(scene: Scene) -> None:
     """Nothing beyond the scene's own rules (a beam chain is refused there)."""
 
 
-def resumable(out: Path, scene: Scene) -> dict | None:
-    return rd.resumable_checkpoint(out, scene.to_toml(), "reference")
+def resumable(out: Path, scene: Scene, log=None) -> dict | None:
+    return rd.resumable_checkpoint(out, scene.to_toml(), "reference", log=log)
 
 
 def base_summary(scene: Scene) -> dict:
