@@ -66,6 +66,8 @@ def _cmd_run(a) -> int:
         print(f"{out}: resumed from the checkpoint at step {s['resumed_from_step']}")
     if s.get("_skipped"):
         print(f"{out}: already finished ({s['status']}); use --force to run again")
+    if s.get("timestep_warning"):
+        print(f"warning: {s['timestep_warning']}", file=sys.stderr)
     for w in (s.get("lammps_warnings") or {}).get("messages", []):
         print(f"LAMMPS warning: {w}", file=sys.stderr)
     if s["status"] == "failed":
@@ -119,7 +121,11 @@ def _cmd_plot(a) -> int:
     for d in a.dirs:
         if not (Path(d) / "results.h5").exists():
             raise SceneError(f"{d}: no results.h5; run 'fibreflow analyse {d}' first")
-        for p in plot(Path(d)):
+        try:
+            paths = plot(Path(d))
+        except KeyError as e:
+            raise SceneError(f"{Path(d) / 'results.h5'}: lacks {e}; `fibreflow analyse {d}` writes it anew") from None
+        for p in paths:
             print(p)
     return 0
 

@@ -77,3 +77,38 @@ def truncate(path: Path, before_step: int) -> int:
         frames += 1
     atomic_write(path, "".join(lines[:keep]))
     return frames
+
+
+def verify(path: Path, n_atoms: int | None = None) -> int:
+    """The number of frames of a dump file, each whole and (if given) of ``n_atoms`` rows; a frame cut
+    short or of another size is a RunFileError naming the file and the step."""
+    from .errors import RunFileError
+
+    path = Path(path)
+    try:
+        lines = path.read_text().splitlines()
+    except (OSError, UnicodeDecodeError) as e:
+        raise RunFileError(f"{path}: cannot be read as a dump: {e}") from None
+    i, frames = 0, 0
+    while i < len(lines):
+        if lines[i] != "ITEM: TIMESTEP":
+            raise RunFileError(f"{path}: line {i + 1} is not the start of a frame: not a dump fibreflow wrote")
+        try:
+            step, n = int(lines[i + 1]), int(lines[i + 3])
+            cols = lines[i + 8]
+        except (IndexError, ValueError):
+            raise RunFileError(f"{path}: the frame at line {i + 1} is cut short (its header is incomplete); "
+                               "a run killed while writing it resumes with `fibreflow run DIR`") from None
+        rows = lines[i + 9:i + 9 + n]
+        width = len(cols.split()) - 2
+        if len(rows) < n or any(len(r.split()) != width for r in rows):
+            raise RunFileError(f"{path}: the frame of step {step} is cut short ({sum(len(r.split()) == width for r in rows)}"
+                               f" of {n} whole rows); a run killed while writing it resumes with `fibreflow run DIR`")
+        if n_atoms is not None and n != n_atoms:
+            raise RunFileError(f"{path}: the frame of step {step} holds {n} of the run's {n_atoms} atoms (or "
+                               "elements): not this run's dump")
+        i += 9 + n
+        frames += 1
+    if not frames:
+        raise RunFileError(f"{path}: no frame")
+    return frames

@@ -20,7 +20,14 @@ def plot(rundir: Path) -> list[Path]:
 
     rundir = Path(rundir)
     out = []
-    with h5py.File(rundir / RESULTS) as h5:
+    try:
+        h5file = h5py.File(rundir / RESULTS, "r")
+    except OSError as e:
+        from .errors import RunFileError
+
+        raise RunFileError(f"{rundir / RESULTS}: cannot be read ({e}); `fibreflow analyse {rundir}` writes it "
+                           "anew") from None
+    with h5file as h5:
         scene = loads_scene(h5.attrs["scene_toml"])
         fin = dict(h5["final"].attrs)
 

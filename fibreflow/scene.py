@@ -82,6 +82,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "run": {
         "timestep": Key("float|auto", "auto", 0.0, 1e-2, lo_open=True, doc='s, or "auto"'),
         "timestep_safety": _f(0.5, 0.0, 1.0, "auto step = safety x min sqrt(m / sum k)", lo_open=True),
+        "timestep_unchecked": Key("bool", False, doc="run a fixed run.timestep even above the stable step "
+                                  "(refused otherwise, before the run)"),
         "max_time": _f(15.0, 0.0, 1e4, "simulated-time limit, s", lo_open=True),
         "max_overlap": _f(0.25, 0.0, 1.0, "stop when an overlap exceeds this fraction of d (the paper designs for 0.05 d; an end-on impact of a whole fibre reaches 0.13 d at the paper's stiffness)", lo_open=True),
         "max_bond_strain": _f(0.5, 0.0, 1.0, "stop when a bond length changes by more than this fraction (a joint's stretch stiffness is the contact stiffness: it opens as far as contacts overlap, 0.13 d = 0.26 of a d/2 bond in the base case); the reference engine's joints have no length: there, the opening of a joint over d/2", lo_open=True),

@@ -151,3 +151,16 @@ def test_geometry_against_brute_force_sampling():
         assert dist[i] <= brute + 1e-12 and dist[i] == pytest.approx(brute, abs=2e-2)
     d, t = point_segment_distance(np.array([0.5, 1.0, 0.0]), np.zeros(3), np.array([1.0, 0, 0]))
     assert d == pytest.approx(1.0) and t == pytest.approx(0.5)
+
+
+def test_a_fibre_above_the_bed_does_not_raise_its_height():
+    """Two fibres lying on the floor, one touching them on top, and one in flight far above: the bed
+    is the three, its height the top one's centre."""
+    from fibreflow.analysis.packing import bed_height, in_bed
+
+    d = 0.01
+    fibres = [chain([0, 0, d / 2], [1, 0, 0], 0.09, 10, 1), chain([0, 0.02, d / 2], [1, 0, 0], 0.09, 10, 2),
+              chain([0.02, -0.01, 1.5 * d], [0, 1, 0], 0.09, 10, 3), chain([0, 0, 0.8], [1, 0, 0], 0.09, 10, 4)]
+    ff = frame(fibres)
+    assert list(in_bed(ff)) == [True, True, True, False]
+    assert bed_height(ff) == pytest.approx(1.5 * d)

@@ -175,11 +175,18 @@ def test_kill_minus_9_then_run_the_directory_resumes_and_ends_as_an_uninterrupte
                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     ck = tmp_path / "k" / "checkpoint.json"
     t0 = time.time()
-    while time.time() - t0 < 120 and not (ck.exists() and '"chunks": 10' in ck.read_text()):
+    def chunks_seen():
+        try:
+            return '"chunks": 10' in ck.read_text()
+        except OSError:  # between the rotation and the new checkpoint
+            return False
+
+    while time.time() - t0 < 120 and not chunks_seen():
         time.sleep(0.02)
     os.killpg(p.pid, signal.SIGKILL)  # parent and LAMMPS worker alike
     p.wait()
-    assert ck.exists() and not (tmp_path / "k" / "summary.json").exists(), "killed before the end"
+    assert (ck.exists() or ck.with_name("checkpoint.prev.json").exists()) \
+        and not (tmp_path / "k" / "summary.json").exists(), "killed before the end"
     r = subprocess.run(cli + [str(tmp_path / "k")], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert "resumed from the checkpoint" in r.stdout
@@ -239,18 +246,30 @@ def test_a_killed_worker_leaves_a_failed_summary_and_the_run_resumes(tmp_path):
 
 
 @pytest.mark.mpi
-def test_two_ranks_follow_the_one_rank_trajectory_over_the_first_steps(tmp_path):
-    """Domain decomposition changes only the order of floating-point sums: over the first 0.08 s
-    (about 1400 steps, through the first impacts on the floor) the spheres stay within 1 um of
-    where one rank puts them."""
-    raw = pour_scene(count=30).to_dict()
-    raw["run"].update({"max_time": 0.08, "check_interval": 0.01})
-    s = resolve(raw)
-    a = run_scene(s, tmp_path / "one")
-    b = run_scene(s, tmp_path / "two", ranks=2)
-    assert a["status"] == b["status"] == "max_time" and a["steps"] == b["steps"]
-    xa = read_dump_frame(tmp_path / "one" / "final.dump")[1][:, 4:7]
-    xb = read_dump_frame(tmp_path / "two" / "final.dump")[1][:, 4:7]
-    vz = read_dump_frame(tmp_path / "one" / "final.dump")[1][:, 9]
-    assert vz.max() > 0.1, "the fibres have hit the floor and bounced"
-    assert np.abs(xa - xb).max() < 1e-6
+def test_two_ranks_follow_the_one_rank_trajectory(tmp_path):
+    """Domain decomposition changes only the order of floating-point sums. In free flight (the first
+    0.02 s, before any fibre reaches the floor) 2 ranks put every sphere where 1 rank does, to the
+    dump's 6 digits. Through the first impacts (0.08 s, about 1400 steps) contact dynamics amplify
+    round-off, so the bound is physical instead: within 0.01 d, a fifth of the overlap the paper
+    designs for; a decomposition that lost a contact across ranks would be off by the order of d."""
+    def both(max_time, name):
+        raw = pour_scene(count=30).to_dict()
+        raw["run"].update({"max_time": max_time, "check_interval": 0.01, "allow_partial_fill": True})
+        s = resolve(raw)
+        a = run_scene(s, tmp_path / f"{name}_one")
+        b = run_scene(s, tmp_path / f"{name}_two", ranks=2)
+        assert a["status"] == b["status"] == "max_time" and a["steps"] == b["steps"], (a["status"], b["status"])
+        fa = read_dump_frame(tmp_path / f"{name}_one" / "final.dump")[1]
+        fb = read_dump_frame(tmp_path / f"{name}_two" / "final.dump")[1]
+        diff = np.abs(fa[:, 4:7] - fb[:, 4:7])
+        worst = np.unravel_index(diff.argmax(), diff.shape)
+        print(f"{name}: {a['steps']} steps, largest difference {diff.max():.3g} m at atom {int(fa[worst[0], 0])} "
+              f"({'xyz'[worst[1]]}); z range {fa[:, 6].min():.4f}..{fa[:, 6].max():.4f} m")
+        return fa, diff.max()
+
+    free, d_free = both(0.02, "free")
+    assert free[:, 6].min() > 0.005 + 1e-4, "no sphere has reached the floor yet"
+    assert d_free <= 2e-7 * max(1.0, np.abs(free[:, 4:7]).max() / 0.1)
+    hit, d_hit = both(0.08, "impacts")
+    assert hit[:, 9].max() > 0.1, "the fibres have hit the floor and bounced"
+    assert d_hit < 0.01 * 0.01

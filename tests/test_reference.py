@@ -344,7 +344,9 @@ def test_killed_reference_pour_resumes_to_the_same_end(tmp_path):
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     assert not (out / "summary.json").exists(), "the run finished before it could be killed"
-    ck = json.loads((out / "checkpoint.json").read_text())
+    # a kill between rotating the checkpoints and writing the new one leaves only the previous
+    newest = out / "checkpoint.json" if (out / "checkpoint.json").exists() else out / "checkpoint.prev.json"
+    ck = json.loads(newest.read_text())
     s = run_scene(resolve(raw), out)
     assert s["resumed_from_step"] == ck["step"] and s["status"] == whole["status"]
     assert (out / "final.dump").read_text() == (tmp_path / "whole" / "final.dump").read_text()

@@ -222,3 +222,23 @@ def test_result_files_are_readable_by_others(tmp_path):
     assert p.stat().st_mode & 0o044 == 0o044
     data = json.loads(p.read_text())  # strict JSON: no NaN
     assert data["a"] is None and data["b"] == [1.0, None] and data["null_keys"] == ["a", "b[1]"]
+
+
+def test_a_cut_or_foreign_dump_and_a_truncated_results_file_are_clear_errors(tmp_path):
+    (tmp_path / "a.toml").write_text(TINY.format(name="a", seed=1))
+    assert _run("a.toml", "--out", "X", cwd=tmp_path).returncode == 0
+    x = tmp_path / "X"
+    cli = [sys.executable, "-m", "fibreflow.cli"]
+    text = (x / "dump.lammpstrj").read_text()
+    (x / "dump.lammpstrj").write_text(text[: len(text) - 200])
+    r = subprocess.run(cli + ["analyse", str(x)], capture_output=True, text=True)
+    assert r.returncode == 2 and "cut short" in r.stderr and "Traceback" not in r.stderr
+    frame = (x / "final.dump").read_text().splitlines()
+    n = int(frame[3])
+    (x / "final.dump").write_text("\n".join(frame[:3] + [str(n - 6)] + frame[4:4 + 5 + n - 6]) + "\n")
+    r = subprocess.run(cli + ["analyse", str(x), "--last"], capture_output=True, text=True)
+    assert r.returncode == 2 and f"holds {n - 6} of the run's {n}" in r.stderr
+    h5 = (x / "results.h5").read_bytes()
+    (x / "results.h5").write_bytes(h5[:1000])
+    r = subprocess.run(cli + ["plot", str(x)], capture_output=True, text=True)
+    assert r.returncode == 2 and "results.h5" in r.stderr and "Traceback" not in r.stderr

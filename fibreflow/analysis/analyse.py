@@ -50,6 +50,10 @@ def analyse(rundir: Path, every_frame: bool = True) -> dict:
                 grids=an["grids"], seed=scene.data[""]["seed"])
     summary = rd.read_summary(rundir) or {}
     dt = summary.get("timestep", 1.0)
+    n = summary.get("n_atoms")
+    dumps.verify(rundir / rd.FINAL_DUMP, n)
+    if every_frame and (rundir / rd.DUMP).exists() and (rundir / rd.DUMP).stat().st_size:
+        dumps.verify(rundir / rd.DUMP, n)
 
     opts["lower"] = box_lower(rundir / rd.FINAL_DUMP)
     last_u = universe(rundir / rd.FINAL_DUMP, dt)

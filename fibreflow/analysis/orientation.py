@@ -31,24 +31,29 @@ def orientation(ff: FibreFrame) -> dict:
             "end_to_end_over_contour": ee}
 
 
-def contacts_per_fibre(ff: FibreFrame, gap: float) -> float:
-    """Mean number of other fibres a fibre touches: two fibres touch where their solid surfaces
-    (segments of radius d/2) are closer than gap d, i.e. axis segments closer than (1 + gap) d. The
-    same test for sphere chains and for spherocylinder elements."""
+def touching(ff: FibreFrame, gap: float) -> np.ndarray:
+    """(fibre id, fibre id) of every pair of fibres whose solid surfaces (segments of radius d/2) are
+    closer than gap d, i.e. axis segments closer than (1 + gap) d; each pair once. The same test for
+    sphere chains and for spherocylinder elements."""
     from ..geometry import segment_segment_closest
 
     if len(ff.x) == 0:
-        return float("nan")
+        return np.zeros((0, 2), int)
     a, b, f = ff.segments()
-    keep = np.ones(len(a), bool)
     cut = ff.d * (1.0 + gap)
     mid = 0.5 * (a + b)
     half = 0.5 * np.linalg.norm(b - a, axis=1)
     # candidates: midpoints closer than both half lengths plus the cut-off, then the exact distance
-    pairs = cKDTree(mid[keep]).query_pairs(2 * float(half.max(initial=0.0)) + cut, output_type="ndarray")
+    pairs = cKDTree(mid).query_pairs(2 * float(half.max(initial=0.0)) + cut, output_type="ndarray")
     pairs = pairs[f[pairs[:, 0]] != f[pairs[:, 1]]]
     if len(pairs):
         dist = segment_segment_closest(a[pairs[:, 0]], b[pairs[:, 0]], a[pairs[:, 1]], b[pairs[:, 1]])[4]
         pairs = pairs[dist < cut]
-    fp = np.unique(np.sort(np.column_stack([f[pairs[:, 0]], f[pairs[:, 1]]]), axis=1), axis=0)
-    return float(2.0 * len(fp) / len(ff.fibre_ids))
+    return np.unique(np.sort(np.column_stack([f[pairs[:, 0]], f[pairs[:, 1]]]), axis=1), axis=0)
+
+
+def contacts_per_fibre(ff: FibreFrame, gap: float) -> float:
+    """Mean number of other fibres a fibre touches (``touching``)."""
+    if len(ff.x) == 0:
+        return float("nan")
+    return float(2.0 * len(touching(ff, gap)) / len(ff.fibre_ids))

@@ -31,9 +31,41 @@ def frame_fibres(atoms, ts, d: float, n_elem: int, lower=np.zeros(3)) -> FibreFr
                                   released, d, n_elem)
 
 
+BED_GAP = 0.02  # surfaces this many diameters apart touch, for telling which fibres are in the bed
+
+
+def in_bed(ff: FibreFrame, gap: float = BED_GAP) -> np.ndarray:
+    """Which fibres (in fibre-id order) are in the bed: on the floor, or touching one that is (through
+    any chain of contacts). A fibre in flight, or bounced clear, is not."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from .orientation import touching
+
+    ids = ff.fibre_ids
+    if not len(ids):
+        return np.zeros(0, bool)
+    idx = {int(f): i for i, f in enumerate(ids)}
+    low = np.full(len(ids), np.inf)
+    np.minimum.at(low, np.searchsorted(ids, ff.fibre), ff.x[:, 2])
+    on_floor = low < ff.d / 2 * (1.0 + 2 * gap)
+    pairs = np.array([[idx[int(a)], idx[int(b)]] for a, b in touching(ff, gap)], int).reshape(-1, 2)
+    n = len(ids)  # node n is the floor
+    rows = np.concatenate([pairs[:, 0], np.flatnonzero(on_floor)])
+    cols = np.concatenate([pairs[:, 1], np.full(on_floor.sum(), n)])
+    g = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n + 1, n + 1))
+    _, label = connected_components(g, directed=False)
+    return label[:n] == label[n]
+
+
 def bed_height(ff: FibreFrame) -> float:
-    """H: the highest fibre centre above the floor (the paper's whole-bed measure)."""
-    return float(ff.centres()[:, 2].max()) if len(ff.x) else 0.0
+    """H: the highest centre of a fibre in the bed (``in_bed``) above the floor (the paper's whole-bed
+    measure: a fibre bounced above the bed does not raise it)."""
+    if not len(ff.x):
+        return 0.0
+    c = ff.centres()[:, 2]
+    bed = in_bed(ff)
+    return float(c[bed].max()) if bed.any() else 0.0
 
 
 def bed_fraction(ff: FibreFrame, R: float, H: float) -> float:

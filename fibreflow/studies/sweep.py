@@ -182,6 +182,11 @@ def load_sweep(path: str | Path) -> Sweep:
                 except SceneError as e:
                     raise SweepError(f"{path}: case {label!r}, engine {engine}, seed {seed}: {e}") from None
                 runs.append(Run(label, engine, seed, scene, dirname, over))
+    dirs = [r.dirname for r in runs]
+    if len(set(dirs)) != len(dirs):
+        dup = sorted({d for d in dirs if dirs.count(d) > 1})[:3]
+        raise SweepError(f"{path}: cases whose directory names coincide ({', '.join(dup)}); allowed: labels that "
+                         "differ in their first 48 characters")
     return Sweep(name, path, base, seeds, engines, str(raw.get("description", "")), runs)
 
 

@@ -15,16 +15,25 @@ from ...render import render, render_blocks
 from ...scene import Scene, SceneError
 from .chain import chain_layout
 from .lib import lammps_version
-from .runner import EngineError, run_deck
+from .runner import EngineError, log_warnings, run_deck
 from .system import data_file_text, rigid_infile_text
 
 
 def check(scene: Scene) -> None:
-    """What this engine needs of a scene beyond its keys: a sphere chain that can be built."""
+    """What this engine needs of a scene beyond its keys: a sphere chain that can be built, a time
+    step that is stable (plan.stability), run commands LAMMPS can count."""
+    from ...plan.stability import check_steps
+
     try:
         chain_layout(fibre_spec(scene), scene["fibre"]["sphere_spacing"])
     except ValueError as e:
         raise SceneError(str(e)) from None
+    _, ctx, _, meta = prepare(scene)
+    for k, v in ctx.items():
+        if k.startswith("steps_"):
+            check_steps(v, f"the {scene.kind} test's {k[6:]} phase")
+    if scene.kind == "pour":
+        check_steps(meta["plan"]["chunk_steps"], "one check interval (run.check_interval)")
 
 
 def prepare(scene: Scene):
@@ -66,8 +75,11 @@ def write_steps(out: Path, ctx: dict, plan: dict) -> None:
 
 
 def base_summary(scene: Scene, system, ctx: dict, meta: dict, ranks: int) -> dict:
+    from ...plan.stability import check_fixed_step
+
     m = meta["model"]
-    return rd.summary_head(scene, "lammps", m.kind, system.n_fibres, system.n_atoms, len(system.bonds), m.contact_k,
+    warn = check_fixed_step(scene["run"], meta["timestep_limits"])
+    return ({"timestep_warning": warn} if warn else {}) | rd.summary_head(scene, "lammps", m.kind, system.n_fibres, system.n_atoms, len(system.bonds), m.contact_k,
                            m.notes, ranks, {"lammps": lammps_version()},
                            timestep=ctx["timestep"], timestep_governs=meta["timestep_governs"],
                            timestep_limits=meta["timestep_limits"])
@@ -99,6 +111,7 @@ def run(scene: Scene, out: Path, ranks: int = 1, resume: dict | None = None) -> 
     except EngineError as e:
         return _failed(out, summary, e, t0)
     summary["wall_time_s"] = res.wall_time_s
+    summary["lammps_warnings"] = log_warnings(out, [rd.LOG])
     summary["atom_steps_per_s"] = steps * system.n_atoms / res.wall_time_s
     summary["simulated_time"] = steps * ctx["timestep"]
     if scene.kind == "bend":
@@ -171,6 +184,7 @@ def _run_pour(scene, out: Path, ranks: int, ctx: dict, system, meta: dict, summa
     # steps run by this process (after a resume, those since the checkpoint)
     summary["atom_steps_per_s"] = (result["steps"] - first_step) * system.n_atoms / res.wall_time_s
     summary["warnings"] = res.warnings
+    summary["lammps_warnings"] = log_warnings(out, [rd.LOG] + sorted(p.name for p in out.glob("log.resume*.lammps")))
     text = omega_limit_text(scene["run"], "on each rigid body's spin")
     summary["omega_limit"] = text if plan["omega_cap"] or text == "off" else \
         "not applied: a beam chain has no rigid elements to limit"

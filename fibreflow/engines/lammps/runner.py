@@ -43,6 +43,25 @@ def last_error(log_path: Path) -> str:
     return ""
 
 
+def log_warnings(rundir: Path, logs: list[str]) -> dict:
+    """LAMMPS's own WARNING lines of the run's logs: how many, and each distinct message once (its
+    source location left out), for summary.json and the end of the run."""
+    import re
+
+    count, seen = 0, {}
+    for name in logs:
+        try:
+            text = (Path(rundir) / name).read_text(errors="replace")
+        except OSError:
+            continue
+        for line in text.splitlines():
+            if line.startswith("WARNING:"):
+                count += 1
+                msg = re.sub(r"\s*\(src/[^)]*\)\s*$", "", line[len("WARNING:"):].strip())
+                seen.setdefault(msg, None)
+    return {"count": count, "messages": list(seen)[:20]}
+
+
 def run_deck(rundir: Path, deck: str, log: str, ranks: int = 1, timeout: float = 3600.0,
              plan: str | None = None, progress=None) -> DeckResult:
     """Run ``deck`` in ``rundir``; raise EngineError with LAMMPS's own message if it fails.

@@ -49,8 +49,11 @@ def step_limits(model: FibreModel, contacts_per_body: int = 0) -> dict:
 
 def choose_timestep(run: dict, model: FibreModel, contacts_per_body: int = 0) -> tuple[float, str, dict]:
     """(dt, what governs it, all limits). A given step is used as it is."""
+    from ...plan.stability import check_fixed_step
+
     limits = step_limits(model, contacts_per_body)
     if run["timestep"] != "auto":
+        check_fixed_step(run, limits)
         return float(run["timestep"]), "set in the scene", limits
     name = min(limits, key=limits.get)
     return run["timestep_safety"] * limits[name], name, limits

@@ -84,9 +84,12 @@ def step_limits(m: RefModel, contacts_per_body: int = 4) -> dict:
 
 
 def choose_timestep(scene: Scene, m: RefModel, contacts_per_body: int = 4) -> tuple[float, str, dict]:
+    from ...plan.stability import check_fixed_step
+
     limits = step_limits(m, contacts_per_body)
     run = scene["run"]
     if run["timestep"] != "auto":
+        check_fixed_step(run, limits)
         return float(run["timestep"]), "set in the scene", limits
     name = min(limits, key=limits.get)
     return run["timestep_safety"] * limits[name], name, limits

@@ -11,7 +11,10 @@ from .model import ref_model
 
 
 def check(scene: Scene) -> None:
-    """Nothing beyond the scene's own rules (a beam chain is refused there)."""
+    """A time step that is stable (plan.stability): the scene's own rules refuse a beam chain."""
+    from .model import choose_timestep
+
+    choose_timestep(scene, ref_model(scene), contacts_per_body=4 if scene.kind == "pour" else 0)
 
 
 def resumable(out: Path, scene: Scene, log=None) -> dict | None:
