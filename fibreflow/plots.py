@@ -36,8 +36,12 @@ def plot(rundir: Path) -> list[Path]:
         ax.stairs(h5["orientation/hist_density"][()], e, fill=True, alpha=0.6)
         c = 0.5 * (e[1:] + e[:-1])
         ax.plot(c, np.cos(np.radians(c)) * np.pi / 180, "k--", lw=1, label="isotropic")
+        o = h5["orientation"].attrs
+        status = h5["performance"].attrs.get("status", "")
+        state = "" if status in ("settled", "") else f" (NOT AT REST: {status})"
         ax.set(xlabel="angle of central element to horizontal (deg)", ylabel="probability density (1/deg)",
-               title=f"{scene.name}: S = {h5['orientation'].attrs['s2']:+.2f}")
+               title=f"{scene.name}{state}\nS = {o['s2']:+.2f}, {o.get('share_within_30_deg', float('nan')):.0%} "
+                     "within 30 deg of horizontal", xlim=(0, 90))
         ax.legend()
         out.append(_save(fig, rundir / "orientation.png"))
 
@@ -78,6 +82,63 @@ def plot(rundir: Path) -> list[Path]:
     ax.legend(loc="upper right", fontsize=8)
     out.append(_save(fig, rundir / "bed_side.png"))
     return out
+
+
+def snapshot(rundir: Path, status: str, t: float) -> Path:
+    """The settled bed as a reader compares it with the paper's pictures: a side view (x, z) and a
+    view from above (x, y), framed on the vessel (its wall and floor drawn), each fibre's segments as
+    lines as thick as the fibre, coloured by the angle of the segment to the horizontal, a scale bar,
+    and the run's state in the title (a bed not at rest, or a fill still running, says so)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
+
+    from . import rundir as rd
+    from .analysis.fibres import FibreFrame
+    from .dumps import read_frame
+    from .scene import load_scene
+
+    rundir = Path(rundir)
+    scene = load_scene(rundir / rd.SCENE)
+    ff = FibreFrame.from_table(*read_frame(rundir / rd.FINAL_DUMP))
+    a, b, _ = ff.segments()
+    R, d = scene["vessel"]["diameter"] / 2, ff.d
+    top = max(float(np.max(np.maximum(a[:, 2], b[:, 2]))) + d if len(a) else 0.0, R)
+    ang = np.degrees(np.arctan2(np.abs(b[:, 2] - a[:, 2]), np.hypot(*(b - a)[:, :2].T)))
+    cmap = plt.get_cmap("viridis")
+    height_in = 6.0
+    fig, (side, above) = plt.subplots(1, 2, figsize=(2 * R / top * height_in + height_in * 1.25, height_in),
+                                      gridspec_kw={"width_ratios": [2 * R / top, 1.0]})
+    for axis, (i, j), extent in ((side, (0, 2), (-R, R, 0.0, top)), (above, (0, 1), (-R, R, -R, R))):
+        axis.set_xlim(-1.04 * R, 1.04 * R)
+        axis.set_ylim(extent[2] - 0.02 * R, extent[3] * (1.06 if axis is side else 1.0) + 0.02 * R)
+        axis.set_aspect("equal")
+        fig.canvas.draw()
+        bbox = axis.get_window_extent()
+        pts_per_m = bbox.width / (2.08 * R) * 72.0 / fig.dpi
+        order = np.argsort(a[:, 1] if axis is side else -np.minimum(a[:, 2], b[:, 2]))  # far ones first
+        lc = LineCollection(np.stack([a[order][:, [i, j]], b[order][:, [i, j]]], axis=1),
+                            colors=cmap(ang[order] / 90.0), linewidths=max(0.3, d * pts_per_m), capstyle="round")
+        axis.add_collection(lc)
+        axis.set_xticks([])
+        axis.set_yticks([])
+        for sp in axis.spines.values():
+            sp.set_visible(False)
+    side.plot([-R, -R, R, R], [top, 0.0, 0.0, top], color="k", lw=1.5)  # wall and floor
+    above.add_patch(plt.Circle((0, 0), R, fill=False, color="k", lw=1.5))
+    bar = 10 ** np.floor(np.log10(R))  # a round length about the vessel's radius
+    side.plot([R - bar, R], [top * 1.01] * 2, color="k", lw=3)
+    side.text(R - bar / 2, top * 1.015, f"{bar:g} m", ha="center", va="bottom", fontsize=9)
+    side.set_title("side view")
+    above.set_title("from above")
+    sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, 90))
+    fig.colorbar(sm, ax=above, fraction=0.05, label="segment angle to horizontal (deg)")
+    note = {"settled": f"at rest after {t:.3g} s", "max_time": f"NOT AT REST at max_time {t:.3g} s",
+            "incomplete": f"FILL STILL RUNNING at max_time {t:.3g} s", "failed": f"FAILED at {t:.3g} s"}
+    fig.suptitle(f"{scene.name}: {len(ff.fibre_ids)} fibres, {note.get(status, status)}")
+    return _save(fig, rundir / rd.SNAPSHOT)
 
 
 def _save(fig, path: Path) -> Path:

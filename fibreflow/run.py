@@ -39,7 +39,10 @@ def run_scene(scene: Scene, out: Path, ranks: int = 1, force: bool = False, log=
         from .analysis.analyse import analyse, final_bed_height
 
         if (out / rd.FINAL_DUMP).exists():  # a worker that died leaves none
+            from .plots import snapshot
+
             summary["bed_height"] = final_bed_height(out)
+            summary["snapshot"] = snapshot(out, summary["status"], summary.get("simulated_time", 0.0)).name
             rd.write_json(out / rd.SUMMARY, summary)
         if summary["status"] != "failed":
             summary.update(analyse(out))

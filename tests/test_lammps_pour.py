@@ -41,7 +41,7 @@ def test_small_pour_settles_in_the_vessel(tmp_path, fibre):
     assert out["max_overlap_over_d"] < s["run"]["max_overlap"]
     from PIL import Image
 
-    assert Image.open(tmp_path / out["snapshot"]).size == (800, 800)
+    assert Image.open(tmp_path / out["snapshot"]).size[0] > 600
     # the run is analysed at its end: results.h5 and the headline numbers
     assert 0.0 < out["vf_sensor"] < 0.9 and 0.0 < out["vf_bed"] < 0.9 and out["vf_sensor_err"] >= 0
     assert -0.5 <= out["s2"] <= 1.0 and 0 <= out["mean_angle_deg"] <= 90 and out["contacts_per_fibre"] > 0

@@ -278,7 +278,7 @@ def pour_context(scene: Scene) -> tuple[dict, System, dict]:
         "vessel_radius": R, "vessel_height": scene["vessel"]["height"], "gravity": mech.G_ACCEL,
         "dump_every": plan["dump_every"], "dump_file": rd.DUMP, "final_dump": rd.FINAL_DUMP,
         "dump_fields": dumps.LAMMPS_FIELDS, "dump_renames": dumps.LAMMPS_RENAMES,
-        "snapshot_jpg": rd.SNAPSHOT_JPG, "d": d,
+        "d": d,
     })
     if feeding:  # the height map the feeder reads (plan.feed.TopMap): cells of feed["cell"] over the cross-section
         n_cells = int(math.ceil(2 * R / feed["cell"])) + 1

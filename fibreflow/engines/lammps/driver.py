@@ -139,19 +139,6 @@ def _resume_pour(scene: Scene, out: Path, ranks: int, state: dict) -> dict:
     return _run_pour(scene, out, ranks, ctx, system, meta, summary, deck, log, resume=state)
 
 
-def _png(jpg: Path, png: Path) -> str | None:
-    """LAMMPS writes JPEG only: the snapshot becomes a PNG beside it (Pillow, via matplotlib)."""
-    if not jpg.exists():
-        return None
-    from PIL import Image
-
-    tmp = png.with_suffix(".tmp.png")
-    Image.open(jpg).save(tmp)
-    tmp.replace(png)
-    jpg.unlink()
-    return png.name
-
-
 def _failed(out: Path, summary: dict, error: Exception, t0: float) -> dict:
     """A failed run still leaves its summary, with LAMMPS's reason."""
     summary.update({"status": "failed", "reason": str(error), "wall_time_s": time.perf_counter() - t0})
@@ -188,6 +175,5 @@ def _run_pour(scene, out: Path, ranks: int, ctx: dict, system, meta: dict, summa
     text = omega_limit_text(scene["run"], "on each rigid body's spin")
     summary["omega_limit"] = text if plan["omega_cap"] or text == "off" else \
         "not applied: a beam chain has no rigid elements to limit"
-    summary["snapshot"] = _png(out / rd.SNAPSHOT_JPG, out / rd.SNAPSHOT)
     rd.write_json(out / rd.SUMMARY, summary)
     return summary

@@ -204,13 +204,7 @@ def main(argv: list[str]) -> int:
             res = drive(lmp, plan, rank)
             from fibreflow.rundir import RESULT, write_json
 
-            # the final state and a picture of the bed, centred on it and zoomed to it: the box
-            # also holds the (empty) parking space above
-            lo, hi = lmp.extract_box()[:2]
-            top = max(lmp.extract_variable("zmax"), 2 * plan["R"])
-            lmp.command(f"variable ff_zc string {(0.5 * top - lo[2]) / (hi[2] - lo[2])!r}")
-            lmp.command(f"variable ff_zoom string {0.8 * (hi[2] - lo[2]) / (1.3 * top)!r}")
-            lmp.command(f"include {plan['steps']['final']}")
+            lmp.command(f"include {plan['steps']['final']}")  # the final state
             if rank == 0:
                 write_json(Path(RESULT), res)
     except Exception as e:  # the lammps module raises a plain Exception carrying LAMMPS's message

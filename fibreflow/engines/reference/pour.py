@@ -195,35 +195,6 @@ def drive(state: State, model, plan: dict, out: Path, v_release: np.ndarray, res
     return res
 
 
-def snapshot(state: State, plan: dict, path: Path) -> str:
-    """A picture of the final bed: every released element's axis as a line, one colour per fibre."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    a, b = state.ends()
-    on = state.active.astype(bool)
-    fig = plt.figure(figsize=(6, 6))
-    ax = fig.add_subplot(projection="3d")
-    cmap = plt.get_cmap("coolwarm")
-    nf = max(int(state.fibre.max()), 1)
-    lw = max(0.5, 0.6 * 432.0 * plan["d"] / (2 * plan["R"]))  # about the fibre diameter, in points
-    for i in np.flatnonzero(on):
-        ax.plot(*zip(a[i], b[i]), color=cmap(state.fibre[i] / nf), lw=lw)
-    top = max(float(b[on, 2].max()) if on.any() else 0.0, 2 * plan["R"])
-    ax.set_xlim(-plan["R"], plan["R"])
-    ax.set_ylim(-plan["R"], plan["R"])
-    ax.set_zlim(0, top)
-    ax.set_box_aspect((1, 1, top / (2 * plan["R"])))
-    ax.set_axis_off()
-    tmp = path.with_name(".snapshot.tmp.png")
-    fig.savefig(tmp, dpi=100)
-    plt.close(fig)
-    tmp.replace(path)
-    return path.name
-
-
 def run_pour(scene: Scene, out: Path, summary: dict, resume: dict | None) -> dict:
     from ...progress import pour_bar
 
@@ -253,6 +224,5 @@ def run_pour(scene: Scene, out: Path, summary: dict, resume: dict | None) -> dic
     summary["atom_steps_per_s"] = (result["steps"] - first) * state.n / wall if wall > 0 else float("nan")
     summary["fibre_steps_per_s"] = summary["atom_steps_per_s"] / m.n_elem
     summary["omega_limit"] = omega_limit_text(scene["run"], "on each element: the paper's rescale")
-    summary["snapshot"] = snapshot(state, plan, out / rd.SNAPSHOT)
     rd.write_json(out / rd.SUMMARY, summary)
     return summary
