@@ -135,7 +135,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "ke_per_fibre": _f(1e-7, 0.0, 1e3, "kinetic energy per fibre below which the bed is at rest, J",
                            lo_open=True),
         "max_speed": _f(0.01, 0.0, 100.0, "largest sphere speed below which the bed is at rest, m/s", lo_open=True),
-        "hold_time": _f(0.1, 0.0, 100.0, "both bounds must hold this long, s"),
+        "quiet_ke_per_fibre": _f(1e-9, 0.0, 1e3, "kinetic energy per fibre below which the bed is at rest "
+                                 "whatever its fastest point (one rocking pair of near-parallel fibres in a bed "
+                                 "otherwise still); 0 = off, J"),
+        "hold_time": _f(0.1, 0.0, 100.0, "the bounds must hold this long, s"),
     },
     "analysis": {
         "cell_radius_fraction": _f(0.5, 0.0, 1.0, "sensor cell radius over the vessel radius", lo_open=True),

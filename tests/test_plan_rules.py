@@ -60,3 +60,9 @@ def test_checkpoint_alternates_and_resumes():
     assert m.checkpoint("restart", ".npz", 40)["file"] == "restart.b.npz"
     again = PourMonitor.resume(_plan(), ck)
     assert again.chunks == 2 and again.warned and again.worst == 0.06 and again.next_file == "b"
+
+
+def test_a_quiet_bed_is_at_rest_whatever_one_rocking_pair_does():
+    m = PourMonitor(_plan(quiet_ke=1e-9, hold_steps=20, layers=[{"n_fibres": 10}]))
+    assert not m.settled(10, 5e-8, 0.05, False)  # below the energy bound, but a point too fast
+    assert not m.settled(10, 5e-10, 0.05, False) and m.settled(10, 5e-10, 0.05, False)

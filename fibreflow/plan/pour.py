@@ -56,7 +56,7 @@ def pour_plan(scene: Scene, spec: FibreSpec, dt: float) -> dict:
         "dump_chunks": max(1, round(run["dump_interval"] / dt / chunk)),
         "dump_every": max(1, round(run["dump_interval"] / dt)),
         "max_steps": math.ceil(run["max_time"] / dt), "hold_steps": math.ceil(st["hold_time"] / dt),
-        "ke_per_fibre": st["ke_per_fibre"], "max_speed": st["max_speed"],
+        "ke_per_fibre": st["ke_per_fibre"], "max_speed": st["max_speed"], "quiet_ke": st["quiet_ke_per_fibre"],
         "max_overlap": run["max_overlap"], "warn_overlap": WARN_OVERLAP, "max_bond_strain": run["max_bond_strain"],
         "omega_fill": run["omega_limit_fill"], "omega_settle": run["omega_limit_settle"],
         "fill": pr["fill"], "count": pr["count"], "allow_partial_fill": run["allow_partial_fill"],

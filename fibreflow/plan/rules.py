@@ -112,10 +112,12 @@ class PourMonitor:
         return False
 
     def settled(self, n: int, ke: float, vmax: float, filling: bool) -> bool:
-        """The bed has been at rest (kinetic energy per fibre and fastest speed below their bounds)
-        for settle.hold_time."""
+        """The bed has been at rest for settle.hold_time: kinetic energy per fibre and fastest speed
+        below their bounds, or the kinetic energy alone below the quiet bound (a single rocking pair
+        of near-parallel fibres can keep the fastest point above its bound in a bed otherwise still)."""
         p = self.plan
-        at_rest = not filling and ke < p["ke_per_fibre"] and vmax < p["max_speed"]
+        quiet = ke < p.get("quiet_ke", 0.0)
+        at_rest = not filling and ke < p["ke_per_fibre"] and (vmax < p["max_speed"] or quiet)
         self.held = self.held + n if at_rest else 0
         return self.held >= p["hold_steps"]
 
