@@ -56,7 +56,11 @@ def prepare(sweep: Sweep, out: Path) -> list[tuple[object, Path]]:
     refused by ``fibreflow run``, which names it)."""
     base = Path(out) / sweep.name
     base.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(sweep.path, base / SWEEP_FILE)
+    import re
+
+    # the sweep file as run, its base scene beside it: the directory is a study of its own
+    text = re.sub(r'(?m)^base\s*=.*$', 'base = "base_scene.toml"', Path(sweep.path).read_text())
+    rd.atomic_write(base / SWEEP_FILE, text)
     shutil.copyfile(sweep.base, base / "base_scene.toml")
     dirs = []
     for r in sweep.runs:
