@@ -145,6 +145,12 @@ def _cmd_sweep(a) -> int:
         for r in sw.runs:
             print(f"  {r.dirname}: {r.case}, {r.engine}, seed {r.seed}")
         return 0
+    if a.emit == "slurm":
+        from .studies.pool import emit_slurm
+
+        path = emit_slurm(sw, Path(a.out), ranks=a.np, mem_mb=a.mem_mb, hours=a.hours)
+        print(f"wrote {path}: submit it with `sbatch {path}`; then `fibreflow collect {path.parent}`")
+        return 0
     counts = run_pool(sw, Path(a.out), jobs=a.jobs, ranks=a.np, retry_failed=a.retry_failed)
     print("runs: " + ", ".join(f"{v} {k}" for k, v in sorted(counts.items())))
     return 0 if not counts.get("failed") else 1
@@ -192,6 +198,9 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--np", type=int, default=1, help="MPI ranks per LAMMPS run")
     q.add_argument("--retry-failed", action="store_true", help="run failed runs again from the start")
     q.add_argument("--plan", action="store_true", help="print the runs and the cost estimate, run nothing")
+    q.add_argument("--emit", choices=("slurm",), help="write a Slurm job-array script instead of running")
+    q.add_argument("--mem-mb", type=int, default=2048, help="--emit slurm: memory per task, MB")
+    q.add_argument("--hours", type=float, help="--emit slurm: time limit per task (default: from the plan)")
     q.set_defaults(func=_cmd_sweep)
     q = sub.add_parser("collect", help="statistics over seeds of each case of sweep directories (CSV)")
     q.add_argument("dirs", nargs="+")

@@ -126,3 +126,28 @@ def run_pool(sweep: Sweep, out: Path, jobs: int = 1, ranks: int = 1, retry_faile
         s = state_of(run_dir(out, sweep, r))
         counts[s] = counts.get(s, 0) + 1
     return counts
+
+
+def emit_slurm(sweep: Sweep, out: Path, ranks: int = 1, mem_mb: int = 2048, hours: float | None = None) -> Path:
+    """A Slurm job-array script for the sweep (templates/slurm_array.sh.j2) in its directory, with the
+    list of run directories it takes one by one; the time limit per task is the plan's upper bound
+    for the costliest run (or ``hours``)."""
+    import sys
+
+    from .. import __version__
+    from ..render import environment
+
+    dirs = prepare(sweep, out)
+    base = (Path(out) / sweep.name).resolve()
+    rd.atomic_write(base / "runs.list", "".join(f"{d.resolve()}\n" for _, d in dirs))
+    worst = max(estimate_s(Sweep(sweep.name, sweep.path, sweep.base, sweep.seeds, sweep.engines, "", [r]))
+                for r in sweep.runs) / ranks
+    limit = hours * 3600 if hours else max(600.0, 1.5 * worst)
+    h, rem = divmod(int(limit), 3600)
+    text = environment().get_template("slurm_array.sh.j2").render(
+        name=sweep.name, n_runs=len(dirs), ranks=ranks, time=f"{h:02d}:{rem // 60:02d}:00", mem_mb=mem_mb,
+        sweep_dir=str(base), python=sys.executable, version=__version__)
+    path = base / "slurm_array.sh"
+    rd.atomic_write(path, text)
+    path.chmod(0o755)
+    return path

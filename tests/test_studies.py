@@ -1,0 +1,87 @@
+"""Sweeps (fibreflow.studies): expansion of a sweep file, its errors, a small sweep run on the
+local pool (finished runs skipped, a failed one recorded without stopping the others), collected
+statistics, and the Slurm array script."""
+import csv
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+from fibreflow.studies.sweep import SweepError, ci95_half, load_sweep
+
+BASE = 'name = "b"\nscene = "pour"\nengine = "reference"\n[fibre]\naspect_ratio = 10.0\n[vessel]\n' \
+       'diameter = 0.21\nheight = 1.0\n[pour]\ncount = 6\n[run]\nmax_time = 6.0\n'
+
+
+def sweep_file(tmp_path, body):
+    (tmp_path / "base.toml").write_text(BASE)
+    p = tmp_path / "s.toml"
+    p.write_text('name = "sw"\nbase = "base.toml"\n' + body)
+    return p
+
+
+def test_grid_zip_cases_and_seeds_expand_with_readable_names(tmp_path):
+    sw = load_sweep(sweep_file(tmp_path, 'seeds = [1, 2]\n[grid]\n"contact.friction" = [0.1, 0.3]\n'
+                                         '[zip]\n"fibre.aspect_ratio" = [10.0, 12.0]\n"pour.count" = [6, 5]\n'
+                                         '[[case]]\nlabel = "rigid"\n"fibre.model" = "rigid"\n[[case]]\nlabel = "flex"\n'))
+    assert len(sw.runs) == 2 * 2 * 2 * 2 and len(sw.cases) == 8
+    r = sw.runs[0]
+    assert r.dirname == "rigid-aspect_ratio10_count6_friction0.1_s1" and r.scene["fibre"]["model"] == "rigid"
+    assert {(x.scene["fibre"]["aspect_ratio"], x.scene["pour"]["count"]) for x in sw.runs} == {(10.0, 6), (12.0, 5)}
+    # paired: every case has the same seeds
+    assert all(sorted(x.seed for x in sw.runs if x.case == c) == [1, 2] for c in sw.cases)
+
+
+@pytest.mark.parametrize("body,fragment", [
+    ('seeds = [1, 1]\n', "a seed is repeated"),
+    ('[grid]\n"fibre.colour" = [1]\n', "'fibre.colour' is not a scene key"),
+    ('[grid]\n"fibre.n_elem" = [4]\n', "fibre.n_elem = 4"),
+    ('[zip]\n"fibre.n_elem" = [3, 5]\n"pour.count" = [6]\n', "lengths [1, 2]"),
+    ('engines = ["gromacs"]\n', "engines = ['gromacs']"),
+    ('speed = 3\n', "'speed' is not a sweep key"),
+])
+def test_a_bad_sweep_file_names_the_key(tmp_path, body, fragment):
+    with pytest.raises(SweepError) as e:
+        load_sweep(sweep_file(tmp_path, body))
+    assert fragment in str(e.value), str(e.value)
+
+
+def test_a_small_sweep_runs_skips_what_is_done_records_a_failure_and_collects(tmp_path):
+    p = sweep_file(tmp_path, 'seeds = [1, 2]\n[[case]]\nlabel = "ok"\n[[case]]\nlabel = "stops"\n'
+                             '"run.max_overlap" = 0.0001\n')
+    cli = [sys.executable, "-m", "fibreflow.cli"]
+    r = subprocess.run(cli + ["sweep", str(p), "--out", str(tmp_path / "out"), "--jobs", "2"], capture_output=True,
+                       text=True, timeout=600)
+    assert r.returncode == 1 and "2 done, 2 failed" in r.stdout, r.stdout + r.stderr
+    again = subprocess.run(cli + ["sweep", str(p), "--out", str(tmp_path / "out")], capture_output=True, text=True,
+                           timeout=600)
+    assert "4 already finished or failed, 0 to run" in again.stdout
+    d = tmp_path / "out" / "sw"
+    assert json.loads((d / "stops_s1" / "summary.json").read_text())["reason"].startswith("overlap")
+    assert subprocess.run(cli + ["collect", str(d)], capture_output=True, text=True).returncode == 0
+    cases = {c["case"]: c for c in csv.DictReader(open(d / "cases.csv"))}
+    runs = [x for x in csv.DictReader(open(d / "runs.csv")) if x["case"] == "ok"]
+    vf = [float(x["vf_sensor"]) for x in runs]
+    assert cases["ok"]["settled"] == "2" and cases["stops"]["failed"] == "2"
+    assert float(cases["ok"]["vf_sensor"]) == pytest.approx(sum(vf) / 2)
+
+
+def test_the_confidence_interval_of_known_values():
+    # mean of 1, 2, 3: sd 1, t(0.975, 2) = 4.303
+    assert ci95_half([1.0, 2.0, 3.0]) == pytest.approx(4.302653 / math.sqrt(3), rel=1e-6)
+    assert math.isnan(ci95_half([1.0]))
+
+
+def test_the_slurm_array_runs_each_directory_once(tmp_path):
+    from fibreflow.studies.pool import emit_slurm
+
+    sw = load_sweep(sweep_file(tmp_path, 'seeds = [1, 2, 3]\n'))
+    path = emit_slurm(sw, tmp_path / "out", ranks=2, mem_mb=1000)
+    text = path.read_text()
+    assert "#SBATCH --array=0-2" in text and "#SBATCH --cpus-per-task=2" in text and "--mem=1000M" in text
+    listed = (path.parent / "runs.list").read_text().split()
+    assert len(listed) == 3 and all((tmp_path / "out" / "sw" / f"base_s{i}").resolve().as_posix() == listed[i - 1]
+                                    for i in (1, 2, 3))
+    assert subprocess.run(["bash", "-n", str(path)]).returncode == 0
