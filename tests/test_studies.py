@@ -85,3 +85,32 @@ def test_the_slurm_array_runs_each_directory_once(tmp_path):
     assert len(listed) == 3 and all((tmp_path / "out" / "sw" / f"base_s{i}").resolve().as_posix() == listed[i - 1]
                                     for i in (1, 2, 3))
     assert subprocess.run(["bash", "-n", str(path)]).returncode == 0
+
+
+@pytest.mark.slurm
+def test_a_sweep_runs_as_a_slurm_job_array(tmp_path):
+    """Against a real Slurm (tools/slurm_local.sh starts a one-node one): the emitted array is
+    submitted, every task runs its directory, and the result collects as a local sweep does."""
+    import shutil
+    import time
+
+    if not shutil.which("sbatch"):
+        pytest.skip("no Slurm here: tools/slurm_local.sh installs and starts a one-node one")
+    p = sweep_file(tmp_path, 'seeds = [1, 2]\n')
+    cli = [sys.executable, "-m", "fibreflow.cli"]
+    r = subprocess.run(cli + ["sweep", str(p), "--out", str(tmp_path / "out"), "--emit", "slurm", "--hours", "0.2"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    script = tmp_path / "out" / "sw" / "slurm_array.sh"
+    job = subprocess.run(["sbatch", "--parsable", str(script)], capture_output=True, text=True, check=True).stdout.strip()
+    deadline = time.time() + 900
+    while time.time() < deadline and subprocess.run(["squeue", "-h", "-j", job.split(";")[0]], capture_output=True,
+                                                    text=True).stdout.strip():
+        time.sleep(2)
+    d = tmp_path / "out" / "sw"
+    logs = "".join(f.read_text() for f in d.glob("slurm-*.out"))
+    for s in (1, 2):
+        summary = json.loads((d / f"base_s{s}" / "summary.json").read_text())
+        assert summary["status"] in ("settled", "max_time"), logs
+    assert subprocess.run(cli + ["collect", str(d)], capture_output=True, text=True).returncode == 0
+    assert len(list(csv.DictReader(open(d / "runs.csv")))) == 2
