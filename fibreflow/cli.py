@@ -170,6 +170,17 @@ def _cmd_collect(a) -> int:
     return 0
 
 
+def _cmd_compare(a) -> int:
+    from .studies.compare import compare
+
+    for d in a.dirs:
+        try:
+            print(compare(Path(d)))
+        except (OSError, ValueError) as e:
+            raise SceneError(str(e)) from None
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="fibreflow", description="Packing of rigid and flexible fibres (LAMMPS)")
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -205,6 +216,9 @@ def build_parser() -> argparse.ArgumentParser:
     q = sub.add_parser("collect", help="statistics over seeds of each case of sweep directories (CSV)")
     q.add_argument("dirs", nargs="+")
     q.set_defaults(func=_cmd_collect)
+    q = sub.add_parser("compare", help="a sweep directory against the paper's tables, theory and the other engine")
+    q.add_argument("dirs", nargs="+")
+    q.set_defaults(func=_cmd_compare)
     q = sub.add_parser("plot", help="PNG figures of analysed run directories")
     q.add_argument("dirs", nargs="+")
     q.set_defaults(func=_cmd_plot)

@@ -66,6 +66,13 @@ def test_a_small_sweep_runs_skips_what_is_done_records_a_failure_and_collects(tm
     vf = [float(x["vf_sensor"]) for x in runs]
     assert cases["ok"]["settled"] == "2" and cases["stops"]["failed"] == "2"
     assert float(cases["ok"]["vf_sensor"]) == pytest.approx(sum(vf) / 2)
+    r = subprocess.run(cli + ["compare", str(d)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    report = (d / "report.md").read_text()
+    # the base scene is Table 3's lambda = 10 with 3 elements: the paper's 0.525, theory 2 ln 10 / 10
+    row = next(l for l in report.splitlines() if l.startswith("| ok |"))
+    assert f"| {sum(vf) / 2:.3f} ± " in row and "| 0.525 | table4 |" in row and "| 0.461 |" in row
+    assert (d / "packing_vs_aspect_ratio.png").exists() and "whole bed packs looser" in report
 
 
 def test_the_confidence_interval_of_known_values():

@@ -16,6 +16,7 @@ from .orientation import contacts_per_fibre, orientation
 from .packing import PackingFraction, bed_height, box_lower, frame_fibres, profiles
 
 RESULTS = "results.h5"
+LARGER_CELL = (0.125, 0.875)
 
 
 def universe(path: Path, dt: float):
@@ -58,6 +59,9 @@ def analyse(rundir: Path, every_frame: bool = True) -> dict:
     opts["lower"] = box_lower(rundir / rd.FINAL_DUMP)
     last_u = universe(rundir / rd.FINAL_DUMP, dt)
     last = PackingFraction(last_u, **opts).run()
+    # the paper's "larger cell" (Table 5): as tall as fits a quarter of its height clear of floor
+    # and top, 1.5 times the sensor cell
+    larger = PackingFraction(last_u, **{**opts, "cell_z": LARGER_CELL}).run()
     ff = frame_fibres(last_u.atoms, last_u.trajectory.ts, d, n_elem, opts["lower"])
     H = bed_height(ff)
     prof = profiles(ff, R, H, 2 * opts["spacing"], an["profile_bins"], last.offsets[0])
@@ -82,6 +86,8 @@ def analyse(rundir: Path, every_frame: bool = True) -> dict:
             g.attrs[k] = float(last.results[k][0])
             g.attrs[k + "_unit"] = unit
         g.create_dataset("vf_sensor_grids", data=last.results.vf_sensor_grids[0])
+        g.attrs.update({"vf_larger": float(larger.results.vf_sensor[0]), "vf_larger_unit": "1",
+                        "vf_larger_err": float(larger.results.vf_sensor_err[0]), "larger_cell_z_fractions": list(LARGER_CELL)})
         g.attrs.update({"n_points_per_grid": last.results.n_points, "grid_spacing_m": opts["spacing"],
                         "cell_radius_m": opts["cell_radius_fraction"] * R,
                         "cell_z_fractions": list(opts["cell_z"]), "grids": opts["grids"]})
@@ -110,7 +116,8 @@ def analyse(rundir: Path, every_frame: bool = True) -> dict:
     os.replace(tmp, rundir / RESULTS)
 
     headline = {"vf_sensor": float(last.results.vf_sensor[0]), "vf_sensor_err": float(last.results.vf_sensor_err[0]),
-                "vf_bed": float(last.results.vf_bed[0]), "bed_height": H, "s2": ori["s2"],
+                "vf_bed": float(last.results.vf_bed[0]), "vf_larger": float(larger.results.vf_sensor[0]),
+                "bed_height": H, "s2": ori["s2"],
                 "mean_angle_deg": ori["mean_angle_deg"], "share_within_30_deg": ori["share_within_30_deg"],
                 "contacts_per_fibre": cpf}
     if summary:

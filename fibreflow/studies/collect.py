@@ -11,7 +11,7 @@ from .. import rundir as rd
 from .pool import SWEEP_FILE, run_dir, state_of
 from .sweep import ci95_half, load_sweep
 
-MEASURES = ("vf_sensor", "vf_bed", "s2", "share_within_30_deg", "mean_angle_deg", "contacts_per_fibre",
+MEASURES = ("vf_sensor", "vf_larger", "vf_bed", "s2", "share_within_30_deg", "mean_angle_deg", "contacts_per_fibre",
             "max_overlap_over_d", "simulated_time", "fill_end_time", "wall_time_s")
 
 

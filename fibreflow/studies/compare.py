@@ -1,0 +1,254 @@
+"""Comparing a sweep with the paper (``fibreflow compare SWEEP_DIR``): each case beside the row of
+the paper's table it reproduces (fibreflow/data/langston2015_results.csv) with the difference in
+units of our 95% interval, Parkhouse-Kelly's 2 ln(lambda)/lambda, the LAMMPS chain against the
+reference engine where both ran, the paper's stated trends checked as held or not, and plots in
+the form of the paper's Fig. 9 (packing against aspect ratio) and Figs 10 and 16 (orientation)."""
+from __future__ import annotations
+
+import csv
+import math
+import statistics
+from importlib.resources import files
+from pathlib import Path
+
+import numpy as np
+
+from .. import rundir as rd
+from .pool import SWEEP_FILE, run_dir
+from .sweep import ci95_half, load_sweep
+
+BASE = {"friction": 0.2, "initial_speed": 0.40, "stiffness_scale": 1.0}  # Tables 1 and 3
+MEASURE = {"sensor_cell": "vf_sensor", "larger_cell": "vf_larger", "overall_bed": "vf_bed"}
+
+
+def paper_rows() -> list[dict]:
+    text = (files("fibreflow") / "data" / "langston2015_results.csv").read_text()
+    return list(csv.DictReader(l for l in text.splitlines() if not l.startswith("#")))
+
+
+def parkhouse_kelly(lam: float) -> float:
+    """Vf = 2 ln(lambda) / lambda (Parkhouse and Kelly 1995), the paper's theory column."""
+    return 2.0 * math.log(lam) / lam
+
+
+def identity(scene) -> dict:
+    """What of the paper's a scene reproduces: model, aspect ratio, elements and the varied key."""
+    f, c, p = scene["fibre"], scene["contact"], scene["pour"]
+    rigid = f["model"] == "rigid"
+    varied, value = "none", None
+    if c["friction"] != BASE["friction"]:
+        varied, value = "friction", c["friction"]
+    elif p["initial_speed"] != BASE["initial_speed"]:
+        varied, value = "initial_speed", p["initial_speed"]
+    elif c["stiffness_scale"] != BASE["stiffness_scale"]:
+        varied, value = "stiffness", 4.7e4 * c["stiffness_scale"]
+    return {"model": "rigid" if rigid else "flexible", "aspect_ratio": f["aspect_ratio"],
+            "n_elem": 1 if rigid else f["n_elem"], "varied": varied, "value": value}
+
+
+def _same(a: float | None, b: str) -> bool:
+    return (a is None and not b) or (a is not None and b != "" and math.isclose(a, float(b), rel_tol=1e-3))
+
+
+def matches(ident: dict, rows: list[dict]) -> list[dict]:
+    out = []
+    for r in rows:
+        if r["model"] != ident["model"] or float(r["aspect_ratio"]) != ident["aspect_ratio"]:
+            continue
+        if int(r["n_elem"] or 1) != ident["n_elem"] or r["varied"] != ident["varied"]:
+            continue
+        if ident["varied"] != "none" and not _same(ident["value"], r["value"]):
+            continue
+        out.append(r)
+    return out
+
+
+def gather(sweep_dir: Path) -> list[dict]:
+    """Per case and engine: identity, the settled runs' values of each measure, orientation."""
+    sweep_dir = Path(sweep_dir)
+    sw = load_sweep(sweep_dir / SWEEP_FILE)
+    out = []
+    for case in sw.cases:
+        for engine in sw.engines:
+            runs = [r for r in sw.runs if r.case == case and r.engine == engine]
+            sums = [rd.read_summary(run_dir(sweep_dir.parent, sw, r)) for r in runs]
+            ok = [s for s in sums if s and s.get("status") == "settled" and "vf_sensor" in s]
+            vals = {k: [s[k] for s in ok if isinstance(s.get(k), (int, float))]
+                    for k in ("vf_sensor", "vf_larger", "vf_bed", "s2", "share_within_30_deg", "wall_time_s")}
+            out.append({"case": case, "engine": engine, "ident": identity(runs[0].scene), "runs": len(runs),
+                        "settled": len(ok), "seeds": [s["resolved_scene"]["seed"] for s in ok], "values": vals,
+                        "dirs": [run_dir(sweep_dir.parent, sw, r) for r in runs]})
+    return out
+
+
+def mean_ci(v: list[float]) -> tuple[float, float]:
+    return (statistics.mean(v) if v else math.nan, ci95_half(v))
+
+
+def fmt(v: list[float], digits: int = 3) -> str:
+    m, h = mean_ci(v)
+    if not math.isfinite(m):
+        return "-"
+    return f"{m:.{digits}f}" + (f" ± {h:.{digits}f}" if math.isfinite(h) else "")
+
+
+def trends(cases: list[dict]) -> list[str]:
+    """The paper's stated trends, each held, not held or not tested here, with the evidence."""
+    out = []
+    by = {(c["ident"]["model"], c["ident"]["n_elem"], c["ident"]["aspect_ratio"], c["ident"]["varied"],
+           c["ident"]["value"], c["engine"]): c for c in cases if c["values"]["vf_sensor"]}
+
+    def m(c, k="vf_sensor"):
+        return mean_ci(c["values"][k])
+
+    def verdict(name, ok, evidence):
+        out.append(f"- {name}: **{'held' if ok else 'not held'}** ({evidence})")
+
+    for eng in sorted({c["engine"] for c in cases}):
+        for model, n in sorted({(k[0], k[1]) for k in by if k[3] == "none" and k[5] == eng}):
+            lams = sorted(k[2] for k in by if k[:2] == (model, n) and k[3] == "none" and k[5] == eng)
+            if len(lams) > 1:
+                v = [m(by[(model, n, l, "none", None, eng)])[0] for l in lams]
+                verdict(f"packing falls with aspect ratio ({model}, n_elem {n}, {eng})", all(np.diff(v) < 0),
+                        ", ".join(f"lambda {l:g}: {x:.3f}" for l, x in zip(lams, v)))
+        for lam in sorted({k[2] for k in by if k[5] == eng}):
+            one = by.get(("flexible", 1, lam, "none", None, eng)) or by.get(("rigid", 1, lam, "none", None, eng))
+            three = by.get(("flexible", 3, lam, "none", None, eng))
+            if one and three:
+                a, b = m(one)[0], m(three)[0]
+                verdict(f"n_elem 3 packs denser than one element (lambda {lam:g}, {eng})", b > a, f"{b:.3f} against {a:.3f}")
+                r1, r3 = m(one, "s2")[0], m(three, "s2")[0]
+                verdict(f"flexible central elements less aligned to the horizontal than rigid fibres (lambda {lam:g}, "
+                        f"{eng})", r3 > r1, f"S {r3:+.2f} against {r1:+.2f}")
+        for (model, n, lam, varied), name, want in (
+                (("flexible", 3, 20.0, "friction"), "lower friction packs denser", "falls"),
+                (("rigid", 1, 30.0, "friction"), "lower friction packs denser (rigid lambda 30)", "falls"),
+                (("flexible", 3, 20.0, "initial_speed"), "the initial speed changes nothing beyond the scatter", "flat"),
+                (("flexible", 3, 20.0, "stiffness"), "the contact stiffness x0.5 to x2 changes little", "flat")):
+            pts = sorted((k[4], by[k]) for k in by if k[:4] == (model, n, lam, varied) and k[5] == eng)
+            base = by.get((model, n, lam, "none", None, eng))
+            if base is not None:
+                pts = sorted(pts + [({"friction": 0.2, "initial_speed": 0.4, "stiffness": 4.7e4}[varied], base)],
+                             key=lambda t: t[0])
+            if len(pts) < 2:
+                continue
+            vals = [m(c)[0] for _, c in pts]
+            halves = [m(c)[1] for _, c in pts]
+            if want == "falls":
+                verdict(f"{name} ({eng})", all(np.diff(vals) < 0), ", ".join(f"{x:g}: {v:.3f}" for (x, _), v in zip(pts, vals)))
+            else:
+                spread = max(vals) - min(vals)
+                scatter = max(h for h in halves if math.isfinite(h)) if any(math.isfinite(h) for h in halves) else math.nan
+                verdict(f"{name} ({eng})", math.isfinite(scatter) and spread <= 2 * scatter,
+                        f"range {spread:.3f} against a 95% half-width of {scatter:.3f}")
+        bedl = [c for c in cases if c["engine"] == eng and c["values"]["vf_bed"] and c["values"]["vf_sensor"]]
+        if bedl:
+            looser = [m(c, "vf_bed")[0] < m(c)[0] for c in bedl]
+            verdict(f"the whole bed packs looser than the sensor cell ({eng})", all(looser),
+                    f"{sum(looser)} of {len(bedl)} cases")
+        rig = [c for c in cases if c["engine"] == eng and c["ident"]["model"] == "rigid" and c["ident"]["aspect_ratio"] >= 20
+               and c["values"]["share_within_30_deg"]]
+        for c in rig:
+            share = m(c, "share_within_30_deg")[0]
+            verdict(f"rigid beds lie mostly near horizontal ({c['case']}, {eng})", share > 0.5,
+                    f"{share:.0%} of fibres within 30 degrees, S {m(c, 's2')[0]:+.2f}")
+    return out
+
+
+def compare(sweep_dir: Path) -> Path:
+    """Write SWEEP_DIR/report.md and its plots; returns the report's path."""
+    sweep_dir = Path(sweep_dir)
+    rows = paper_rows()
+    cases = gather(sweep_dir)
+    lines = [f"# {sweep_dir.name}: against Langston et al. (2015)", "",
+             "Each case's mean over its settled seeds ± the 95% confidence interval of the mean; z: the "
+             "paper's value minus ours in units of that half-width (|z| < 1: within it).", "",
+             "| case | engine | seeds settled | measure | fibreflow | paper | table | z | Parkhouse-Kelly |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for c in cases:
+        ms = matches(c["ident"], rows)
+        pk = f"{parkhouse_kelly(c['ident']['aspect_ratio']):.3f}"
+        if not ms:
+            lines.append(f"| {c['case']} | {c['engine']} | {c['settled']}/{c['runs']} | sensor_cell | "
+                         f"{fmt(c['values']['vf_sensor'])} | - | - | - | {pk} |")
+        for r in ms:
+            if r["measure"] not in MEASURE:
+                continue
+            v = c["values"][MEASURE[r["measure"]]]
+            mean, half = mean_ci(v)
+            z = (float(r["vf"]) - mean) / half if math.isfinite(half) and half > 0 else math.nan
+            lines.append(f"| {c['case']} | {c['engine']} | {c['settled']}/{c['runs']} | {r['measure']} | {fmt(v)} | "
+                         f"{float(r['vf']):.3f} | {r['table']} | {z:+.1f} | {pk} |" if math.isfinite(z) else
+                         f"| {c['case']} | {c['engine']} | {c['settled']}/{c['runs']} | {r['measure']} | {fmt(v)} | "
+                         f"{float(r['vf']):.3f} | {r['table']} | - | {pk} |")
+    engines = sorted({c["engine"] for c in cases})
+    if len(engines) > 1:
+        lines += ["", "## The LAMMPS sphere chain against the reference spherocylinders (paired seeds)", "",
+                  "| case | LAMMPS | reference | difference (paired, ± 95%) |", "|---|---|---|---|"]
+        for case in dict.fromkeys(c["case"] for c in cases):
+            pair = {c["engine"]: c for c in cases if c["case"] == case}
+            if len(pair) < 2:
+                continue
+            a, b = pair["lammps"], pair["reference"]
+            common = sorted(set(a["seeds"]) & set(b["seeds"]))
+            dif = [a["values"]["vf_sensor"][a["seeds"].index(s)] - b["values"]["vf_sensor"][b["seeds"].index(s)]
+                   for s in common]
+            lines.append(f"| {case} | {fmt(a['values']['vf_sensor'])} | {fmt(b['values']['vf_sensor'])} | {fmt(dif)} |")
+    lines += ["", "## The paper's stated trends", ""] + (trends(cases) or ["- none of them can be tested with these cases"])
+    plots = _plots(sweep_dir, cases, rows)
+    lines += ["", *[f"![{p.stem}]({p.name})" for p in plots]]
+    path = sweep_dir / "report.md"
+    rd.atomic_write(path, "\n".join(lines) + "\n")
+    return path
+
+
+def _plots(sweep_dir: Path, cases: list[dict], rows: list[dict]) -> list[Path]:
+    import h5py
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = []
+    fig, ax = plt.subplots(figsize=(6, 4))
+    lam = np.linspace(8, 32, 100)
+    ax.plot(lam, 2 * np.log(lam) / lam, "k-", label="Parkhouse-Kelly 2 ln(lambda)/lambda")
+    for model, n, mk in (("rigid", 1, "s"), ("flexible", 3, "o")):
+        pts = [(float(r["aspect_ratio"]), float(r["vf"])) for r in rows if r["table"] == "table4" and r["model"] == model
+               and int(r["n_elem"] or 1) == n and r["measure"] == "sensor_cell"]
+        if pts:
+            ax.plot(*zip(*pts), mk, mfc="none", color="grey", label=f"paper, {model} n_elem {n}")
+    for c in cases:
+        if c["ident"]["varied"] == "none" and c["values"]["vf_sensor"]:
+            mean, half = mean_ci(c["values"]["vf_sensor"])
+            ax.errorbar(c["ident"]["aspect_ratio"], mean, yerr=half if math.isfinite(half) else None, fmt="o" if
+                        c["ident"]["model"] == "flexible" else "s", capsize=3, label=f"{c['case']} ({c['engine']})")
+    ax.set(xlabel="aspect ratio lambda", ylabel="packing fraction (sensor cell)", title="as the paper's Fig. 9")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    p = sweep_dir / "packing_vs_aspect_ratio.png"
+    fig.savefig(p, dpi=120)
+    plt.close(fig)
+    out.append(p)
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for c in cases:
+        hs = []
+        for d in c["dirs"]:
+            try:
+                with h5py.File(d / "results.h5") as h5:
+                    hs.append((h5["orientation/hist_edges_deg"][()], h5["orientation/hist_density"][()]))
+            except (OSError, KeyError):
+                pass
+        if hs:
+            ax.stairs(np.mean([h for _, h in hs], axis=0), hs[0][0], label=f"{c['case']} ({c['engine']})")
+    x = np.linspace(0, 90, 91)
+    ax.plot(x, np.cos(np.radians(x)) * np.pi / 180, "k--", label="isotropic")
+    ax.set(xlabel="angle of central element to horizontal (deg)", ylabel="probability density (1/deg)", xlim=(0, 90),
+           title="as the paper's Figs 10 and 16")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    p = sweep_dir / "orientation.png"
+    fig.savefig(p, dpi=120)
+    plt.close(fig)
+    out.append(p)
+    return out
