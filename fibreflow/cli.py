@@ -213,15 +213,12 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--mem-mb", type=int, default=2048, help="--emit slurm: memory per task, MB")
     q.add_argument("--hours", type=float, help="--emit slurm: time limit per task (default: from the plan)")
     q.set_defaults(func=_cmd_sweep)
-    q = sub.add_parser("collect", help="statistics over seeds of each case of sweep directories (CSV)")
-    q.add_argument("dirs", nargs="+")
-    q.set_defaults(func=_cmd_collect)
-    q = sub.add_parser("compare", help="a sweep directory against the paper's tables, theory and the other engine")
-    q.add_argument("dirs", nargs="+")
-    q.set_defaults(func=_cmd_compare)
-    q = sub.add_parser("plot", help="PNG figures of analysed run directories")
-    q.add_argument("dirs", nargs="+")
-    q.set_defaults(func=_cmd_plot)
+    for name, func, text in (("collect", _cmd_collect, "statistics over seeds of each case of sweep directories (CSV)"),
+                             ("compare", _cmd_compare, "a sweep directory against the paper's tables, theory and the other engine"),
+                             ("plot", _cmd_plot, "PNG figures of analysed run directories")):
+        q = sub.add_parser(name, help=text)
+        q.add_argument("dirs", nargs="+")
+        q.set_defaults(func=func)
     return p
 
 

@@ -202,6 +202,14 @@ def compare(sweep_dir: Path) -> Path:
     return path
 
 
+def _save(fig, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def _plots(sweep_dir: Path, cases: list[dict], rows: list[dict]) -> list[Path]:
     import h5py
     import matplotlib
@@ -225,11 +233,7 @@ def _plots(sweep_dir: Path, cases: list[dict], rows: list[dict]) -> list[Path]:
                         c["ident"]["model"] == "flexible" else "s", capsize=3, label=f"{c['case']} ({c['engine']})")
     ax.set(xlabel="aspect ratio lambda", ylabel="packing fraction (sensor cell)", title="as the paper's Fig. 9")
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    p = sweep_dir / "packing_vs_aspect_ratio.png"
-    fig.savefig(p, dpi=120)
-    plt.close(fig)
-    out.append(p)
+    out.append(_save(fig, sweep_dir / "packing_vs_aspect_ratio.png"))
     fig, ax = plt.subplots(figsize=(6, 4))
     for c in cases:
         hs = []
@@ -246,9 +250,5 @@ def _plots(sweep_dir: Path, cases: list[dict], rows: list[dict]) -> list[Path]:
     ax.set(xlabel="angle of central element to horizontal (deg)", ylabel="probability density (1/deg)", xlim=(0, 90),
            title="as the paper's Figs 10 and 16")
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    p = sweep_dir / "orientation.png"
-    fig.savefig(p, dpi=120)
-    plt.close(fig)
-    out.append(p)
+    out.append(_save(fig, sweep_dir / "orientation.png"))
     return out
