@@ -28,7 +28,6 @@ PREV_CHECKPOINT = "checkpoint.prev.json"  # the one before, whose restart file i
 OWNER = "run.json"  # which scene this directory holds: written first, checked on every run
 DUMP = "dump.lammpstrj"
 FINAL_DUMP = "final.dump"
-SNAPSHOT_JPG = "snapshot.jpg"
 SNAPSHOT = "snapshot.png"
 # what a fresh pour removes first: the outputs of an earlier pour in the same directory (both engines)
 POUR_OUTPUTS = (CHECKPOINT, PREV_CHECKPOINT, DUMP, FINAL_DUMP, RESULT, "restart.a", "restart.b", "restart.a.rigid",

@@ -9,7 +9,7 @@ import pytest
 
 from fibreflow.engines.lammps.model import fibre_model
 from fibreflow.plan.fibre import fibre_body
-from fibreflow.dumps import read_frame as read_dump_frame
+from fibreflow.dumps import LAMMPS_COLUMNS, read_frame as read_dump_frame
 from fibreflow.run import run_scene
 from fibreflow.scene import SceneError, resolve
 
@@ -31,6 +31,7 @@ def test_small_pour_settles_in_the_vessel(tmp_path, fibre):
     out = run_scene(s, tmp_path)
     assert out["status"] == "settled", out.get("reason")
     cols, data = read_dump_frame(tmp_path / "final.dump")
+    assert cols == LAMMPS_COLUMNS.split()  # the documented contract (docs/files.md), in this order
     assert len(data) == out["n_atoms"] == 30 * fibre_model(s).n_spheres  # no atom lost
     x, y, z = (data[:, cols.index(c)] for c in "xyz")
     assert np.all(np.hypot(x, y) <= R) and np.all(z >= 0.0)

@@ -75,11 +75,6 @@ class TopMap:
     def cells_of(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return self._index(xy[:, 0], xy[:, 1])
 
-    def highest(self, lo: np.ndarray, hi: np.ndarray, which: str = "all") -> float:
-        w = self.window(lo, hi)
-        a = getattr(self, which + "_top")[w]
-        return float(a.max()) if a.size else NONE
-
     def add(self, lo: np.ndarray, hi: np.ndarray, z: float) -> None:
         """A fibre just let go, up to height z over the box lo..hi (on its way down: falling)."""
         w = self.window(lo, hi)
@@ -101,14 +96,6 @@ def axis_points(start: np.ndarray, axis: np.ndarray, axis_length: float, cell: f
     n = max(2, int(math.ceil(axis_length * math.hypot(axis[0], axis[1]) / cell)) + 1)
     s = np.linspace(0.0, axis_length, n)
     return s, start[None, :] + s[:, None] * axis[None, :]
-
-
-def footprint(start: np.ndarray, axis: np.ndarray, axis_length: float, reach: float) -> tuple[np.ndarray, np.ndarray]:
-    """The box (x, y) over which a fibre could touch another: its axis's extent widened by ``reach``."""
-    end = start + axis * axis_length
-    lo = np.minimum(start[:2], end[:2]) - reach
-    hi = np.maximum(start[:2], end[:2]) + reach
-    return lo, hi
 
 
 class Feeder:
