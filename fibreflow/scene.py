@@ -97,6 +97,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "omega_limit_settle": _f(0.0, 0.0, 1e4, "pour: angular-velocity limit while settling, rad/s (0 = off)"),
         "allow_partial_fill": Key("bool", False, doc="pour: a run that reaches max_time before every fibre is in "
                                   "ends as max_time (exit 0) instead of incomplete (exit 1)"),
+        "profile": Key("bool", False, doc="pour on LAMMPS: LAMMPS prints its timing breakdown after every chunk "
+                       "and summary.json sums it (lammps_sections_s); the physics is the same"),
     },
     "vessel": {
         "diameter": _f(0.41, 1e-4, 100.0, "inner diameter of the cylindrical vessel, m"),

@@ -68,10 +68,15 @@ def test_a_stream_enters_every_fibre_and_its_waiting_fibres_cost_nothing(tmp_pat
     out of contact."""
     raw = pour_scene(**fibre).to_dict()
     raw["pour"].update({"fill": "stream", "arrival_rate": 2000.0, "tilt_deg": 90.0})
-    raw["run"].update({"dump_interval": 0.01})
+    raw["run"].update({"dump_interval": 0.01, "profile": True})
     s = resolve(raw)
     out = run_scene(s, tmp_path)
     assert out["status"] == "settled" and out["fibres_released"] == 30, out.get("reason")
+    # where the wall time went: LAMMPS's own sections (run.profile) inside the stepping, both within the run
+    parts, sections = out["wall_parts_s"], out["lammps_sections_s"]
+    assert {"steps", "fill", "checkpoints"} <= set(parts) and sum(parts.values()) <= out["wall_time_s"]
+    assert {"Pair", "Bond", "Neigh", "Comm", "Modify"} <= set(sections) and sections["Pair"] > 0
+    assert sum(sections.values()) <= parts["steps"] * 1.05 + 0.05  # LAMMPS's clock beside ours
     cols, data = read_dump_frame(tmp_path / "final.dump")
     x, y, z = (data[:, cols.index(c)] for c in "xyz")
     assert np.all(np.hypot(x, y) <= R) and np.all(z >= 0.0) and np.all(data[:, cols.index("released")] == 1)

@@ -60,6 +60,7 @@ def pour_plan(scene: Scene, spec: FibreSpec, dt: float) -> dict:
         "max_overlap": run["max_overlap"], "warn_overlap": WARN_OVERLAP, "max_bond_strain": run["max_bond_strain"],
         "omega_fill": run["omega_limit_fill"], "omega_settle": run["omega_limit_settle"],
         "fill": pr["fill"], "count": pr["count"], "allow_partial_fill": run["allow_partial_fill"],
+        "profile": run["profile"],
         # a column integrated from the start (pour.ballistic = false): every fibre is in from step 0
         "all_in": pr["fill"] == "column" and not pr["ballistic"],
     }

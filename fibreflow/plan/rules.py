@@ -146,6 +146,34 @@ class PourMonitor:
                 "last_entry_time": self.last_release_step * p["timestep"]}
 
 
+class WallParts:
+    """Wall time of a run's process by part (summary.json ``wall_parts_s``): ``steps`` (the engine's
+    time stepping), ``fill`` (fibres entering or released: finding their places, letting them in),
+    ``checkpoints``, ``dumps``. What it leaves out (start-up, the analysis) is the rest of
+    ``wall_time_s``. Use: ``with parts("steps"): ...``."""
+
+    def __init__(self):
+        self.s: dict[str, float] = {}
+        self._name = ""
+
+    def __call__(self, name: str) -> "WallParts":
+        self._name = name
+        return self
+
+    def __enter__(self):
+        import time
+
+        self._t = time.perf_counter()
+
+    def __exit__(self, *exc):
+        import time
+
+        self.s[self._name] = self.s.get(self._name, 0.0) + time.perf_counter() - self._t
+
+    def rounded(self) -> dict[str, float]:
+        return {k: round(v, 3) for k, v in self.s.items()}
+
+
 # what checkpoint.json may hold, besides "file" and "step": the monitor's counters, and the engines'
 # own counters in "extra" (the reference engine's worst joint bend and twist)
 _COUNTERS = {"held": "count", "worst": "number", "worst_strain": "number", "warned": "bool", "chunks": "count",

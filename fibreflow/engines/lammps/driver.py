@@ -15,7 +15,7 @@ from ...render import render, render_blocks
 from ...scene import Scene, SceneError
 from .chain import chain_layout
 from .lib import lammps_version
-from .runner import EngineError, log_warnings, run_deck
+from .runner import EngineError, log_sections, log_warnings, run_deck
 from .system import data_file_text, rigid_infile_text
 
 
@@ -171,7 +171,10 @@ def _run_pour(scene, out: Path, ranks: int, ctx: dict, system, meta: dict, summa
     # steps run by this process (after a resume, those since the checkpoint)
     summary["atom_steps_per_s"] = (result["steps"] - first_step) * system.n_atoms / res.wall_time_s
     summary["warnings"] = res.warnings
-    summary["lammps_warnings"] = log_warnings(out, [rd.LOG] + sorted(p.name for p in out.glob("log.resume*.lammps")))
+    logs = [rd.LOG] + sorted(p.name for p in out.glob("log.resume*.lammps"))
+    summary["lammps_warnings"] = log_warnings(out, logs)
+    if plan.get("profile"):
+        summary["lammps_sections_s"] = log_sections(out, logs)
     text = omega_limit_text(scene["run"], "on each rigid body's spin")
     summary["omega_limit"] = text if plan["omega_cap"] or text == "off" else \
         "not applied: a beam chain has no rigid elements to limit"

@@ -62,6 +62,34 @@ def log_warnings(rundir: Path, logs: list[str]) -> dict:
     return {"count": count, "messages": list(seen)[:20]}
 
 
+def log_sections(rundir: Path, logs: list[str]) -> dict:
+    """LAMMPS's own timing breakdown (the "Section | min time | avg time ..." table printed after a
+    run with post yes), the average over ranks summed over every run of the logs, by section (Pair,
+    Bond, Neigh, Comm, Output, Modify, Other), s. Empty when the runs printed none."""
+    total: dict[str, float] = {}
+    for name in logs:
+        try:
+            lines = (Path(rundir) / name).read_text(errors="replace").splitlines()
+        except OSError:
+            continue
+        inside = False
+        for line in lines:
+            if line.startswith("Section |"):
+                inside = True
+                continue
+            if inside and line.startswith("---"):
+                continue
+            parts = [c.strip() for c in line.split("|")]
+            if inside and len(parts) == 6:
+                try:
+                    total[parts[0]] = total.get(parts[0], 0.0) + float(parts[2])
+                except ValueError:
+                    inside = False
+            else:
+                inside = False
+    return {k: round(v, 3) for k, v in total.items()}
+
+
 def run_deck(rundir: Path, deck: str, log: str, ranks: int = 1, timeout: float = 3600.0,
              plan: str | None = None, progress=None) -> DeckResult:
     """Run ``deck`` in ``rundir``; raise EngineError with LAMMPS's own message if it fails.

@@ -109,11 +109,13 @@ def drive(lmp, plan: dict, rank: int) -> dict:
     (atomically) names it: a kill at any moment leaves one good checkpoint. The chunk after a
     checkpoint starts with a full setup, as a resumed run does, so a resumed run repeats the
     uninterrupted one."""
-    from fibreflow.plan.rules import PourMonitor
+    from fibreflow.plan.rules import PourMonitor, WallParts
     from fibreflow.rundir import CHECKPOINT, rotate_checkpoint, write_json
 
     d, R = plan["d"], plan["R"]
     mon = PourMonitor.resume(plan, plan.get("resume"))
+    parts = WallParts()
+    lmp.command(f"variable ff_post string {'yes' if plan.get('profile') else 'no'}")
     shown = len(mon.warnings)
     step = int(lmp.extract_global("ntimestep"))
     lmp.command(f"variable nreleased equal {mon.n_released}")
@@ -131,12 +133,14 @@ def drive(lmp, plan: dict, rank: int) -> dict:
             lmp.command("variable ff_steps string 0")
             lmp.command("variable ff_pre string yes")
             lmp.command(f"include {plan['steps']['chunk']}")
-            feed(lmp, plan, feeder, mon, 0.0, 0.0, step, rank)
+            with parts("fill"):
+                feed(lmp, plan, feeder, mon, 0.0, 0.0, step, rank)
     while step < plan["max_steps"]:
         n = min(plan["chunk_steps"], plan["max_steps"] - step)
         lmp.command(f"variable ff_steps string {n}")
         lmp.command(f"variable ff_pre string {'yes' if setup else 'no'}")
-        lmp.command(f"include {plan['steps']['chunk']}")
+        with parts("steps"):  # the dump frames are written inside the chunks: dumps count here
+            lmp.command(f"include {plan['steps']['chunk']}")
         setup = False
         step += n
         n_rel = mon.n_released
@@ -165,27 +169,32 @@ def drive(lmp, plan: dict, rank: int) -> dict:
             break
         filling = mon.filling
         if mon.release_due(step, ke):
-            release(lmp, plan, mon.layers_released, rank)
+            with parts("fill"):
+                release(lmp, plan, mon.layers_released, rank)
             mon.released(step)
             setup = True
-        if feeder and mon.filling and feed(lmp, plan, feeder, mon, vmax, n * plan["timestep"], step, rank):
-            setup = True
+        if feeder and mon.filling:
+            with parts("fill"):
+                if feed(lmp, plan, feeder, mon, vmax, n * plan["timestep"], step, rank):
+                    setup = True
         if mon.fill_over(step, ke, filling) and plan.get("omega_cap"):
             lmp.command(f"variable wlim equal {plan['wlim_settle']!r}")  # from now on the settle limit
         if mon.settled(n, ke, vmax, filling):
             status, reason = "settled", ""
             break
         if mon.checkpoint_due(step):
-            ck = mon.checkpoint("restart", "", step)
-            if rank == 0:
-                rotate_checkpoint(Path("."))
-            lmp.command(f"variable ff_restart string {ck['file']}")
-            lmp.command(f"include {plan['steps']['checkpoint']}")
-            if rank == 0:
-                write_json(Path(CHECKPOINT), ck)
+            with parts("checkpoints"):
+                ck = mon.checkpoint("restart", "", step)
+                if rank == 0:
+                    rotate_checkpoint(Path("."))
+                lmp.command(f"variable ff_restart string {ck['file']}")
+                lmp.command(f"include {plan['steps']['checkpoint']}")
+                if rank == 0:
+                    write_json(Path(CHECKPOINT), ck)
             setup = True
     res = mon.result(status, reason, step)
     res.pop("warnings")  # the LAMMPS engine's warnings reach summary.json from its output lines
+    res["wall_parts_s"] = parts.rounded()
     return res
 
 

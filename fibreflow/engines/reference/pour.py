@@ -136,8 +136,9 @@ def drive(state: State, model, plan: dict, out: Path, v_release: np.ndarray, res
     """Chunks until settled, failed or max_steps, by the same rules as the LAMMPS worker
     (fibreflow.plan.rules); checkpoints restart.a.npz and restart.b.npz alternately, then
     checkpoint.json naming the good one."""
-    from ...plan.rules import PourMonitor
+    from ...plan.rules import PourMonitor, WallParts
 
+    parts = WallParts()
     box = np.array(plan["box"])
     mon = PourMonitor.resume(plan, resume)
     ex = mon.extra
@@ -150,20 +151,24 @@ def drive(state: State, model, plan: dict, out: Path, v_release: np.ndarray, res
     feeder = Feeder(plan["feed"], mon.entered) if plan["feed"] and not plan["all_in"] else None
     if not resume:
         if feeder and mon.filling:
-            _feed(state, model, plan, feeder, mon, 0.0, 0.0)
-        dump.append_frame(out / rd.DUMP, state, box)
+            with parts("fill"):
+                _feed(state, model, plan, feeder, mon, 0.0, 0.0)
+        with parts("dumps"):
+            dump.append_frame(out / rd.DUMP, state, box)
     status, reason = "max_time", "max_time reached before the bed was at rest"
     while state.step < plan["max_steps"]:
         n = min(plan["chunk_steps"], plan["max_steps"] - state.step)
         state.stats[:4] = 0.0
-        state.run(n)
+        with parts("steps"):
+            state.run(n)
         ke, vmax = _speeds(state)
         ov, bend, twist = float(state.stats[0]), float(state.stats[2]), float(state.stats[3])
         ex["worst_bend"], ex["worst_twist"] = max(ex["worst_bend"], bend), max(ex["worst_twist"], twist)
         progress(state.step, state.step * plan["timestep"], ke, vmax, ov)
         failed = mon.observe(state.step, ke, vmax, ov, float(state.stats[1]), strain_name="joint opening (of d/2)")
         if mon.chunks % plan["dump_chunks"] == 0:
-            dump.append_frame(out / rd.DUMP, state, box)
+            with parts("dumps"):
+                dump.append_frame(out / rd.DUMP, state, box)
         if failed:
             status, reason = "failed", failed
             break
@@ -173,10 +178,12 @@ def drive(state: State, model, plan: dict, out: Path, v_release: np.ndarray, res
             ex["warned_joint"] = True
         filling = mon.filling
         if mon.release_due(state.step, ke):
-            _release(state, plan, mon.layers_released, v_release)
+            with parts("fill"):
+                _release(state, plan, mon.layers_released, v_release)
             mon.released(state.step)
         if feeder and mon.filling:
-            _feed(state, model, plan, feeder, mon, vmax, n * plan["timestep"])
+            with parts("fill"):
+                _feed(state, model, plan, feeder, mon, vmax, n * plan["timestep"])
         if mon.fill_over(state.step, ke, filling):
             state.prm[P_WLIM] = settle_limit  # from now on the settle limit
         if mon.settled(n, ke, vmax, filling):
@@ -184,13 +191,16 @@ def drive(state: State, model, plan: dict, out: Path, v_release: np.ndarray, res
             break
         if mon.checkpoint_due(state.step):
             ck = mon.checkpoint("restart", ".npz", state.step)
-            rd.rotate_checkpoint(out)
-            state.save(out / ck["file"])
-            rd.write_json(out / rd.CHECKPOINT, ck)
-    if mon.chunks % plan["dump_chunks"] != 0:  # the last state is always in the dump
-        dump.append_frame(out / rd.DUMP, state, box)
-    dump.write_final(out / rd.FINAL_DUMP, state, box)
+            with parts("checkpoints"):
+                rd.rotate_checkpoint(out)
+                state.save(out / ck["file"])
+                rd.write_json(out / rd.CHECKPOINT, ck)
+    with parts("dumps"):
+        if mon.chunks % plan["dump_chunks"] != 0:  # the last state is always in the dump
+            dump.append_frame(out / rd.DUMP, state, box)
+        dump.write_final(out / rd.FINAL_DUMP, state, box)
     res = mon.result(status, reason, state.step)
+    res["wall_parts_s"] = parts.rounded()
     res.update(max_joint_bend_deg=math.degrees(ex["worst_bend"]), max_joint_twist_deg=math.degrees(ex["worst_twist"]))
     return res
 
