@@ -3,7 +3,11 @@ vessel) from pour to rest, on N MPI ranks. Prints wall time, simulated time and 
 second, measured in this one run; the aim is at most 10 minutes on 2 cores.
 
     .venv/bin/python benchmarks/pour_base_case.py [--np 2] [--out DIR] [--scene runs/table3_flexible_l20.toml]
-        [--engine lammps|reference]
+        [--engine lammps|reference] [--profile] [--set KEY=VALUE ...]
+
+--profile sets run.profile (LAMMPS prints its timing breakdown per chunk) and prints where the wall
+time went: fibreflow's parts (stepping, fill, checkpoints, dumps) and LAMMPS's sections.
+--set overrides a scene key (e.g. --set pour.fill=layers to time the old fill).
 
 The reference engine is single-threaded: --np does not apply to it.
 
@@ -12,6 +16,7 @@ A killed benchmark resumes from its checkpoint when run again with the same --ou
 from __future__ import annotations
 
 import argparse
+import tomllib
 from pathlib import Path
 
 from fibreflow.run import run_scene
@@ -24,10 +29,23 @@ def main() -> None:
     a.add_argument("--out", default="runs/out/bench_pour_base_case")
     a.add_argument("--scene", default=str(Path(__file__).parents[1] / "runs" / "table3_flexible_l20.toml"))
     a.add_argument("--engine", choices=("lammps", "reference"), help="override the scene's engine")
+    a.add_argument("--profile", action="store_true", help="where the wall time goes")
+    a.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scene key")
     args = a.parse_args()
-    scene = load_scene(args.scene)
+    raw = load_scene(args.scene).to_dict()
     if args.engine:
-        scene = resolve({**scene.to_dict(), "engine": args.engine})
+        raw["engine"] = args.engine
+    if args.profile:
+        raw.setdefault("run", {})["profile"] = True
+    for item in args.set:
+        key, _, value = item.partition("=")
+        section, _, name = key.rpartition(".")
+        try:  # a TOML value (number, true, "text"); a bare word is taken as text
+            value = tomllib.loads(f"v = {value}")["v"]
+        except tomllib.TOMLDecodeError:
+            pass
+        raw.setdefault(section, {})[name] = value
+    scene = resolve(raw)
     if scene.data[""]["engine"] == "reference":
         args.np = 1
     s = run_scene(scene, Path(args.out), ranks=args.np)
@@ -40,6 +58,13 @@ def main() -> None:
     if "atom_steps_per_s" in s:
         print(f"atom-steps per second {s['atom_steps_per_s']:.3g}; aim: 600 s on 2 cores, "
               f"ratio to aim {s['wall_time_s'] / 600:.2f}")
+    print(f"fill {scene['pour']['fill']}; vf sensor {s.get('vf_sensor')}, vf bed {s.get('vf_bed')}, S {s.get('s2')}, "
+          f"worst overlap {s.get('max_overlap_over_d')} d")
+    wall = s["wall_time_s"]
+    for k, v in sorted(s.get("wall_parts_s", {}).items(), key=lambda kv: -kv[1]):
+        print(f"  part {k:12s} {v:9.1f} s  {100 * v / wall:5.1f}% of the wall time")
+    for k, v in sorted(s.get("lammps_sections_s", {}).items(), key=lambda kv: -kv[1]):
+        print(f"  LAMMPS {k:10s} {v:9.1f} s  {100 * v / wall:5.1f}%")
 
 
 if __name__ == "__main__":
