@@ -37,6 +37,14 @@ def test_release_waits_for_the_energy_and_the_fall():
     assert not m.filling and not m.release_due(10**5, 0.0)
 
 
+def test_fibre_steps_count_only_the_fibres_in_the_simulation():
+    m = PourMonitor(_plan())
+    m.observe(100, 1.0, 0.1, 0.0)  # 10 fibres (layer 1) for 100 steps
+    m.released(100)
+    m.observe(250, 1.0, 0.1, 0.0)  # 20 for 150 more
+    assert m.fibre_steps == 10 * 100 + 20 * 150 == m.result("max_time", "", 250)["fibre_steps"]
+
+
 def test_fill_ends_once_and_settling_holds():
     m = PourMonitor(_plan(layers=[{"n_fibres": 10}]))
     assert not m.fill_over(10, 1.0, False)  # the peak

@@ -24,6 +24,8 @@ class PourMonitor:
     last_release_step: int = 0
     release_steps: list = field(default_factory=list)
     entered: list = field(default_factory=list)  # stream and column: the fibres in the simulation
+    fibre_steps: int = 0  # steps times fibres in the simulation, summed: what the engine integrated
+    seen_step: int = 0  # the step of the last check
     warnings: list = field(default_factory=list)
     extra: dict = field(default_factory=dict)  # an engine's own counters, kept in checkpoints
 
@@ -76,6 +78,8 @@ class PourMonitor:
         """Record one check; the reason to stop the run as failed, or None."""
         p = self.plan
         self.chunks += 1
+        self.fibre_steps += (step - self.seen_step) * self.n_released
+        self.seen_step = step
         self.worst = max(self.worst, overlap)
         self.worst_strain = max(self.worst_strain, strain)
         if not (math.isfinite(ke) and math.isfinite(vmax)):
@@ -142,7 +146,7 @@ class PourMonitor:
                 "fill_end_time": None if self.fill_end_step is None else self.fill_end_step * p["timestep"],
                 "layers_released": self.layers_released, "layers": self.n_layers,
                 "release_steps": self.release_steps, "warnings": self.warnings,
-                "fibres_released": self.n_released,
+                "fibres_released": self.n_released, "fibre_steps": self.fibre_steps,
                 "last_entry_time": self.last_release_step * p["timestep"]}
 
 
@@ -179,7 +183,8 @@ class WallParts:
 _COUNTERS = {"held": "count", "worst": "number", "worst_strain": "number", "warned": "bool", "chunks": "count",
              "next_file": ("a", "b"), "fill_end_step": "count|null", "ke_peak": "number",
              "layers_released": "count", "last_release_step": "count", "release_steps": "counts",
-             "entered": "counts", "warnings": "texts", "extra": "extra"}
+             "entered": "counts", "fibre_steps": "count", "seen_step": "count", "warnings": "texts",
+             "extra": "extra"}
 _EXTRA = {"worst_bend": "number", "worst_twist": "number", "warned_joint": "bool"}
 assert set(_COUNTERS) == {f.name for f in fields(PourMonitor)} - {"plan"}
 
