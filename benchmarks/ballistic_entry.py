@@ -20,6 +20,8 @@ import numpy as np
 from _study import ci95, emit, variant
 
 from fibreflow.dumps import read_frame
+from fibreflow.plan.fibre import fibre_spec
+from fibreflow.plan.fill import column_plan
 from fibreflow.run import run_scene
 from fibreflow.scene import load_scene
 
@@ -34,6 +36,15 @@ def final_centres(d: Path) -> np.ndarray:
     return out / np.bincount(mol - 1)[:, None]
 
 
+def frames(path: Path) -> dict[int, tuple[list[str], np.ndarray]]:
+    """Every frame of a dump: step -> (columns, rows)."""
+    out = {}
+    for block in path.read_text().split("ITEM: TIMESTEP\n")[1:]:
+        lines = block.splitlines()
+        out[int(lines[0])] = (lines[7].split()[2:], np.array([r.split() for r in lines[8:]], float))
+    return out
+
+
 def main() -> None:
     a = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     a.add_argument("--scene", default=str(Path(__file__).parents[1] / "runs" / "pour_small.toml"))
@@ -45,17 +56,31 @@ def main() -> None:
     a.add_argument("--report")
     args = a.parse_args()
     base = load_scene(args.scene).to_dict()
+    column = {"fill": "column", "count": args.count, "column_spacing": args.spacing}
+    # the same column both ways: the sites as far apart as ballistic entry needs (two fibres waiting
+    # outside the simulation must not drift into each other), so both runs place every fibre alike
+    probe = variant(base, {"pour": {**column, "ballistic": True}}, "probe", engine=args.engine)
+    column["pitch"] = column_plan(probe)["pitch"] / fibre_spec(probe).length * (1 + 1e-9)
+
+    def scene(ballistic: bool, seed: int, name: str, **run):
+        return variant(base, {"pour": {**column, "ballistic": ballistic}, "run": {"max_time": 10.0, **run}}, name,
+                       engine=args.engine, seed=seed)
+
     runs: dict[bool, list[dict]] = {True: [], False: []}
     dirs: dict[bool, list[Path]] = {True: [], False: []}
     for seed in args.seeds:
         for ballistic in (False, True):
-            over = {"pour": {"fill": "column", "ballistic": ballistic, "count": args.count,
-                             "column_spacing": args.spacing}, "run": {"max_time": 10.0}}
             name = f"column_{args.engine}_{'ballistic' if ballistic else 'integrated'}_s{seed}"
-            sc = variant(base, over, name, engine=args.engine, seed=seed)
             out = Path(args.out) / name
-            runs[ballistic].append(run_scene(sc, out))
+            runs[ballistic].append(run_scene(scene(ballistic, seed, name), out))
             dirs[ballistic].append(out)
+    # the first 0.3 s of the first seed with a frame every 0.01 s: where the two first differ
+    trace = {}
+    for ballistic in (False, True):
+        name = f"trace_{args.engine}_{'ballistic' if ballistic else 'integrated'}_s{args.seeds[0]}"
+        run_scene(scene(ballistic, args.seeds[0], name, max_time=0.3, dump_interval=0.01, allow_partial_fill=True),
+                  Path(args.out) / name)
+        trace[ballistic] = frames(Path(args.out) / name / "dump.lammpstrj")
     lines = [f"Scene `{Path(args.scene).name}` with {args.count} fibres in the paper's column (spacing "
              f"{args.spacing} L), engine {args.engine}, seeds {' '.join(map(str, args.seeds))}; "
              "± the 95% interval over seeds.", "",
@@ -77,6 +102,32 @@ def main() -> None:
         dist = np.linalg.norm(c0 - c1, axis=1) / base["fibre"]["diameter"]
         lines.append(f"- seed {seed}: fibre centres at the end differ by median {np.median(dist):.3g} d, max "
                      f"{dist.max():.3g} d; settled at {r1['simulated_time']:.3g} s against {r0['simulated_time']:.3g} s")
+    d = base["fibre"]["diameter"]
+    first, agree = {}, 0.0
+    for step in sorted(set(trace[False]) & set(trace[True])):
+        (cols, x0), (_, x1) = trace[False][step], trace[True][step]
+        rel = x1[:, cols.index("released")] == 1
+        if rel.any():
+            dx = np.abs(x0[rel][:, 4:7] - x1[rel][:, 4:7]).max()
+            if not first:
+                agree = max(agree, dx)
+            for tol in (1e-9, 1e-3 * d, 0.1 * d):
+                if dx > tol and tol not in first:
+                    first[tol] = (step, len(np.unique(x1[rel][:, cols.index("mol")])), dx)
+    t_step = runs[True][0]["timestep"]
+    sc0 = scene(True, args.seeds[0], "probe")
+    u0, h0 = sc0["pour"]["initial_speed"], sc0["pour"]["drop_height"] * fibre_spec(sc0).length
+    t_touch = (-u0 + (u0 * u0 + 2 * 9.81 * h0) ** 0.5) / 9.81
+    lines.append(f"- the first fibre reaches the floor at {t_touch:.3g} s: before it nothing touches anything; until "
+                 f"the first difference above 1e-9 m the largest is {agree:.3g} m (round-off; a LAMMPS dump keeps 6 "
+                 "digits, about 1e-7 m here)")
+    for tol, what in ((1e-9, "1e-9 m"), (1e-3 * d, "0.001 d"), (0.1 * d, "0.1 d")):
+        if tol in first:
+            step, n, dx = first[tol]
+            lines.append(f"- seed {args.seeds[0]}, traced: the fibres in the simulation first differ by more than {what} "
+                         f"at {step * t_step:.3g} s ({n} of {args.count} fibres in, {dx:.3g} m)")
+        else:
+            lines.append(f"- seed {args.seeds[0]}, traced: within {what} for the first 0.3 s")
     lines.append(f"- wall time: ballistic entry {wall[True]:.1f} s against {wall[False]:.1f} s integrated, "
                  f"ratio {wall[True] / wall[False]:.2f}")
     emit("\n".join(lines), args.report)

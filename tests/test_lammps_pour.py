@@ -96,6 +96,34 @@ def test_a_stream_enters_every_fibre_and_its_waiting_fibres_cost_nothing(tmp_pat
         assert "turned off" in log  # the waiting fibres' bonds
 
 
+@pytest.mark.parametrize("fibre", [{"model": "rigid"}, {"flex_mode": "joints"}, {"flex_mode": "beam"}],
+                         ids=["rigid", "joints", "beam"])
+def test_free_fall_is_exact_across_every_setup(tmp_path, fibre):
+    """A column integrated from the start, before its lowest fibre reaches the floor: every fibre's
+    velocity is u0 + g t at every frame, though runs restart with a full setup after each
+    checkpoint (every 4 chunks here). fix rigid/small sums its bodies' forces at a setup in the
+    order the fixes were defined; defined before the gravity it lost g dt/2 at each setup."""
+    raw = pour_scene(count=6, **fibre).to_dict()
+    raw["pour"].update({"fill": "column", "ballistic": False, "drop_height": 2.0, "horizontal_speed": 0.0,
+                        "initial_speed": 0.4})
+    raw["run"].update({"max_time": 0.15, "checkpoint_interval": 0.01, "dump_interval": 0.01,
+                       "allow_partial_fill": True})
+    s = resolve(raw)
+    out = run_scene(s, tmp_path)
+    assert out["max_overlap_over_d"] == 0.0  # nothing touched anything
+    text = (tmp_path / "dump.lammpstrj").read_text().split("ITEM: TIMESTEP\n")[1:]
+    cols = text[0].splitlines()[7].split()[2:]
+    seen = 0
+    for frame in text:
+        lines = frame.splitlines()
+        t = int(lines[0]) * out["timestep"]
+        vz = np.array([r.split() for r in lines[8:]], float)[:, cols.index("vz")]
+        # the dump keeps 6 digits (1e-5 m/s here); half a step of gravity is 3e-4 m/s
+        assert np.allclose(vz, -0.4 - 9.81 * t, rtol=0, atol=1e-5), f"t = {t:.4g} s"
+        seen += 1
+    assert seen >= 10
+
+
 def test_same_seed_same_bed(tmp_path):
     s = pour_scene(count=20)
     run_scene(s, tmp_path / "a")
@@ -204,10 +232,11 @@ def test_kill_minus_9_then_run_the_directory_resumes_and_ends_as_an_uninterrupte
         assert (tmp_path / "k" / "dump.lammpstrj").read_bytes() == (tmp_path / "full" / "dump.lammpstrj").read_bytes()
     else:
         # rigid bodies restart from LAMMPS's text body file, rounded in the last digit, and the pour
-        # is chaotic: the trajectories part, the bed is the same within its run-to-run scatter
+        # is chaotic: the trajectories part, the bed is the same within its run-to-run scatter (its
+        # orientation; at 40 fibres one fibre left leaning on the wall moves the bed height by half)
         out = json.loads((tmp_path / "k" / "summary.json").read_text())
-        assert out["status"] == "settled"
-        assert out["bed_height"] == pytest.approx(full["bed_height"], rel=0.1)
+        assert out["status"] == "settled" and len(a) == len(b)
+        assert out["s2"] == pytest.approx(full["s2"], abs=0.1)
     steps = [l for l in (tmp_path / "k" / "dump.lammpstrj").read_text().splitlines()]
     frame_steps = [int(steps[i + 1]) for i, l in enumerate(steps) if l.startswith("ITEM: TIMESTEP")]
     assert frame_steps == sorted(set(frame_steps)), "a dump frame written twice"
