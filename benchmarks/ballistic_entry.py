@@ -103,25 +103,24 @@ def main() -> None:
         lines.append(f"- seed {seed}: fibre centres at the end differ by median {np.median(dist):.3g} d, max "
                      f"{dist.max():.3g} d; settled at {r1['simulated_time']:.3g} s against {r0['simulated_time']:.3g} s")
     d = base["fibre"]["diameter"]
+    t_step = runs[True][0]["timestep"]
+    sc0 = scene(True, args.seeds[0], "probe")
+    u0, h0 = sc0["pour"]["initial_speed"], sc0["pour"]["drop_height"] * fibre_spec(sc0).length
+    t_touch = (-u0 + (u0 * u0 + 2 * 9.81 * h0) ** 0.5) / 9.81  # the lowest fibre's fall to the floor
     first, agree = {}, 0.0
     for step in sorted(set(trace[False]) & set(trace[True])):
         (cols, x0), (_, x1) = trace[False][step], trace[True][step]
         rel = x1[:, cols.index("released")] == 1
         if rel.any():
             dx = np.abs(x0[rel][:, 4:7] - x1[rel][:, 4:7]).max()
-            if not first:
-                agree = max(agree, dx)
-            for tol in (1e-9, 1e-3 * d, 0.1 * d):
+            for tol in (1e-6, 1e-3 * d, 0.1 * d):
                 if dx > tol and tol not in first:
                     first[tol] = (step, len(np.unique(x1[rel][:, cols.index("mol")])), dx)
-    t_step = runs[True][0]["timestep"]
-    sc0 = scene(True, args.seeds[0], "probe")
-    u0, h0 = sc0["pour"]["initial_speed"], sc0["pour"]["drop_height"] * fibre_spec(sc0).length
-    t_touch = (-u0 + (u0 * u0 + 2 * 9.81 * h0) ** 0.5) / 9.81
-    lines.append(f"- the first fibre reaches the floor at {t_touch:.3g} s: before it nothing touches anything; until "
-                 f"the first difference above 1e-9 m the largest is {agree:.3g} m (round-off; a LAMMPS dump keeps 6 "
-                 "digits, about 1e-7 m here)")
-    for tol, what in ((1e-9, "1e-9 m"), (1e-3 * d, "0.001 d"), (0.1 * d, "0.1 d")):
+            if step * t_step <= t_touch:
+                agree = max(agree, dx)
+    lines.append(f"- the first fibre reaches the floor at {t_touch:.3g} s; until then (nothing touches anything) the "
+                 f"largest difference is {agree:.3g} m (a LAMMPS dump keeps 6 digits, about 1e-7 m here)")
+    for tol, what in ((1e-6, "1e-6 m"), (1e-3 * d, "0.001 d"), (0.1 * d, "0.1 d")):
         if tol in first:
             step, n, dx = first[tol]
             lines.append(f"- seed {args.seeds[0]}, traced: the fibres in the simulation first differ by more than {what} "
