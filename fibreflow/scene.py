@@ -106,12 +106,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "pour": {
         "count": Key("int", 1000, 1, 10**6, doc="number of fibres poured"),
-        "fill": Key("str", "layers", choices=("stream", "column", "layers"),
+        "fill": Key("str", "stream", choices=("stream", "column", "layers"),
                     doc="stream: fibres arrive one by one at arrival_rate, each let go drop_height above the bed "
                         "under it; column: the paper's column, all falling from the start, entering the simulation "
                         "on their ballistic paths; layers: a layer at a time, each when the last has landed "
                         "(docs/model.md, \"Pouring\")"),
-        "arrival_rate": _f(300.0, 0.0, 1e6, "stream: fibres arriving per second per m^2 of the vessel's "
+        "arrival_rate": _f(1000.0, 0.0, 1e6, "stream: fibres arriving per second per m^2 of the vessel's "
                            "cross-section", lo_open=True),
         "pattern": Key("str", "random", choices=("random", "hex"),
                        doc="stream: where the fibres arrive: anywhere in the cross-section, or on the sites of a "
@@ -130,8 +130,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
                          "path until it nears the bed; false: every fibre is integrated from the start"),
         "release_fraction": _f(0.1, 0.0, 1.0, "layers: the next layer is released when the kinetic energy per "
                                "released fibre is below this fraction of a fibre's energy at impact", lo_open=True),
-        "tilt_deg": _f(5.0, 0.0, 90.0, "largest tilt of a fibre from vertical, degrees (stream and column: "
-                       "directions uniform over the cone, 90 = every direction; layers: at most 30)"),
+        "tilt_deg": Key("float|auto", "auto", 0.0, 90.0,
+                        doc="largest tilt of a fibre from vertical, degrees (stream and column: directions uniform "
+                            "over the cone, 90 = every direction; layers: at most 30); auto: 90 for a stream (the "
+                            "paper's fibres reach the bed in a fairly random orientation), 5 for a column and layers "
+                            "(the paper's fibres start vertical)"),
     },
     "settle": {
         "ke_per_fibre": _f(1e-7, 0.0, 1e3, "kinetic energy per fibre below which the bed is at rest, J",
@@ -342,9 +345,17 @@ def check_consistency(s: Scene) -> None:
         raise SceneError("fibre.flex_mode = 'beam': the reference engine models a flexible fibre as jointed "
                          "spherocylinders (the paper's Section 2.4); allowed with engine = 'reference': 'joints'")
     p = s["pour"]
-    if s.kind == "pour" and p["fill"] == "layers" and p["tilt_deg"] > 30.0:
+    if s.kind == "pour" and p["fill"] == "layers" and tilt_deg(p) > 30.0:
         raise SceneError(f"pour.tilt_deg = {p['tilt_deg']!r}: a layer of fibres tilted more than 30 degrees does not "
                          "fit its hexagonal grid; allowed with fill = 'layers': [0, 30]")
+
+
+def tilt_deg(pour: dict) -> float:
+    """pour.tilt_deg with "auto" resolved: 90 (every direction) for a stream, 5 for a column or layers."""
+    t = pour["tilt_deg"]
+    if t == "auto":
+        return 90.0 if pour["fill"] == "stream" else 5.0
+    return float(t)
 
 
 def load_scene(path: str | Path) -> Scene:

@@ -150,7 +150,7 @@ def test_the_lammps_engine_issues_no_command_but_variables_and_includes():
 def test_pour_deck_defines_few_groups_whatever_the_number_of_layers(tmp_path):
     """LAMMPS allows 32 groups: layers are not groups of their own."""
     s = make_scene(scene="pour", fibre={"aspect_ratio": 10.0}, vessel={"diameter": 0.05, "height": 10.0},
-                   pour={"count": 60, "pitch": 1.0})
+                   pour={"count": 60, "pitch": 1.0, "fill": "layers"})
     from fibreflow.plan.fill import layout
 
     assert layout(s)["layers"] > 32

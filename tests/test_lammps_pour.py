@@ -143,6 +143,7 @@ def test_angular_velocity_limit_caps_a_spinning_body(tmp_path, model, lammps_ins
 
     fib = {"model": "rigid"} if model == "rigid" else {"flex_mode": "joints"}
     raw = pour_scene(count=1, **fib).to_dict()
+    raw["pour"]["fill"] = "layers"  # the fibre in from the start, its spin set in the deck's files
     raw["run"].update({"omega_limit_fill": 4 * math.pi, "omega_limit_settle": 0.2 * math.pi})
     write_inputs(resolve(raw), tmp_path)
     w = np.array([40.0, 0.0, 40.0])
@@ -190,8 +191,9 @@ def test_angular_velocity_limit_caps_a_spinning_body(tmp_path, model, lammps_ins
         assert w2 < 0.2 * w1
 
 
-@pytest.mark.parametrize("model", ["joints", "rigid"])
-def test_kill_minus_9_then_run_the_directory_resumes_and_ends_as_an_uninterrupted_run(tmp_path, model):
+@pytest.mark.parametrize("model,fill", [("joints", "stream"), ("rigid", "stream"), ("joints", "layers"),
+                                        ("rigid", "layers")])
+def test_kill_minus_9_then_run_the_directory_resumes_and_ends_as_an_uninterrupted_run(tmp_path, model, fill):
     import os
     import signal
     import subprocess
@@ -199,6 +201,7 @@ def test_kill_minus_9_then_run_the_directory_resumes_and_ends_as_an_uninterrupte
     import time
 
     raw = pour_scene(count=40, **({"model": "rigid"} if model == "rigid" else {})).to_dict()
+    raw["pour"]["fill"] = fill
     raw["run"].update({"checkpoint_interval": 0.05, "dump_interval": 0.05})
     s = resolve(raw)
     full = run_scene(s, tmp_path / "full")
@@ -289,6 +292,7 @@ def test_two_ranks_follow_the_one_rank_trajectory(tmp_path):
     designs for; a decomposition that lost a contact across ranks would be off by the order of d."""
     def both(max_time, name):
         raw = pour_scene(count=30).to_dict()
+        raw["pour"]["fill"] = "layers"  # a whole layer in flight at once, then its impacts
         raw["run"].update({"max_time": max_time, "check_interval": 0.01, "allow_partial_fill": True})
         s = resolve(raw)
         a = run_scene(s, tmp_path / f"{name}_one")

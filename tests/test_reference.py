@@ -313,7 +313,7 @@ def test_reference_pour_settles_and_is_analysed(tmp_path):
 def test_a_tall_drop_waits_for_each_layer_to_fall(tmp_path):
     """Released 3 L above the bed, a layer is let go only after the one before can have fallen
     (at the start of a fall the kinetic energy is below the release bound too)."""
-    sc = resolve(_pour_raw("tall", count=120, pour={"drop_height": 3.0}))
+    sc = resolve(_pour_raw("tall", count=120, pour={"drop_height": 3.0, "fill": "layers"}))
     s = run_scene(sc, tmp_path)
     plan = json.loads((tmp_path / "plan.json").read_text())
     assert s["status"] == "settled" and s["layers_released"] == s["layers"] >= 2

@@ -11,8 +11,10 @@ import pytest
 
 from fibreflow.studies.sweep import SweepError, ci95_half, load_sweep
 
+# layered: six fibres of a stream lie flat, and one can roll on the floor until max_time (the paper
+# has no rolling friction); the sweep machinery is what these tests are about
 BASE = 'name = "b"\nscene = "pour"\nengine = "reference"\n[fibre]\naspect_ratio = 10.0\n[vessel]\n' \
-       'diameter = 0.21\nheight = 1.0\n[pour]\ncount = 6\n[run]\nmax_time = 6.0\n'
+       'diameter = 0.21\nheight = 1.0\n[pour]\ncount = 6\nfill = "layers"\n[run]\nmax_time = 6.0\n'
 
 
 def sweep_file(tmp_path, body):

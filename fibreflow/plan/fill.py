@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from ..scene import Scene, SceneError
+from ..scene import Scene, SceneError, tilt_deg
 from .fibre import fibre_spec
 
 
@@ -39,7 +39,7 @@ def layout(scene: Scene) -> dict:
     spec = fibre_spec(scene)
     d, L = spec.d, spec.length
     R = v["diameter"] / 2.0
-    tilt = math.radians(p["tilt_deg"])
+    tilt = math.radians(tilt_deg(p))
     sway = (L - d) * math.sin(tilt)  # how far a tilted fibre's top end can lean out
     # centre-to-centre: never touching whatever the tilts, and at least pour.pitch fibre lengths, so
     # that a fibre landing on its end has room to fall over instead of standing in a dense forest
@@ -74,7 +74,7 @@ def check_pour(scene: Scene) -> None:
     lay = layout(scene)
     if p["fill"] == "layers" and lay["per_layer"] == 0:
         raise SceneError(f"vessel.diameter = {v['diameter']!r}: not one vertical fibre fits in the cross-section "
-                         f"with tilt {p['tilt_deg']:g} deg; allowed: a wider vessel or a smaller pour.tilt_deg")
+                         f"with tilt {tilt_deg(p):g} deg; allowed: a wider vessel or a smaller pour.tilt_deg")
     vol = p["count"] * spec.body.volume
     bed = vol / (LOOSEST_BED * math.pi * lay["R"] ** 2)
     above = lay["drop"] + lay["L"] + d  # where the last fibre is let go, above the bed
@@ -89,11 +89,12 @@ def check_pour(scene: Scene) -> None:
                f"a vessel taller than {above + one:.3g} m (one fibre and its drop do not fit)"))
     if p["fill"] == "stream":
         rate = p["arrival_rate"] * math.pi * lay["R"] ** 2
-        if p["count"] / rate >= scene["run"]["max_time"]:
+        # (a run that says it knows, run.allow_partial_fill, may stop before the last arrival)
+        if p["count"] / rate >= scene["run"]["max_time"] and not scene["run"]["allow_partial_fill"]:
             raise SceneError(f"pour.arrival_rate = {p['arrival_rate']!r}: {p['count']} fibres arrive over "
                              f"{p['count'] / rate:.3g} s, not before run.max_time = {scene['run']['max_time']:g} s; "
                              f"allowed: arrival_rate > {p['count'] / scene['run']['max_time'] / (math.pi * lay['R'] ** 2):.3g} "
-                             "or a longer max_time")
+                             "or a longer max_time (or run.allow_partial_fill = true)")
 
 
 def place(scene: Scene, axis_length: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -144,11 +145,11 @@ def check_fits(scene: Scene) -> None:
     """A fibre tilted as far as the scene allows must fit the vessel's cross-section."""
     p, spec = scene["pour"], fibre_spec(scene)
     R = scene["vessel"]["diameter"] / 2.0
-    t = math.radians(p["tilt_deg"])
+    t = math.radians(tilt_deg(p))
     if _room(R, spec.d, spec.axis_length, np.array([[math.sin(t), 0.0, math.cos(t)]]))[0] <= 0:
-        widest = 2 * (spec.d / 2 + 0.25 * spec.d + 0.5 * spec.axis_length * math.sin(math.radians(p["tilt_deg"])))
+        widest = 2 * (spec.d / 2 + 0.25 * spec.d + 0.5 * spec.axis_length * math.sin(math.radians(tilt_deg(p))))
         most = math.degrees(math.asin(min(1.0, max(0.0, (R - 0.75 * spec.d) / (0.5 * spec.axis_length)))))
-        raise SceneError(f"pour.tilt_deg = {p['tilt_deg']!r}: a fibre tilted that far is {widest:.3g} m wide, wider "
+        raise SceneError(f"pour.tilt_deg = {tilt_deg(p)!r}: a fibre tilted that far is {widest:.3g} m wide, wider "
                          f"than the vessel (vessel.diameter = {scene['vessel']['diameter']!r}); allowed: tilt_deg < "
                          f"{most:.3g} or a wider vessel")
 
@@ -162,7 +163,7 @@ def stream_plan(scene: Scene) -> dict:
     R = scene["vessel"]["diameter"] / 2.0
     n = p["count"]
     rng = np.random.default_rng(scene.data[""]["seed"])
-    axes = cone_axes(rng, n, math.radians(p["tilt_deg"]))
+    axes = cone_axes(rng, n, math.radians(tilt_deg(p)))
     room = _room(R, spec.d, spec.axis_length, axes)
     if p["pattern"] == "random":
         r = room * np.sqrt(rng.random(n))
@@ -194,7 +195,7 @@ def column_plan(scene: Scene) -> dict:
     d, L, R = spec.d, spec.length, v_["diameter"] / 2.0
     n = p["count"]
     rng = np.random.default_rng(scene.data[""]["seed"])
-    tilt = math.radians(p["tilt_deg"])
+    tilt = math.radians(tilt_deg(p))
     sway = spec.axis_length * math.sin(tilt)
     u0 = p["initial_speed"]
     dz = p["column_spacing"] * L

@@ -130,7 +130,7 @@ def base_context(scene: Scene, model: FibreModel, system: System, dt: float, tem
         "template": template, "data_file": "data.fibres", "rigid_file": "rigid_bodies.txt", "restart_file": "",
         "boundary": "f f f", "n_elem": lay.n_elem,
         "bond_types": [bond_coeff_values(bt) for bt in model.bond_types],
-        "rigid": rigid, "comm_cutoff": max(reach, 2.0 * lay.spacing + lay.d, 2 * lay.d),
+        "rigid": rigid, "body_custom": "v_body", "comm_cutoff": max(reach, 2.0 * lay.spacing + lay.d, 2 * lay.d),
         "skin": 0.2 * lay.d, "timestep": dt,
         "timestep_note": ("set in the scene" if governs == "set in the scene" else
                           f"auto: {scene['run']['timestep_safety']:g} x the {governs} limit"), "thermo_interval": scene["run"]["thermo_interval"],
@@ -271,7 +271,9 @@ def pour_context(scene: Scene) -> tuple[dict, System, dict]:
         # rigid bodies: every fibre, parked ones at rest; a beam chain: the released spheres only. A
         # stream's or column's waiting fibres are not integrated: the bodies are made as they enter
         "integrate_group": "released" if model.kind == "beam" or whole_column else "all", "moving_group": "released",
-        "integrate_at_start": not feeding, "feeding": feeding,
+        "integrate_at_start": not feeding, "feeding": feeding, "resumed_ids": "", "n_resumed": 0,
+        # fix rigid/small custom takes i_body where its group is not all (LAMMPS 22Jul2025, pour.lmp.j2)
+        "body_custom": "i_body" if feeding else "v_body",
         "n_fibres": system.n_fibres, "layers": layers, "first_ids": first_ids, "n_first": n_first,
         "k_n": model.contact_k, "k_t": model.contact_k, "restitution": mech.restitution(c["damping"]),
         "friction": c["friction"], "wall_friction": c["wall_friction"],

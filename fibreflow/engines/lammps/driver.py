@@ -15,6 +15,7 @@ from ...render import render, render_blocks
 from ...scene import Scene, SceneError
 from .chain import chain_layout
 from .lib import lammps_version
+from .entries import id_ranges
 from .runner import EngineError, log_sections, log_warnings, run_deck
 from .system import data_file_text, rigid_infile_text
 
@@ -129,6 +130,11 @@ def _resume_pour(scene: Scene, out: Path, ranks: int, state: dict) -> dict:
         # write_restart left, beside the restart, the bodies' exact mass properties where they are
         # now (LAMMPS's FILE.rigid): the original infile would put them back where they started
         ctx["rigid_file"] = state["file"] + ".rigid"
+    if ctx["feeding"] and state["entered"]:
+        # a stream or column resumed: the fibres already in are integrated again from the start of
+        # the deck (the rigid bodies from the restart's own record of them), as before the checkpoint
+        ctx.update(integrate_at_start=True, integrate_group="released", n_resumed=len(state["entered"]),
+                   resumed_ids=id_ranges(state["entered"], meta["plan"]["spheres"]))
     n = 1 + sum(1 for _ in out.glob("log.resume*.lammps"))
     deck, log = f"resume{n}.lammps", f"log.resume{n}.lammps"
     rd.atomic_write(out / deck, render(template, ctx))

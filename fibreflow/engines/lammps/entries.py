@@ -34,3 +34,19 @@ def body_lines(plan: dict, entries: list) -> dict[int, str]:
                 inertia[1, 2], *vel, 0.0, 0.0, 0.0]
         out[f + 1] = f"{f + 1} " + " ".join(repr(float(x)) for x in vals) + " 0 0 0"
     return out
+
+
+def id_ranges(fibres: list[int], spheres: int) -> str:
+    """LAMMPS atom-id ranges ("1:36 55:72") of the fibres (0-based indices, atoms numbered fibre by
+    fibre), contiguous fibres merged into one range."""
+    out, run = [], None
+    for f in sorted(set(int(x) for x in fibres)):
+        if run and f == run[1] + 1:
+            run[1] = f
+        else:
+            if run:
+                out.append(run)
+            run = [f, f]
+    if run:
+        out.append(run)
+    return " ".join(f"{a * spheres + 1}:{(b + 1) * spheres}" for a, b in out)
