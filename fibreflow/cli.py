@@ -157,7 +157,7 @@ def _cmd_sweep(a) -> int:
 
 
 def _cmd_collect(a) -> int:
-    from .studies.collect import collect, write_csv
+    from .studies.collect import collect, keep, write_csv
 
     for d in a.dirs:
         try:
@@ -167,6 +167,9 @@ def _cmd_collect(a) -> int:
         write_csv(Path(d) / "runs.csv", runs)
         write_csv(Path(d) / "cases.csv", cases)
         print(f"{d}: {len(runs)} runs, {len(cases)} cases: {Path(d) / 'runs.csv'}, {Path(d) / 'cases.csv'}")
+        if a.keep:
+            dest = Path(a.keep) / Path(d).resolve().name if len(a.dirs) > 1 else Path(a.keep)
+            print(f"{d}: {keep(Path(d), dest)} files kept in {dest}")
     return 0
 
 
@@ -213,8 +216,12 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--mem-mb", type=int, default=2048, help="--emit slurm: memory per task, MB")
     q.add_argument("--hours", type=float, help="--emit slurm: time limit per task (default: from the plan)")
     q.set_defaults(func=_cmd_sweep)
-    for name, func, text in (("collect", _cmd_collect, "statistics over seeds of each case of sweep directories (CSV)"),
-                             ("compare", _cmd_compare, "a sweep directory against the paper's tables, theory and the other engine"),
+    q = sub.add_parser("collect", help="statistics over seeds of each case of sweep directories (CSV)")
+    q.add_argument("dirs", nargs="+")
+    q.add_argument("--keep", metavar="DEST", help="also copy the light files (CSVs, report, figures, each run's "
+                   "scene and summary) into DEST, e.g. runs/results/NAME")
+    q.set_defaults(func=_cmd_collect)
+    for name, func, text in (("compare", _cmd_compare, "a sweep directory against the paper's tables, theory and the other engine"),
                              ("plot", _cmd_plot, "PNG figures of analysed run directories")):
         q = sub.add_parser(name, help=text)
         q.add_argument("dirs", nargs="+")

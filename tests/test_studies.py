@@ -62,7 +62,11 @@ def test_a_small_sweep_runs_skips_what_is_done_records_a_failure_and_collects(tm
     assert "4 already finished or failed, 0 to run" in again.stdout
     d = tmp_path / "out" / "sw"
     assert json.loads((d / "stops_s1" / "summary.json").read_text())["reason"].startswith("overlap")
-    assert subprocess.run(cli + ["collect", str(d)], capture_output=True, text=True).returncode == 0
+    kept = tmp_path / "kept"
+    assert subprocess.run(cli + ["collect", str(d), "--keep", str(kept)], capture_output=True, text=True).returncode == 0
+    # what a reader needs, small: the sweep, the CSVs, each run's scene and summary, no dumps
+    assert {p.name for p in kept.iterdir()} >= {"sweep.toml", "base_scene.toml", "runs.csv", "cases.csv", "ok_s1"}
+    assert {p.name for p in (kept / "ok_s1").iterdir()} == {"scene.toml", "summary.json"}
     cases = {c["case"]: c for c in csv.DictReader(open(d / "cases.csv"))}
     runs = [x for x in csv.DictReader(open(d / "runs.csv")) if x["case"] == "ok"]
     vf = [float(x["vf_sensor"]) for x in runs]
@@ -121,5 +125,9 @@ def test_a_sweep_runs_as_a_slurm_job_array(tmp_path):
     for s in (1, 2):
         summary = json.loads((d / f"base_s{s}" / "summary.json").read_text())
         assert summary["status"] in ("settled", "max_time"), logs
-    assert subprocess.run(cli + ["collect", str(d)], capture_output=True, text=True).returncode == 0
+    kept = tmp_path / "kept"
+    assert subprocess.run(cli + ["collect", str(d), "--keep", str(kept)], capture_output=True, text=True).returncode == 0
+    # what a reader needs, small: the sweep, the CSVs, each run's scene and summary, no dumps
+    assert {p.name for p in kept.iterdir()} >= {"sweep.toml", "base_scene.toml", "runs.csv", "cases.csv", "ok_s1"}
+    assert {p.name for p in (kept / "ok_s1").iterdir()} == {"scene.toml", "summary.json"}
     assert len(list(csv.DictReader(open(d / "runs.csv")))) == 2

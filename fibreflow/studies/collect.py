@@ -56,8 +56,31 @@ def write_csv(path: Path, rows: list[dict]) -> None:
     tmp.replace(path)
 
 
-def pm(c: dict, m: str, digits: int = 3) -> str:
-    v, h = c[m], c[m + "_ci95"]
-    if not math.isfinite(v):
-        return "-"
-    return f"{v:.{digits}f}" + (f" ± {h:.{digits}f}" if math.isfinite(h) else "")
+#: what of a sweep directory is kept with its results (small text and pictures; no dumps, restarts)
+KEEP_TOP = ("sweep.toml", "base_scene.toml", "runs.csv", "cases.csv", "report.md")
+KEEP_RUN = ("scene.toml", "summary.json")
+
+
+def keep(sweep_dir: Path, dest: Path) -> int:
+    """Copy the light files of a collected sweep directory into ``dest`` (for runs/results/): its
+    sweep file and base scene, the CSVs, the report and its figures, and each run's scene.toml and
+    summary.json under the run's name. Returns the number of files copied."""
+    import shutil
+
+    sweep_dir, dest = Path(sweep_dir), Path(dest)
+    dest.mkdir(parents=True, exist_ok=True)
+    n = 0
+    for name in KEEP_TOP:
+        if (sweep_dir / name).is_file():
+            shutil.copyfile(sweep_dir / name, dest / name)
+            n += 1
+    for png in sorted(sweep_dir.glob("*.png")):
+        shutil.copyfile(png, dest / png.name)
+        n += 1
+    for d in sorted(p for p in sweep_dir.iterdir() if p.is_dir()):
+        for name in KEEP_RUN:
+            if (d / name).is_file():
+                (dest / d.name).mkdir(exist_ok=True)
+                shutil.copyfile(d / name, dest / d.name / name)
+                n += 1
+    return n
