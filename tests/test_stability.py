@@ -1,0 +1,116 @@
+"""Numerical stability (marker stability; these run in the default suite): conservation on the
+LAMMPS chain with gravity, damping and friction off, in the style of LAMMPS's own Python tests (the
+deck fibreflow writes, then commands and run on the library). The reference engine's conservation
+tests are in test_reference.py (momentum through collisions, energy of many rods)."""
+import math
+
+import numpy as np
+import pytest
+
+from fibreflow.scene import resolve
+
+from .conftest import NEEDS_LAMMPS, pour_scene
+
+pytestmark = [pytest.mark.stability, NEEDS_LAMMPS]
+
+
+def _deck(tmp_path, monkeypatch, lmp, count: int, fibre: dict, contact: dict | None = None):
+    """The pour deck of ``count`` fibres in their first layer, loaded, with gravity and the vessel off."""
+    from fibreflow import rundir as rd
+    from fibreflow.engines.lammps.driver import write_inputs
+
+    raw = pour_scene(count=count, **fibre).to_dict()
+    raw["pour"].update({"fill": "layers", "pitch": 0.4})
+    raw["contact"] = {**raw.get("contact", {}), **(contact or {})}
+    write_inputs(resolve(raw), tmp_path)
+    monkeypatch.chdir(tmp_path)
+    lmp.file(rd.DECK)
+    lmp.command("unfix gravity")
+    lmp.command("unfix walls")
+    return tmp_path
+
+
+def _momenta(lmp, rigid: bool):
+    """Total linear momentum and angular momentum about the origin: of the bodies (rigid/small's own
+    centre-of-mass velocity and angular momentum) or of the spheres (translation and their spin)."""
+    if rigid:
+        lmp.command("run 0 post no")
+        a = np.array(lmp.numpy.extract_compute("bodies_rl", 2, 2), float).reshape(-1, 10)
+        m, x, v, l = a[:, 0], a[:, 1:4], a[:, 4:7], a[:, 7:10]
+    else:
+        m = lmp.numpy.extract_atom("rmass").copy()
+        x = lmp.numpy.extract_atom("x")[:, :3].copy()
+        v = lmp.numpy.extract_atom("v")[:, :3].copy()
+        r = lmp.numpy.extract_atom("radius").copy()
+        l = (0.4 * m * r * r)[:, None] * lmp.numpy.extract_atom("omega")[:, :3]
+    p = (m[:, None] * v).sum(axis=0)
+    return p, (np.cross(x, m[:, None] * v) + l).sum(axis=0)
+
+
+@pytest.mark.parametrize("fibre", [{"flex_mode": "joints"}, {"flex_mode": "beam"}], ids=["joints", "beam"])
+def test_a_free_spinning_fibre_keeps_its_momentum_and_angular_momentum(tmp_path, monkeypatch, lammps_instance, fibre):
+    """One flexible fibre, set moving and tumbling (0.1 m/s, 33 rad/s) with nothing to touch: its
+    joints bend and twist as it spins, but only internal forces act, so momentum and angular momentum
+    stay (to 1e-9 and 1e-6 of their size over 2000 steps: the bonds' damping forces are pairwise)."""
+    lmp = lammps_instance
+    _deck(tmp_path, monkeypatch, lmp, 1, fibre)
+    lmp.command("variable cx equal xcm(all,x)")
+    lmp.command("variable cy equal xcm(all,y)")
+    lmp.command("variable cz equal xcm(all,z)")
+    w = (30.0, 5.0, 10.0)
+    lmp.command(f"variable vx atom 0.1+{w[1]}*(z-v_cz)-{w[2]}*(y-v_cy)")
+    lmp.command(f"variable vy atom {w[2]}*(x-v_cx)-{w[0]}*(z-v_cz)")
+    lmp.command(f"variable vz atom {w[0]}*(y-v_cy)-{w[1]}*(x-v_cx)")
+    lmp.command("velocity all set v_vx v_vy v_vz")
+    rigid = fibre["flex_mode"] == "joints"
+    if rigid:
+        lmp.command("compute bodies_rl all rigid/local integrate mass x y z vx vy vz angmomx angmomy angmomz")
+    p0, l0 = _momenta(lmp, rigid)
+    lmp.command("run 2000 post no")
+    p1, l1 = _momenta(lmp, rigid)
+    assert np.linalg.norm(p0) > 1e-4 and np.linalg.norm(l0) > 1e-7, "it was set moving"
+    assert np.linalg.norm(p1 - p0) <= 1e-9 * np.linalg.norm(p0), (p0, p1)
+    assert np.linalg.norm(l1 - l0) <= 1e-6 * np.linalg.norm(l0), (l0, l1)
+
+
+@pytest.mark.parametrize("step,tol", [(1, 0.02), (2, 1e-3)], ids=["auto step", "half the auto step"])
+def test_rigid_fibres_without_damping_or_friction_collide_elastically(tmp_path, monkeypatch, lammps_instance,
+                                                                      step, tol):
+    """Two near-vertical rigid fibres of one layer sent at each other at 1 m/s with contact.damping =
+    0 and no friction: the linear spring gives back what it took (kinetic energy, translation and
+    rotation, after they part), and they did meet (their velocities along the line between them
+    changed sign). Side by side, the two chains touch through many sphere pairs at once, a contact
+    stiffer than the four the automatic step allows for, resolved in about five steps: at the
+    automatic step the energy comes back within 2% (measured -1.2%), at half of it within 1e-3
+    (+0.08%; -0.05% at a quarter). docs/model.md, "Time step"."""
+    from fibreflow import rundir as rd
+
+    lmp = lammps_instance
+    d = _deck(tmp_path, monkeypatch, lmp, 2, {"model": "rigid"}, {"damping": 0.0, "friction": 0.0})
+    # the motion of rigid bodies comes from the infile: read the centres, set each moving to the other
+    lines = (d / rd.RIGID).read_text().splitlines()
+    c = [np.array(lines[i].split()[2:5], float) for i in (2, 3)]
+    u = (c[1] - c[0]) / np.linalg.norm(c[1] - c[0])
+    u[2] = 0.0
+    u /= np.linalg.norm(u)
+    lmp.command("unfix integrate")
+    for i, sign in ((2, 1.0), (3, -1.0)):
+        v = lines[i].split()
+        v[11:14] = [repr(float(x)) for x in 0.5 * sign * u]
+        lines[i] = " ".join(v)
+    (d / rd.RIGID).write_text("\n".join(lines) + "\n")
+    lmp.command(f"fix integrate all rigid/small molecule infile {rd.RIGID} reinit no")
+    lmp.command(f"timestep {lmp.extract_global('dt') / step!r}")
+    lmp.command("compute ket all ke/rigid integrate")
+    lmp.command("compute ker all erotate/rigid integrate")
+    lmp.command("compute bodies_rl all rigid/local integrate mol vx vy vz")
+    lmp.command("run 0 post no")
+    e0 = lmp.extract_compute("ket", 0, 0) + lmp.extract_compute("ker", 0, 0)
+    gap = np.linalg.norm((c[1] - c[0])[:2])
+    # closing at 1 m/s over the gap less a diameter, then parting: twice the gap's time
+    lmp.command(f"run {int(math.ceil(2.0 * gap / 1.0 / lmp.extract_global('dt')))} post no")
+    e1 = lmp.extract_compute("ket", 0, 0) + lmp.extract_compute("ker", 0, 0)
+    a = np.array(lmp.numpy.extract_compute("bodies_rl", 2, 2), float).reshape(-1, 4)
+    v = a[np.argsort(a[:, 0]), 1:]  # the bodies by fibre, whatever order LAMMPS lists them in
+    assert v[0] @ u < 0 < v[1] @ u, "the fibres met and parted"
+    assert e1 == pytest.approx(e0, rel=tol)
