@@ -118,3 +118,32 @@ def test_horizontal_fibres_wider_than_the_vessel_are_refused():
         check(resolve({"name": "x", "scene": "pour", "fibre": {"aspect_ratio": 30.0}, "vessel": {"diameter": 0.21},
                        "pour": {"count": 10, "fill": "stream", "tilt_deg": 90.0}, "run": {"max_time": 100.0}}))
     assert "pour.tilt_deg = 90.0" in str(e.value) and "allowed: tilt_deg <" in str(e.value)
+
+
+def test_stream_never_lets_a_fibre_go_above_one_in_free_flight(monkeypatch, tmp_path):
+    """A fibre just let go moves at the initial speed, gaining g dt by the next check: it must count
+    as falling there, whatever the drop height (a drop of 0.06 m, lambda = 30's 0.2 L, once made
+    it look like bed and the stream stacked fibres into towers metres high)."""
+    from fibreflow.engines.reference import pour as rpour
+    from fibreflow.run import run_scene
+
+    entries = []
+    orig = rpour._feed
+
+    def watch(state, m, plan, feeder, mon, vmax, chunk_time):
+        before = set(mon.entered)
+        orig(state, m, plan, feeder, mon, vmax, chunk_time)
+        a, b = state.ends()
+        for f in [f for f in mon.entered if f not in before]:
+            mine = slice(f * m.n_elem, (f + 1) * m.n_elem)
+            entries.append(float(min(a[mine, 2].min(), b[mine, 2].min())))
+
+    monkeypatch.setattr(rpour, "_feed", watch)
+    s = stream_scene(arrival_rate=20000.0, drop_height=0.6)  # 0.06 m: impact/2 > v0 + g x check
+    s.data["run"]["max_time"] = 1.0
+    s.data["run"]["allow_partial_fill"] = True
+    run_scene(s, tmp_path)
+    assert len(entries) == 40
+    # 40 fibres of lambda = 10 in a 0.21 m vessel make a bed a few cm deep; each is let go
+    # 0.06 m above it: nothing may enter above 0.25 m
+    assert max(entries) < 0.25, f"entries up to {max(entries):.2f} m: fibres let go above falling ones"

@@ -74,10 +74,13 @@ def feed_plan(scene: Scene, spec: FibreSpec) -> dict:
             "seed": scene.data[""]["seed"]}
     if pr["fill"] == "stream":
         sp = stream_plan(scene)
-        # falling: moving down faster than half the speed a fibre arrives with
+        # falling: moving down faster than half the speed a fibre arrives with, and than half the
+        # slowest a fibre let go can have at the next check (v0 + g x check): else a fibre just let
+        # go looks like bed there and the next is let go above it (towers, once drop > ~0.05 m)
         impact = math.sqrt(pr["initial_speed"] ** 2 + 2 * mech.G_ACCEL * base["drop"])
+        next_check = pr["initial_speed"] + mech.G_ACCEL * scene["run"]["check_interval"]
         return {**base, "xy": sp["xy"], "axes": sp["axes"], "v": sp["v"], "arrival": sp["arrival"],
-                "fall_speed": 0.5 * impact, "duration": sp["duration"]}
+                "fall_speed": 0.5 * min(impact, next_check), "duration": sp["duration"]}
     cp = column_plan(scene)
     return {**base, "starts": cp["starts"], "axes": cp["axes"], "v": cp["v"], "fall_speed": 1e30,
             "ballistic": pr["ballistic"], "top": cp["top"]}
