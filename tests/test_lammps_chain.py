@@ -114,3 +114,21 @@ def test_rigid_infile_has_exact_inertia_for_any_axis():
     # symmetric top: i_tr across the axis, i_ax along it
     expect = i_tr * np.eye(3) + (i_ax - i_tr) * np.outer(u[0], u[0])
     assert np.allclose(I, expect, rtol=1e-10, atol=0)
+
+
+def test_elements_of_two_spheres_keep_the_element_mass_and_centre():
+    """n_elem 9 at lambda = 10: elements d long hold two spheres, which cannot also carry the
+    element's inertia; their masses still sum to the element's and balance at its centre."""
+    from fibreflow.engines.lammps.chain import element_sphere_masses
+
+    s = make_scene(fibre={"aspect_ratio": 10, "n_elem": 9})
+    spec = fibre_spec(s)
+    lay = chain_layout(spec, s["fibre"]["sphere_spacing"])
+    assert lay.per_elem == 2
+    for e in (0, 4, 8):
+        pos = lay.s[e * 2:(e + 1) * 2]
+        centre = (e + 0.5) * lay.L_e
+        m, err = element_sphere_masses(pos, centre, spec.element, 0.005)
+        assert m.sum() == pytest.approx(spec.element.mass, rel=1e-12) and np.all(m > 0)
+        assert (m * (pos - centre)).sum() == pytest.approx(0.0, abs=1e-15)
+        assert np.isfinite(err)

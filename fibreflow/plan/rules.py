@@ -83,15 +83,19 @@ class PourMonitor:
         self.worst = max(self.worst, overlap)
         self.worst_strain = max(self.worst_strain, strain)
         if not (math.isfinite(ke) and math.isfinite(vmax)):
-            return f"non-finite kinetic energy or speed at step {step}"
+            return (f"non-finite kinetic energy or speed at step {step}: the integration blew up; a shorter "
+                    f"run.timestep (or run.timestep_safety), or an angular-velocity limit (run.omega_limit_fill)")
         if overlap > p["max_overlap"]:
-            return f"overlap {overlap:.3g} d at step {step} exceeds run.max_overlap = {p['max_overlap']:g}"
+            return (f"overlap {overlap:.3g} d at step {step} exceeds run.max_overlap = {p['max_overlap']:g}: "
+                    f"the contacts are too soft for these impacts; a stiffer contact (contact.stiffness_scale) "
+                    f"or slower impacts (pour.initial_speed, pour.drop_height)")
         if overlap > p["warn_overlap"] and not self.warned:
             self.warn(f"overlap {overlap:.3g} d above the design value 0.05 d at step {step}")
             self.warned = True
         if self.worst_strain > p["max_bond_strain"]:
             return (f"{strain_name} {self.worst_strain:.3g} at step {step} exceeds "
-                    f"run.max_bond_strain = {p['max_bond_strain']:g}")
+                    f"run.max_bond_strain = {p['max_bond_strain']:g}: the joints are pulled apart; slower "
+                    f"impacts (pour.initial_speed, pour.drop_height) or a shorter run.timestep")
         return None
 
     def release_due(self, step: int, ke: float) -> bool:

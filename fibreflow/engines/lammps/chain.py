@@ -124,10 +124,14 @@ def element_sphere_masses(s: np.ndarray, centre: float, body: mech.Body, r: floa
     x = np.asarray(s, float) - centre
     n = len(x)
     target = body.i_transverse - 0.4 * body.mass * r * r  # what the point masses must carry
-    A = np.array([[n, x.sum(), (x * x).sum()],
-                  [x.sum(), (x * x).sum(), (x**3).sum()],
-                  [(x * x).sum(), (x**3).sum(), (x**4).sum()]])
-    alpha, beta, gamma = np.linalg.solve(A, [body.mass, 0.0, target])
+    if n >= 3:
+        A = np.array([[n, x.sum(), (x * x).sum()],
+                      [x.sum(), (x * x).sum(), (x**3).sum()],
+                      [(x * x).sum(), (x**3).sum(), (x**4).sum()]])
+        alpha, beta, gamma = np.linalg.solve(A, [body.mass, 0.0, target])
+    else:  # two spheres (short elements: n_elem 9 at lambda = 10) fix the inertia: mass and centre only
+        alpha, beta = np.linalg.solve(np.array([[n, x.sum()], [x.sum(), (x * x).sum()]]), [body.mass, 0.0])
+        gamma = 0.0
     m = alpha + beta * x + gamma * x * x
     if np.any(m <= 0):
         m = np.full(n, body.mass / n)

@@ -25,6 +25,12 @@ CAP_FRACTION = 0.05
 # across the fibre the drag is ten times gentler: at 0.05 per step it pumped energy into a resting
 # bed of 30 rigid fibres (they never settled; cause not found), at 0.005 the same bed settles
 CAP_FRACTION_ACROSS = 0.005
+# steps between the deck's overlap watches (fix halt on run.max_overlap, templates/pour.lmp.j2): the
+# checks alone are hundreds of steps apart and saw a 5 m/s impact's 0.28 d as 0.09 d, where a contact
+# at the automatic step lasts about ten steps. Floor and wall every 2 steps, pairs every 4: about 2%
+# and a few % of the stepping (tests/test_stability_hard.py; measured beside other jobs)
+OVERLAP_EVERY = 4
+OVERLAP_WALL_EVERY = 2
 
 
 def _ids(mask: np.ndarray) -> str:
@@ -280,7 +286,7 @@ def pour_context(scene: Scene) -> tuple[dict, System, dict]:
         "vessel_radius": R, "vessel_height": scene["vessel"]["height"], "gravity": mech.G_ACCEL,
         "dump_every": plan["dump_every"], "dump_file": rd.DUMP, "final_dump": rd.FINAL_DUMP,
         "dump_fields": dumps.LAMMPS_FIELDS, "dump_renames": dumps.LAMMPS_RENAMES,
-        "d": d,
+        "d": d, "max_overlap": run["max_overlap"], "ov_pair_every": OVERLAP_EVERY, "ov_wall_every": OVERLAP_WALL_EVERY,
     })
     if feeding:  # the height map the feeder reads (plan.feed.TopMap): cells of feed["cell"] over the cross-section
         n_cells = int(math.ceil(2 * R / feed["cell"])) + 1
