@@ -1,9 +1,8 @@
-"""Hard cases for numerical stability (issue 12; marker stability, the LAMMPS ones that take minutes
-also slow). Each small pour either runs with every fibre in, nothing non-finite, the overlap below
-run.max_overlap and the joints within run.max_bond_strain, or is stopped within a bounded number of
-steps with a reason that names what went wrong and the scene keys to change: never a hang, never
+"""Hard cases for numerical stability (issue 12; marker stability). Each small pour either runs
+with every fibre in, nothing non-finite, the overlap below run.max_overlap and the joints within
+run.max_bond_strain, or is stopped within a bounded number of steps with a reason that names what went wrong and the scene keys to change: never a hang, never
 silent garbage. What each case needs (the angular-velocity limit, a stiffer contact, a shorter step)
-is what its test shows; docs/model.md ("Hard cases") sums it up."""
+is what its test shows; docs/model.md ("Hard cases") sums it up. All run in the default suite."""
 import math
 import re
 
@@ -52,13 +51,12 @@ def sound(s, out, tmp_path) -> dict:
 
 
 @pytest.mark.parametrize("limit", [FOUR_PI, 0.0], ids=["4pi limit", "no limit"])
-@pytest.mark.parametrize("engine", [
-    "reference", pytest.param("lammps", marks=[NEEDS_LAMMPS, pytest.mark.slow])])
+@pytest.mark.parametrize("engine", ENGINES)
 def test_rigid_lambda_30_at_the_papers_step(tmp_path, engine, limit):
     """Table 1's longest fibres (rigid, lambda = 30) at the paper's 4.1e-5 s, with and without the
     paper's angular-velocity limit: the long lever the paper found vulnerable."""
     s = scene(engine, fibre={"model": "rigid", "aspect_ratio": 30.0}, diameter=0.45, count=16,
-              run={"timestep": 4.1e-5, "max_time": 0.6, "omega_limit_fill": limit, "omega_limit_settle": limit})
+              run={"timestep": 4.1e-5, "max_time": 2.0, "omega_limit_fill": limit, "omega_limit_settle": limit})
     out = sound(s, run_scene(s, tmp_path), tmp_path)
     assert out["status"] != "failed", out["reason"]
 
