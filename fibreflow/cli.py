@@ -45,6 +45,16 @@ def _cmd_validate(a) -> int:
     return 2 if bad else 0
 
 
+def _interrupt(e: BaseException) -> bool:
+    """A Ctrl-C, also when it arrived inside numba's compiled code (which re-raises it as a
+    SystemError caused by the KeyboardInterrupt)."""
+    while e is not None:
+        if isinstance(e, KeyboardInterrupt):
+            return True
+        e = e.__cause__ or e.__context__
+    return False
+
+
 def _cmd_run(a) -> int:
     from .run import run_scene
 
@@ -59,7 +69,9 @@ def _cmd_run(a) -> int:
         raise SceneError(f"--np = {a.np}: allowed: an integer >= 1")
     try:
         s = run_scene(scene, out, ranks=a.np, force=a.force, log=print)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, SystemError) as e:
+        if not _interrupt(e):
+            raise
         print(f"\ninterrupted; resume with `fibreflow run {out}`", file=sys.stderr)
         return 130
     if "resumed_from_step" in s:

@@ -361,3 +361,27 @@ def test_reference_refuses_beam_mode():
 
     with pytest.raises(SceneError, match="fibre.flex_mode = 'beam'.*allowed with engine = 'reference': 'joints'"):
         resolve({"name": "x", "scene": "bend", "engine": "reference", "fibre": {"flex_mode": "beam"}})
+
+
+def test_ctrl_c_ends_a_run_cleanly_and_it_resumes(tmp_path):
+    """SIGINT (Ctrl-C) during a pour: the message says how to resume, the exit status is an
+    interrupt's (130), no traceback, and `fibreflow run DIR` goes on from the last checkpoint."""
+    raw = _pour_raw("ctrlc", count=40)
+    scene_file = tmp_path / "ctrlc.toml"
+    scene_file.write_text(resolve(raw).to_toml())
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "fibreflow.cli", "run", str(scene_file), "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and not (out / "checkpoint.json").exists():
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    err = proc.communicate(timeout=60)[1]
+    assert not (out / "summary.json").exists() or json.loads((out / "summary.json").read_text())["status"] != "settled", \
+        "the run finished before it could be interrupted"
+    assert proc.returncode == 130, err
+    assert f"interrupted; resume with `fibreflow run {out}`" in err and "Traceback" not in err
+    done = subprocess.run([sys.executable, "-m", "fibreflow.cli", "run", str(out)], capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "resumed from the checkpoint at step" in done.stdout
