@@ -366,19 +366,23 @@ def test_reference_refuses_beam_mode():
 def test_ctrl_c_ends_a_run_cleanly_and_it_resumes(tmp_path):
     """SIGINT (Ctrl-C) during a pour: the message says how to resume, the exit status is an
     interrupt's (130), no traceback, and `fibreflow run DIR` goes on from the last checkpoint."""
-    raw = _pour_raw("ctrlc", count=40)
+    # never at rest by the settle rule: it runs to max_time, long enough to be interrupted
+    raw = _pour_raw("ctrlc", count=40, settle={"ke_per_fibre": 1e-30, "quiet_ke_per_fibre": 0.0, "max_speed": 1e-30},
+                    run={"max_time": 6.0})
     scene_file = tmp_path / "ctrlc.toml"
     scene_file.write_text(resolve(raw).to_toml())
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "fibreflow.cli", "run", str(scene_file), "--out", str(out)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    # a shell's background job starts with SIGINT ignored, and the child would inherit that: the
+    # default disposition, as in a terminal, so that Python turns it into KeyboardInterrupt
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 120
     while time.time() < deadline and not (out / "checkpoint.json").exists():
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
     err = proc.communicate(timeout=60)[1]
-    assert not (out / "summary.json").exists() or json.loads((out / "summary.json").read_text())["status"] != "settled", \
-        "the run finished before it could be interrupted"
+    assert not (out / "summary.json").exists(), "the run finished before it could be interrupted"
     assert proc.returncode == 130, err
     assert f"interrupted; resume with `fibreflow run {out}`" in err and "Traceback" not in err
     done = subprocess.run([sys.executable, "-m", "fibreflow.cli", "run", str(out)], capture_output=True, text=True,
