@@ -14,8 +14,9 @@ from .conftest import NEEDS_LAMMPS, pour_scene
 pytestmark = [pytest.mark.stability, NEEDS_LAMMPS]
 
 
-def _deck(tmp_path, monkeypatch, lmp, count: int, fibre: dict, contact: dict | None = None):
-    """The pour deck of ``count`` fibres in their first layer, loaded, with gravity and the vessel off."""
+def _deck(tmp_path, monkeypatch, lmp, count: int, fibre: dict, contact: dict | None = None, walls: bool = False):
+    """The pour deck of ``count`` fibres in their first layer, loaded, with gravity off and the
+    vessel's wall too unless ``walls``."""
     from fibreflow import rundir as rd
     from fibreflow.engines.lammps.driver import write_inputs
 
@@ -26,7 +27,8 @@ def _deck(tmp_path, monkeypatch, lmp, count: int, fibre: dict, contact: dict | N
     monkeypatch.chdir(tmp_path)
     lmp.file(rd.DECK)
     lmp.command("unfix gravity")
-    lmp.command("unfix walls")
+    if not walls:
+        lmp.command("unfix walls")
     return tmp_path
 
 
@@ -114,3 +116,48 @@ def test_rigid_fibres_without_damping_or_friction_collide_elastically(tmp_path, 
     v = a[np.argsort(a[:, 0]), 1:]  # the bodies by fibre, whatever order LAMMPS lists them in
     assert v[0] @ u < 0 < v[1] @ u, "the fibres met and parted"
     assert e1 == pytest.approx(e0, rel=tol)
+
+
+@pytest.mark.parametrize("step,bound", [(1, 0.01), (2, 0.002)], ids=["auto step", "half the auto step"])
+def test_many_rigid_fibres_without_damping_keep_their_energy(tmp_path, monkeypatch, lammps_instance, step, bound):
+    """Twelve upright rigid fibres of one layer set moving sideways at random (0.5 m/s, no gravity,
+    no damping, no friction, the vessel's wall elastic): over a simulated second of collisions with
+    each other, the wall and (tipped) the floor, their kinetic energy at the moments nothing touches
+    stays within the bound of its start: 1% per simulated second at the automatic step, 0.2% at half
+    of it (measured 0.20% and 0.055%; side-by-side chains touch through many sphere pairs:
+    docs/model.md, "Time step")."""
+    from fibreflow import rundir as rd
+
+    lmp = lammps_instance
+    d = _deck(tmp_path, monkeypatch, lmp, 12, {"model": "rigid"}, {"damping": 0.0, "friction": 0.0,
+                                                                     "wall_friction": 0.0}, walls=True)
+    lines = (d / rd.RIGID).read_text().splitlines()
+    rng = np.random.default_rng(7)
+    lmp.command("unfix integrate")
+    for i in range(2, len(lines)):
+        v = lines[i].split()
+        phi = rng.uniform(0, 2 * math.pi)
+        v[11:14] = [repr(0.5 * math.cos(phi)), repr(0.5 * math.sin(phi)), "0.0"]
+        lines[i] = " ".join(v)
+    (d / rd.RIGID).write_text("\n".join(lines) + "\n")
+    lmp.command(f"fix integrate all rigid/small molecule infile {rd.RIGID} reinit no")
+    dt = lmp.extract_global("dt") / step
+    lmp.command(f"timestep {dt!r}")
+    lmp.command("compute ket all ke/rigid integrate")
+    lmp.command("compute ker all erotate/rigid integrate")
+    lmp.command("run 0 post no")
+    e0 = lmp.extract_compute("ket", 0, 0) + lmp.extract_compute("ker", 0, 0)
+    r_wall = 0.105 - 0.005  # the deck's vessel (conftest R) less a sphere radius
+    free, n_contacts = [], 0
+    for _ in range(200):
+        lmp.command(f"run {int(round(0.005 / dt))} pre no post no")
+        dmin = lmp.extract_compute("dmin", 0, 0)
+        rmax = lmp.extract_compute("rmax", 0, 0)
+        touching = dmin < 0.01 or rmax > r_wall or lmp.extract_variable("zmin") < 0.005  # a tipped end on the floor
+        n_contacts += touching
+        if not touching:
+            free.append(lmp.extract_compute("ket", 0, 0) + lmp.extract_compute("ker", 0, 0))
+    assert n_contacts > 5 and len(free) > 20, "they collided, and were apart often enough to measure"
+    drift = max(abs(e - e0) for e in free) / e0
+    print(f"{n_contacts} of 200 samples in contact; worst energy change at the free ones {drift:.3%}")
+    assert drift < bound, f"energy drifted by {drift:.2%} over 1 s"
