@@ -131,3 +131,22 @@ def test_a_sweep_runs_as_a_slurm_job_array(tmp_path):
     assert {p.name for p in kept.iterdir()} >= {"sweep.toml", "base_scene.toml", "runs.csv", "cases.csv", "ok_s1"}
     assert {p.name for p in (kept / "ok_s1").iterdir()} == {"scene.toml", "summary.json"}
     assert len(list(csv.DictReader(open(d / "runs.csv")))) == 2
+
+
+def test_a_trend_is_held_only_beyond_the_scatter_of_the_seeds():
+    """n_elem 3 against 1 at one lambda: clearly denser is held, S the same within the seeds' scatter
+    is said to be within it (not held nor held), and clearly the other way is not held."""
+    from fibreflow.studies.compare import trends
+
+    def case(n, vf, s2):
+        return {"ident": {"model": "flexible", "n_elem": n, "aspect_ratio": 20.0, "varied": "none", "value": None},
+                "engine": "reference", "values": {"vf_sensor": vf, "s2": s2, "vf_bed": vf, "share_within_30_deg": [0.9] * 3}}
+
+    lines = trends([case(1, [0.30, 0.31, 0.29], [-0.40, -0.30, -0.35]),
+                    case(3, [0.40, 0.41, 0.39], [-0.41, -0.29, -0.36])])
+    denser = next(l for l in lines if "packs denser" in l)
+    aligned = next(l for l in lines if "less aligned" in l)
+    assert "**held**" in denser and "difference +0.100 ±" in denser
+    assert "**within the scatter**" in aligned
+    lines = trends([case(1, [0.40, 0.41, 0.39], [-0.4] * 3), case(3, [0.30, 0.31, 0.29], [-0.4] * 3)])
+    assert "**not held**" in next(l for l in lines if "packs denser" in l)

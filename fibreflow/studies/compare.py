@@ -104,6 +104,18 @@ def trends(cases: list[dict]) -> list[str]:
     def verdict(name, ok, evidence):
         out.append(f"- {name}: **{'held' if ok else 'not held'}** ({evidence})")
 
+    def paired(name, c_lo, c_hi, key, digits, label=""):
+        """Whether c_hi's mean of ``key`` is above c_lo's beyond their 95% intervals (combined in
+        quadrature): held, not held, or within the scatter (not resolved by these seeds)."""
+        (a, ha), (b, hb) = m(c_lo, key), m(c_hi, key)
+        h = math.hypot(ha, hb)
+        if math.isfinite(h):
+            word = "held" if b - a > h else "not held" if b - a < -h else "within the scatter"
+            diff = f"difference {b - a:+.{digits}f} ± {h:.{digits}f}"
+        else:
+            word, diff = ("held" if b > a else "not held"), "one seed each: no interval"
+        out.append(f"- {name}: **{word}** ({label}{b:.{digits}f} against {label}{a:.{digits}f}; {diff})")
+
     for eng in sorted({c["engine"] for c in cases}):
         for model, n in sorted({(k[0], k[1]) for k in by if k[3] == "none" and k[5] == eng}):
             lams = sorted(k[2] for k in by if k[:2] == (model, n) and k[3] == "none" and k[5] == eng)
@@ -115,11 +127,9 @@ def trends(cases: list[dict]) -> list[str]:
             one = by.get(("flexible", 1, lam, "none", None, eng)) or by.get(("rigid", 1, lam, "none", None, eng))
             three = by.get(("flexible", 3, lam, "none", None, eng))
             if one and three:
-                a, b = m(one)[0], m(three)[0]
-                verdict(f"n_elem 3 packs denser than one element (lambda {lam:g}, {eng})", b > a, f"{b:.3f} against {a:.3f}")
-                r1, r3 = m(one, "s2")[0], m(three, "s2")[0]
-                verdict(f"flexible central elements less aligned to the horizontal than rigid fibres (lambda {lam:g}, "
-                        f"{eng})", r3 > r1, f"S {r3:+.2f} against {r1:+.2f}")
+                paired(f"n_elem 3 packs denser than one element (lambda {lam:g}, {eng})", one, three, "vf_sensor", 3)
+                paired(f"flexible central elements less aligned to the horizontal than rigid fibres (lambda {lam:g}, "
+                       f"{eng}; S higher)", one, three, "s2", 2, "S ")
         for (model, n, lam, varied), name, want in (
                 (("flexible", 3, 20.0, "friction"), "lower friction packs denser", "falls"),
                 (("rigid", 1, 30.0, "friction"), "lower friction packs denser (rigid lambda 30)", "falls"),
