@@ -332,17 +332,24 @@ def test_one_element_flexible_fibre_is_the_rigid_fibre(tmp_path):
     assert a["steps"] == b["steps"] and fa == fb
 
 
-def test_killed_reference_pour_resumes_to_the_same_end(tmp_path):
-    raw = _pour_raw("resume", count=40)
-    whole = run_scene(resolve(raw), tmp_path / "whole")
-    scene_file = tmp_path / "resume.toml"
+def _run_until_checkpoint(tmp_path, raw: dict, out, **popen):
+    """`fibreflow run` of ``raw`` into ``out`` in a child process, returned once its first
+    checkpoint is written (or after two minutes)."""
+    scene_file = tmp_path / f"{raw['name']}.toml"
     scene_file.write_text(resolve(raw).to_toml())
-    out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "fibreflow.cli", "run", str(scene_file), "--out", str(out)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, **popen)
     deadline = time.time() + 120
     while time.time() < deadline and not (out / "checkpoint.json").exists():
         time.sleep(0.05)
+    return proc
+
+
+def test_killed_reference_pour_resumes_to_the_same_end(tmp_path):
+    raw = _pour_raw("resume", count=40)
+    whole = run_scene(resolve(raw), tmp_path / "whole")
+    out = tmp_path / "killed"
+    proc = _run_until_checkpoint(tmp_path, raw, out, stderr=subprocess.DEVNULL)
     time.sleep(0.3)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
@@ -369,17 +376,11 @@ def test_ctrl_c_ends_a_run_cleanly_and_it_resumes(tmp_path):
     # never at rest by the settle rule: it runs to max_time, long enough to be interrupted
     raw = _pour_raw("ctrlc", count=40, settle={"ke_per_fibre": 1e-30, "quiet_ke_per_fibre": 0.0, "max_speed": 1e-30},
                     run={"max_time": 6.0})
-    scene_file = tmp_path / "ctrlc.toml"
-    scene_file.write_text(resolve(raw).to_toml())
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "fibreflow.cli", "run", str(scene_file), "--out", str(out)]
     # a shell's background job starts with SIGINT ignored, and the child would inherit that: the
     # default disposition, as in a terminal, so that Python turns it into KeyboardInterrupt
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    deadline = time.time() + 120
-    while time.time() < deadline and not (out / "checkpoint.json").exists():
-        time.sleep(0.05)
+    proc = _run_until_checkpoint(tmp_path, raw, out, stderr=subprocess.PIPE, text=True,
+                                 preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     proc.send_signal(signal.SIGINT)
     err = proc.communicate(timeout=60)[1]
     assert not (out / "summary.json").exists(), "the run finished before it could be interrupted"

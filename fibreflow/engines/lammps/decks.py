@@ -29,7 +29,7 @@ CAP_FRACTION_ACROSS = 0.005
 # checks alone are hundreds of steps apart and saw a 5 m/s impact's 0.28 d as 0.09 d, where a contact
 # at the automatic step lasts about ten steps. Floor and wall every 2 steps, pairs every 4: about 2%
 # and a few % of the stepping (tests/test_stability_hard.py; measured beside other jobs)
-OVERLAP_EVERY = 4
+OVERLAP_PAIR_EVERY = 4
 OVERLAP_WALL_EVERY = 2
 
 
@@ -286,7 +286,7 @@ def pour_context(scene: Scene) -> tuple[dict, System, dict]:
         "vessel_radius": R, "vessel_height": scene["vessel"]["height"], "gravity": mech.G_ACCEL,
         "dump_every": plan["dump_every"], "dump_file": rd.DUMP, "final_dump": rd.FINAL_DUMP,
         "dump_fields": dumps.LAMMPS_FIELDS, "dump_renames": dumps.LAMMPS_RENAMES,
-        "d": d, "max_overlap": run["max_overlap"], "ov_pair_every": OVERLAP_EVERY, "ov_wall_every": OVERLAP_WALL_EVERY,
+        "d": d, "max_overlap": run["max_overlap"], "ov_pair_every": OVERLAP_PAIR_EVERY, "ov_wall_every": OVERLAP_WALL_EVERY,
     })
     if feeding:  # the height map the feeder reads (plan.feed.TopMap): cells of feed["cell"] over the cross-section
         n_cells = int(math.ceil(2 * R / feed["cell"])) + 1

@@ -142,8 +142,8 @@ def drive(lmp, plan: dict, rank: int) -> dict:
         with parts("steps"):  # the dump frames are written inside the chunks: dumps count here
             lmp.command(f"include {plan['steps']['chunk']}")
         setup = False
-        # the deck's overlap watch may have stopped the chunk early (fix halt, templates/pour.lmp.j2)
-        halted = int(lmp.extract_global("ntimestep")) < step + n
+        # where the chunk ended: the deck's overlap watch may have stopped it early (fix halt,
+        # templates/pour.lmp.j2); the checks below then measure the overlap at that step
         step = int(lmp.extract_global("ntimestep"))
         n_rel = mon.n_released
         ke = lmp.extract_compute("ke", 0, 0) / n_rel if n_rel else 0.0
