@@ -144,14 +144,19 @@ def _cmd_plot(a) -> int:
 
 def _cmd_sweep(a) -> int:
     from .studies.pool import estimate_s, run_pool
-    from .studies.sweep import load_sweep
+    from .studies.sweep import SweepError, load_sweep, subset
 
     sw = load_sweep(a.file)
+    try:
+        seeds = [int(v) for v in a.seeds.split(",")] if a.seeds else None
+    except ValueError:
+        raise SweepError(f"--seeds = {a.seeds!r}: allowed: seeds of the sweep separated by commas, e.g. 1,2,3") from None
+    sw = subset(sw, a.engine, seeds)
     if a.jobs < 1 or a.np < 1:
         raise SceneError(f"--jobs = {a.jobs}, --np = {a.np}: allowed: integers >= 1")
     est = estimate_s(sw)
-    print(f"sweep {sw.name}: {len(sw.cases)} cases x {len(sw.engines)} engine(s) x {len(sw.seeds)} seeds = "
-          f"{len(sw.runs)} runs into {Path(a.out) / sw.name}; at most about {est / 3600:.2g} core-hours "
+    print(f"sweep {sw.name}: {len(sw.cases)} cases x {len(a.engine or sw.engines)} engine(s) x "
+          f"{len(seeds or sw.seeds)} seeds = {len(sw.runs)} runs into {Path(a.out) / sw.name}; at most about {est / 3600:.2g} core-hours "
           "(every run to its max_time at the engines' measured speed)")
     if a.plan:
         for r in sw.runs:
@@ -224,6 +229,9 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--np", type=int, default=1, help="MPI ranks per LAMMPS run")
     q.add_argument("--retry-failed", action="store_true", help="run failed runs again from the start")
     q.add_argument("--plan", action="store_true", help="print the runs and the cost estimate, run nothing")
+    q.add_argument("--engine", action="append", choices=("lammps", "reference"),
+                   help="only this engine's runs (repeatable; default: the sweep's engines)")
+    q.add_argument("--seeds", help="only these of the sweep's seeds, e.g. 1,2,3 (default: all)")
     q.add_argument("--emit", choices=("slurm",), help="write a Slurm job-array script instead of running")
     q.add_argument("--mem-mb", type=int, default=2048, help="--emit slurm: memory per task, MB")
     q.add_argument("--hours", type=float, help="--emit slurm: time limit per task (default: from the plan)")

@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from fibreflow.studies.sweep import SweepError, ci95_half, load_sweep
+from fibreflow.studies.sweep import SweepError, ci95_half, load_sweep, subset
 
 # layered: six fibres of a stream lie flat, and one can roll on the floor until max_time (the paper
 # has no rolling friction); the sweep machinery is what these tests are about
@@ -34,6 +34,19 @@ def test_grid_zip_cases_and_seeds_expand_with_readable_names(tmp_path):
     assert {(x.scene["fibre"]["aspect_ratio"], x.scene["pour"]["count"]) for x in sw.runs} == {(10.0, 6), (12.0, 5)}
     # paired: every case has the same seeds
     assert all(sorted(x.seed for x in sw.runs if x.case == c) == [1, 2] for c in sw.cases)
+
+
+def test_a_subset_of_engines_and_seeds_keeps_the_directory_names(tmp_path):
+    sw = load_sweep(sweep_file(tmp_path, 'seeds = [1, 2, 3]\nengines = ["reference", "lammps"]\n'
+                                         '[grid]\n"contact.friction" = [0.1, 0.3]\n'))
+    part = subset(sw, ["reference"], [1, 3])
+    assert [(r.engine, r.seed) for r in part.runs] == [("reference", 1), ("reference", 3)] * 2
+    # the same directories as the whole sweep's, so the rest can be run into it later
+    assert {r.dirname for r in part.runs} <= {r.dirname for r in sw.runs}
+    assert all(r.dirname.endswith(f"_reference_s{r.seed}") for r in part.runs)
+    assert len(subset(sw).runs) == len(sw.runs) == 12
+    with pytest.raises(SweepError, match=r"--seeds 4: allowed: the sweep's seeds \(1, 2, 3\)"):
+        subset(sw, None, [4])
 
 
 @pytest.mark.parametrize("body,fragment", [

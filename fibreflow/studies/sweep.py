@@ -200,3 +200,15 @@ def ci95_half(values: list[float]) -> float:
     import statistics
 
     return float(stats.t.ppf(0.975, n - 1) * statistics.stdev(values) / math.sqrt(n))
+
+
+def subset(sweep: Sweep, engines: list[str] | None = None, seeds: list[int] | None = None) -> Sweep:
+    """The sweep's runs on some of its engines and seeds only (same directories and names), so that a
+    study can run one engine's seeds first and the rest later into the same sweep directory."""
+    for what, chosen, allowed in (("--engine", engines, sweep.engines), ("--seeds", seeds, sweep.seeds)):
+        bad = [v for v in chosen or [] if v not in allowed]
+        if bad:
+            raise SweepError(f"{sweep.path}: {what} {', '.join(map(str, bad))}: allowed: the sweep's "
+                             f"{what.lstrip('-')} ({', '.join(map(str, allowed))})")
+    runs = [r for r in sweep.runs if (not engines or r.engine in engines) and (not seeds or r.seed in seeds)]
+    return Sweep(sweep.name, sweep.path, sweep.base, sweep.seeds, sweep.engines, sweep.description, runs)
