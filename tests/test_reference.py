@@ -17,7 +17,7 @@ import pytest
 
 from fibreflow import mechanics as mech
 from fibreflow.engines.reference import kernels as kn
-from fibreflow.engines.reference.model import P_G, choose_timestep, params, ref_model
+from fibreflow.engines.reference.model import P_DT, P_G, choose_timestep, params, ref_model
 from fibreflow.engines.reference.state import State, fibre_elements
 from fibreflow.geometry import closest_params, contact_kind, segment_segment_closest
 from fibreflow.run import run_scene
@@ -238,6 +238,93 @@ def test_restitution_of_a_rod_dropped_end_first():
             st.run(1)
         assert st.v[0, 2] == pytest.approx(mech.restitution(zeta), rel=5e-3)
         assert np.abs(st.omega()).max() < 1e-9  # on the axis: no spin
+
+
+# ------------------------------------------------------------------ near-parallel contact
+def _rot(u, axis, a):
+    k = np.asarray(axis, float) / np.linalg.norm(axis)
+    return u * np.cos(a) + np.cross(k, u) * np.sin(a) + k * np.dot(k, u) * (1 - np.cos(a))
+
+
+@pytest.mark.parametrize("spread", [0.02, 0.075, -0.075, 0.095, 0.15])
+def test_the_near_parallel_contact_is_the_gradient_of_its_energy(spread):
+    """Two rods overlapping at a small angle (spread = L_e sin(angle) / d: line contact, blend,
+    the paper's contact): each force and torque equals minus the central difference of the contact
+    energy under a shift or a turn of either rod (conservative, the blend's own torque included)."""
+    sc = _scene(fibre={"model": "rigid", "aspect_ratio": 10.0})
+    m = ref_model(sc)
+    th = np.arcsin(spread * m.d / (2 * m.h))
+    u0 = np.array([1.0, 0.0, 0.0])
+    u1 = _rot(_rot(u0, [0, 1, 0], th), [0, 0, 1], 0.3 * th)
+    xs, us = np.array([[0.0, 0.0, 0.0], [0.3 * m.d, 0.01 * m.d, 0.96 * m.d]]), np.array([u0, u1])
+    w = kn.near_parallel_weight(1 - np.dot(u0, u1) ** 2, m.h, m.d)[0]
+    assert w == {0.02: 1.0, 0.15: 0.0}.get(spread, w) and (0.0 < w < 1.0 or abs(spread) in (0.02, 0.15))
+
+    def energy(xs, us):
+        st = _state(m, sc, 1e-6, xs - m.h * us, us)  # at rest: no dashpot, no tangential spring
+        st.run(0)
+        return st.stats[4], st.F.copy(), st.T.copy()
+
+    E, F, T = energy(xs, us)
+    assert E > 0.0
+    eps, turn = 1e-7 * m.d, 1e-7
+    for b in range(2):
+        for a in range(3):
+            xp, xm = xs.copy(), xs.copy()
+            xp[b, a] += eps
+            xm[b, a] -= eps
+            assert (energy(xp, us)[0] - energy(xm, us)[0]) / (2 * eps) == pytest.approx(-F[b, a], abs=1e-5 * np.abs(F).max())
+            up, um = us.copy(), us.copy()
+            up[b], um[b] = _rot(us[b], np.eye(3)[a], turn), _rot(us[b], np.eye(3)[a], -turn)
+            assert (energy(xs, up)[0] - energy(xs, um)[0]) / (2 * turn) == pytest.approx(
+                -T[b, a], abs=1e-5 * np.abs(F).max() * m.h)
+
+
+def test_a_near_parallel_collision_keeps_its_energy():
+    """A rod falls flat onto another at 0.05 m/s turning slowly about the transverse axis, so the
+    angle between them changes sign during the contact (no damping, friction or gravity). With the
+    paper's closest points alone the energy grew by 6.1% at the automatic step (the kink at zero
+    angle); with the line contact it changes by 9.6e-4, and by 8.7e-5 at a quarter of the step."""
+    sc = _scene(fibre={"model": "rigid", "aspect_ratio": 10.0},
+                contact={"damping": 0.0, "friction": 0.0, "wall_friction": 0.0})
+    m = ref_model(sc)
+    dt0 = choose_timestep(sc, m)[0]
+    for fac, bound in ((1.0, 2e-3), (0.25, 3e-4)):
+        us = np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+        xs = np.array([[0.0, 0.0, 0.0], [0.3 * m.d, 0.0, 1.02 * m.d]])
+        st = _state(m, sc, dt0 * fac, xs - m.h * us, us, np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -0.05]]))
+        st.L[1] = [0.0, 0.05 * m.element.i_transverse, 0.0]
+        st.run(0)
+        E0 = st.kinetic_energy() + st.elastic_energy()
+        touched = 0
+        for _ in range(100):  # 0.01 s: it lands on one end, turns, lands on the other and leaves
+            st.run(int(1e-4 / st.prm[P_DT]))
+            touched += st.stats[6] > 0
+        assert touched > 5
+        assert abs((st.kinetic_energy() + st.elastic_energy()) / E0 - 1.0) < bound, fac
+
+
+def test_a_rod_in_a_groove_comes_to_rest():
+    """The rocking pair: a rod lies in the groove of two held rods, overhanging by 0.3 d, with
+    gravity, damping and friction as in a pour. With the paper's closest points alone it rocked
+    about its transverse axis for 6 s at about 1e-9 J (the settle rule's quiet threshold); with the
+    line contact it stops within 0.5 s."""
+    sc = _scene(fibre={"model": "rigid", "aspect_ratio": 10.0})
+    m = ref_model(sc)
+    dt = choose_timestep(sc, m)[0]
+    d, ls = m.d, 2 * m.h
+    starts = np.array([[-ls / 2, -d / 2, d / 2], [-ls / 2, d / 2, d / 2],
+                       [-ls / 2 + 0.3 * d, 0.0, d / 2 + d * np.sqrt(3) / 2 + 0.01 * d]])
+    axes = np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 0.0, 0.002]])
+    st = _state(m, sc, dt, starts, axes, floor=True, gravity=9.81)
+    st.mode[:2] = 1
+    st.refresh()
+    ke = []
+    for _ in range(10):
+        st.run(int(0.1 / dt))
+        ke.append(st.kinetic_energy())
+    assert st.stats[6] >= 2  # resting on both
+    assert max(ke[5:]) < 1e-15, ke
 
 
 # ------------------------------------------------------------------ single-fibre tests

@@ -75,13 +75,11 @@ def omega_of(L, u, i_ax, i_tr):
 
 
 @njit(cache=True)
-def _spring_dashpot_slider(n, delta, vr, hist, k, kt, gamma, mu, dt):
-    """Linear spring-dashpot normal force and history spring tangential force with a Coulomb
-    limit (as LAMMPS's hooke + linear_history, tangential dashpot = normal): returns (force on
-    the first body, new history, elastic energy)."""
+def _tangential(n, vr, hist, kt, gamma, lim, dt):
+    """History spring and dashpot in the tangent plane of n with a Coulomb limit lim: returns (force
+    on the first body, new history)."""
     vn = _dot(vr, n)
     vt = _sub(vr, _mul(n, vn))
-    fn = k * delta - gamma * vn
     # the history spring turned into the current tangent plane, its length kept
     old = math.sqrt(_dot(hist, hist))
     xi = _sub(hist, _mul(n, _dot(hist, n)))
@@ -91,10 +89,19 @@ def _spring_dashpot_slider(n, delta, vr, hist, k, kt, gamma, mu, dt):
     xi = _add(xi, _mul(vt, dt))
     ft = (-kt * xi[0] - gamma * vt[0], -kt * xi[1] - gamma * vt[1], -kt * xi[2] - gamma * vt[2])
     ftm = math.sqrt(_dot(ft, ft))
-    lim = mu * abs(fn)
     if ftm > lim:
         ft = _mul(ft, lim / ftm) if ftm > 0.0 else ft
         xi = _mul(_add(ft, _mul(vt, gamma)), -1.0 / kt)
+    return ft, xi
+
+
+@njit(cache=True)
+def _spring_dashpot_slider(n, delta, vr, hist, k, kt, gamma, mu, dt):
+    """Linear spring-dashpot normal force and history spring tangential force with a Coulomb
+    limit (as LAMMPS's hooke + linear_history, tangential dashpot = normal): returns (force on
+    the first body, new history, elastic energy)."""
+    fn = k * delta - gamma * _dot(vr, n)
+    ft, xi = _tangential(n, vr, hist, kt, gamma, mu * abs(fn), dt)
     f = _add(_mul(n, fn), ft)
     return f, xi, 0.5 * k * delta * delta + 0.5 * kt * _dot(xi, xi)
 
@@ -112,6 +119,125 @@ def _wall_contact(i, slot, p_end, n, delta, x, v, w, whist, F, T, prm):
     _addto(F, i, f)
     _addto(T, i, _cross(arm, f))
     return e
+
+
+# Near-parallel pairs (docs/reference.md): the paper's closest points jump from one end of the overlap
+# to the other as the small angle between two elements changes sign, so its potential has a V-shaped
+# kink there and a settled pair can keep rocking. Below NP_LO (sine of the angle times L_e / d) the
+# normal force is a line contact instead: springs of k/2 at the two ends of the overlap along the
+# bisector, each an end point measured to the other segment; above NP_HI the paper's contact; in
+# between the two potentials blend by a smoothstep in sin^2 of the angle, with the torque of the
+# blend itself, so the force is the gradient of one continuous potential everywhere.
+NP_LO, NP_HI = 0.05, 0.1
+
+
+@njit(cache=True)
+def near_parallel_weight(s2, h, d):
+    """(w, dw/ds2) of the line contact for sin^2 s2 of the angle between elements of half-length h."""
+    lo = NP_LO * d / (2.0 * h)
+    hi = NP_HI * d / (2.0 * h)
+    s_lo, s_hi = lo * lo, hi * hi
+    if s2 >= s_hi:
+        return 0.0, 0.0
+    if s2 <= s_lo:
+        return 1.0, 0.0
+    t = (s2 - s_lo) / (s_hi - s_lo)
+    return 1.0 - t * t * (3.0 - 2.0 * t), -6.0 * t * (1.0 - t) / (s_hi - s_lo)
+
+
+@njit(cache=True)
+def _on_segment(e, c, u, h):
+    """The point of the segment c -/+ h u closest to e."""
+    t = min(max(_dot(_sub(e, c), u), -h), h)
+    return _add(c, _mul(u, t))
+
+
+@njit(cache=True)
+def _normal_spring(i, j, ci, cj, k, gamma, scale, x, v, w, F, T, d):
+    """Spring-dashpot k, gamma along cj -> ci (ci on element i, cj on j), applied times scale at the
+    middle of the two: returns (normal force, overlap, normal, contact point)."""
+    dv = _sub(ci, cj)
+    dist = math.sqrt(_dot(dv, dv))
+    cp = _mul(_add(ci, cj), 0.5)
+    if dist >= d or dist <= 0.0:
+        return 0.0, 0.0, (0.0, 0.0, 1.0), cp
+    n = _mul(dv, 1.0 / dist)
+    delta = d - dist
+    ri, rj = _sub(cp, _row(x, i)), _sub(cp, _row(x, j))
+    vr = _sub(_add(_row(v, i), _cross(_row(w, i), ri)), _add(_row(v, j), _cross(_row(w, j), rj)))
+    fn = scale * (k * delta - gamma * _dot(vr, n))
+    f = _mul(n, fn)
+    _addto(F, i, f)
+    _addto(F, j, _mul(f, -1.0))
+    _addto(T, i, _cross(ri, f))
+    _addto(T, j, _cross(rj, _mul(f, -1.0)))
+    return fn, delta, n, cp
+
+
+@njit(cache=True)
+def _near_parallel_pair(k, i, j, c1, c2, wgt, dwds, x, u, v, w, phist, prm, F, T):
+    """The blended contact of a near-parallel pair whose paper's closest points are c1 (on i), c2
+    (on j) and whose axes overlap along their bisector; returns the elastic energy, or -1.0 when
+    the axes do not overlap (then the paper's contact applies alone)."""
+    h, d = prm[P_H], 2.0 * prm[P_R]
+    kk, gam = prm[P_K], prm[P_GN]
+    xi_, xj_, ui, uj = _row(x, i), _row(x, j), _row(u, i), _row(u, j)
+    cs = _dot(ui, uj)
+    sg = 1.0 if cs >= 0.0 else -1.0
+    m = _add(ui, _mul(uj, sg))
+    m = _mul(m, 1.0 / math.sqrt(_dot(m, m)))
+    ca = _dot(ui, m)
+    pi_, pj_ = _dot(xi_, m), _dot(xj_, m)
+    if abs(pi_ - pj_) >= 2.0 * h * ca:
+        return -1.0
+    # the ends of the overlap along m, each an end point of one element (the one further in)
+    u1 = 0.0
+    fsum, wsum = 0.0, 0.0
+    pt, nt = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+    if wgt < 1.0:
+        fn, de, ne, cpe = _normal_spring(i, j, c1, c2, kk, gam, 1.0 - wgt, x, v, w, F, T, d)
+        u1 = 0.5 * kk * de * de
+        fsum += fn
+        we = (1.0 - wgt) * kk * de
+        wsum += we
+        pt, nt = _add(pt, _mul(cpe, we)), _add(nt, _mul(ne, we))
+    u2 = 0.0
+    for end in range(2):
+        side = -1.0 if end == 0 else 1.0
+        on_i = (pi_ >= pj_) if end == 0 else (pi_ <= pj_)
+        if on_i:
+            ci = _add(xi_, _mul(ui, side * h))
+            cj = _on_segment(ci, xj_, uj, h)
+        else:
+            cj = _add(xj_, _mul(uj, side * sg * h))
+            ci = _on_segment(cj, xi_, ui, h)
+        fn, de, ne, cpe = _normal_spring(i, j, ci, cj, 0.5 * kk, 0.5 * gam, wgt, x, v, w, F, T, d)
+        u2 += 0.25 * kk * de * de
+        fsum += fn
+        we = wgt * 0.5 * kk * de
+        wsum += we
+        pt, nt = _add(pt, _mul(cpe, we)), _add(nt, _mul(ne, we))
+    # the blend's own torque: -u x dU/du with U = U1 + w (U2 - U1), w a function of 1 - (ui.uj)^2
+    if dwds != 0.0:
+        tq = _mul(_cross(ui, uj), 2.0 * cs * dwds * (u2 - u1))
+        _addto(T, i, tq)
+        _addto(T, j, _mul(tq, -1.0))
+    if wsum <= 0.0:  # only the middle of a crossing at a tiny angle overlaps (< 2e-3 d)
+        phist[k, 0] = phist[k, 1] = phist[k, 2] = 0.0
+        return 0.0
+    # one tangential spring at the normal forces' centre
+    pt = _mul(pt, 1.0 / wsum)
+    nt = _mul(nt, 1.0 / math.sqrt(_dot(nt, nt)))
+    ri, rj = _sub(pt, xi_), _sub(pt, xj_)
+    vr = _sub(_add(_row(v, i), _cross(_row(w, i), ri)), _add(_row(v, j), _cross(_row(w, j), rj)))
+    hist = (phist[k, 0], phist[k, 1], phist[k, 2])
+    ft, xi = _tangential(nt, vr, hist, prm[P_KT], gam, prm[P_MU] * abs(fsum), prm[P_DT])
+    phist[k, 0], phist[k, 1], phist[k, 2] = xi
+    _addto(F, i, ft)
+    _addto(F, j, _mul(ft, -1.0))
+    _addto(T, i, _cross(ri, ft))
+    _addto(T, j, _cross(rj, _mul(ft, -1.0)))
+    return u1 + wgt * (u2 - u1) + 0.5 * prm[P_KT] * _dot(xi, xi)
 
 
 @njit(cache=True)
@@ -154,6 +280,15 @@ def compute_forces(x, u, p, v, L, w, active, mode, pairs, npairs, phist, whist, 
             nn = math.sqrt(_dot(n, n))
             n = _mul(n, 1.0 / nn) if nn > 0.0 else (0.0, 0.0, 1.0)
         delta = d - dist
+        worst = max(worst, delta / d)
+        cs = _dot(ui, uj)
+        wgt, dwds = near_parallel_weight(1.0 - cs * cs, h, d)
+        if wgt > 0.0 and dist > 1e-12 * d:
+            e = _near_parallel_pair(k, i, j, c1, c2, wgt, dwds, x, u, v, w, phist, prm, F, T)
+            if e >= 0.0:
+                energy += e
+                ncontact += 1
+                continue
         cp = _mul(_add(c1, c2), 0.5)
         ri, rj = _sub(cp, xi_), _sub(cp, xj_)
         vr = _sub(_add(_row(v, i), _cross(_row(w, i), ri)), _add(_row(v, j), _cross(_row(w, j), rj)))
@@ -166,7 +301,6 @@ def compute_forces(x, u, p, v, L, w, active, mode, pairs, npairs, phist, whist, 
         _addto(T, j, _cross(rj, _mul(f, -1.0)))
         energy += e
         ncontact += 1
-        worst = max(worst, delta / d)
     # ---- floor (z = 0) and the vessel's cylindrical wall, from each end sphere of the segment
     R = prm[P_VR]
     floor = prm[P_FLOOR] > 0.0
