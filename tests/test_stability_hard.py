@@ -5,6 +5,7 @@ silent garbage. What each case needs (the angular-velocity limit, a stiffer cont
 is what its test shows; docs/model.md ("Hard cases") sums it up. All run in the default suite."""
 import math
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -106,3 +107,22 @@ def test_many_elements_and_fine_spheres_land_soundly(tmp_path, engine, fibre):
     s = scene(engine, fibre=fibre, count=8, run={"max_time": 0.25})
     out = sound(s, run_scene(s, tmp_path), tmp_path)
     assert out["status"] != "failed", out["reason"]
+
+
+def test_a_bed_with_near_parallel_pairs_comes_to_rest(tmp_path):
+    """The reference engine's rocking pair, in the bed where it was found: runs/pour_small.toml
+    (400 flexible fibres of lambda = 10), layered, released 1 L above the bed, seed 2. With the
+    paper's closest-point contact one near-parallel pair kept rocking and the run ended at max_time
+    (10 s); the line contact (docs/reference.md) lets it settle at 2.4 s by the strict rule alone
+    (settle.quiet_ke_per_fibre = 0, which exists to pass such a pair)."""
+    from fibreflow.scene import load_scene
+
+    raw = load_scene(Path(__file__).parents[1] / "runs" / "pour_small.toml").to_dict()
+    raw.update(engine="reference", seed=2)
+    raw["pour"].update(fill="layers", drop_height=1.0)
+    raw["settle"] = {**raw.get("settle", {}), "quiet_ke_per_fibre": 0.0}
+    raw["run"]["max_time"] = 6.0
+    s = resolve(raw)
+    out = sound(s, run_scene(s, tmp_path), tmp_path)
+    assert out["status"] == "settled", out["status"]
+    assert out["simulated_time"] < 4.0
