@@ -11,10 +11,11 @@ import pytest
 
 from fibreflow.studies.sweep import SweepError, ci95_half, load_sweep, subset
 
-# layered: six fibres of a stream lie flat, and one can roll on the floor until max_time (the paper
-# has no rolling friction); the sweep machinery is what these tests are about
+# layered: six fibres in a vessel narrow enough that none rolls on the floor for long (the paper has
+# no rolling friction: in a 0.21 m vessel one fibre of two seeds rolled until max_time); the sweep
+# machinery is what these tests are about
 BASE = 'name = "b"\nscene = "pour"\nengine = "reference"\n[fibre]\naspect_ratio = 10.0\n[vessel]\n' \
-       'diameter = 0.21\nheight = 1.0\n[pour]\ncount = 6\nfill = "layers"\n[run]\nmax_time = 6.0\n'
+       'diameter = 0.08\nheight = 1.0\n[pour]\ncount = 6\nfill = "layers"\n[run]\nmax_time = 6.0\n'
 
 
 def sweep_file(tmp_path, body):

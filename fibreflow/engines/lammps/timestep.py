@@ -1,7 +1,10 @@
 """The time step: the scene's own, or "auto" from every stiffness acting on a body together."""
 from __future__ import annotations
 
+import numpy as np
+
 from ... import mechanics as mech
+from ...plan.stability import FLAT, auto_step
 from .model import FibreModel
 
 
@@ -44,7 +47,26 @@ def step_limits(model: FibreModel, contacts_per_body: int = 0) -> dict:
             "k_trans": 0.0,
             "k_rot": n_j * bt["kt"] + max(contacts_per_body, 0) * 2 * k * r * r,
         })
+        if contacts_per_body > 0:
+            bodies.append(flat_stack(model))
     return mech.time_step_limits(bodies)
+
+
+def flat_stack(model: FibreModel) -> dict:
+    """A rigid body (fibre or element) in a stack of parallel ones: every sphere touches its
+    counterpart above and below (or the floor), so its n spheres add 2 n contacts with a neighbour
+    of the same mass. The stack's highest mode has omega^2 = 3 n k / m, translation and tumbling
+    alike (docs/model.md, "Time step"); one contact per sphere pair, as the linear model counts."""
+    lay, e, k = model.layout, model.element, model.contact_k
+    name = "element" if model.kind == "joints" else "fibre"
+    if model.kind == "joints":
+        elems = [lay.s[lay.elem == j] - (j - 0.5) * lay.L_e for j in range(1, lay.n_elem + 1)]
+    else:
+        elems = [lay.s - lay.axis_length / 2.0]
+    arm2 = max(float(np.sum(a * a)) for a in elems)
+    n = max(len(a) for a in elems)
+    return {"name": f"{name} {FLAT}", "mass": e.mass, "inertia": e.i_transverse,
+            "k_trans": 3 * n * k, "k_rot": 3 * k * arm2}
 
 
 def choose_timestep(run: dict, model: FibreModel, contacts_per_body: int = 0) -> tuple[float, str, dict]:
@@ -55,5 +77,5 @@ def choose_timestep(run: dict, model: FibreModel, contacts_per_body: int = 0) ->
     if run["timestep"] != "auto":
         check_fixed_step(run, limits)
         return float(run["timestep"]), "set in the scene", limits
-    name = min(limits, key=limits.get)
-    return run["timestep_safety"] * limits[name], name, limits
+    dt, name = auto_step(run, limits)
+    return dt, name, limits

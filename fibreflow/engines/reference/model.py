@@ -84,15 +84,15 @@ def step_limits(m: RefModel, contacts_per_body: int = 4) -> dict:
 
 
 def choose_timestep(scene: Scene, m: RefModel, contacts_per_body: int = 4) -> tuple[float, str, dict]:
-    from ...plan.stability import check_fixed_step
+    from ...plan.stability import auto_step, check_fixed_step
 
     limits = step_limits(m, contacts_per_body)
     run = scene["run"]
     if run["timestep"] != "auto":
         check_fixed_step(run, limits)
         return float(run["timestep"]), "set in the scene", limits
-    name = min(limits, key=limits.get)
-    return run["timestep_safety"] * limits[name], name, limits
+    dt, name = auto_step(run, limits)
+    return dt, name, limits
 
 
 def params(m: RefModel, scene: Scene, dt: float, *, vessel_radius: float = 0.0, floor: bool = False,
