@@ -280,6 +280,58 @@ def test_the_near_parallel_contact_is_the_gradient_of_its_energy(spread):
                 -T[b, a], abs=1e-5 * np.abs(F).max() * m.h)
 
 
+@pytest.mark.parametrize("wall", ["floor", "cylinder"])
+@pytest.mark.parametrize("spread", [0.02, 0.075, 0.15])
+def test_a_wall_line_contact_is_the_gradient_of_its_energy(wall, spread):
+    """A rod lying along a wall (flat on the floor; upright against the cylinder), both end spheres
+    in, at a small angle to it (line contact, blend, two end contacts): forces and torques are minus
+    the central differences of the energy."""
+    sc = _scene(fibre={"model": "rigid", "aspect_ratio": 10.0})
+    m = ref_model(sc)
+    th = np.arcsin(spread * m.d / (2 * m.h))
+    R = 0.05
+    if wall == "floor":
+        u = _rot(np.array([1.0, 0.0, 0.0]), [0, 1, 0], th)
+        xc = np.array([0.0, 0.0, m.r - 0.02 * m.d - m.h * abs(u[2])])  # the higher end 0.02 d in
+    else:
+        u = _rot(np.array([0.0, 0.0, 1.0]), [0, 1, 0], th)
+        xc = np.array([R - m.r + 0.02 * m.d + m.h * abs(u[0]), 0.0, 0.1])
+
+    def energy(xc, u):
+        st = _state(m, sc, 1e-6, (xc - m.h * u)[None], u[None], floor=wall == "floor",
+                    vessel_radius=R if wall == "cylinder" else 0.0)
+        st.run(0)
+        return st.stats[4], st.F[0].copy(), st.T[0].copy(), st.stats[6]
+
+    E, F, T, contacts = energy(xc, u)
+    assert contacts == 2 and E > 0.0
+    for a in range(3):
+        dx = np.eye(3)[a] * 1e-7 * m.d
+        g = (energy(xc + dx, u)[0] - energy(xc - dx, u)[0]) / (2e-7 * m.d)
+        assert g == pytest.approx(-F[a], abs=1e-5 * np.abs(F).max())
+        g = (energy(xc, _rot(u, np.eye(3)[a], 1e-7))[0] - energy(xc, _rot(u, np.eye(3)[a], -1e-7))[0]) / 2e-7
+        assert g == pytest.approx(-T[a], abs=1e-5 * np.abs(F).max() * m.h)
+
+
+def test_a_rod_landing_flat_is_one_contact():
+    """Flat on the floor the rod rebounds as end first: the paper's one contact (restitution 0.729 at
+    damping 0.1), where its two end spheres as two full contacts gave 0.64."""
+    sc = _scene(fibre={"model": "rigid", "aspect_ratio": 10.0})
+    m = ref_model(sc)
+    dt = choose_timestep(sc, m)[0]
+    out = []
+    for axis in ([0.0, 0.0, 1.0], [1.0, 0.0, 0.0]):
+        u = np.array(axis)
+        low = m.r + 0.01 * m.d
+        start = np.array([0.0, 0.0, low]) - (m.h * u if axis[0] else 0.0)
+        st = _state(m, sc, dt, start[None] if axis[0] else np.array([[0.0, 0.0, low]]), u[None],
+                    np.array([[0.0, 0.0, -0.5]]), floor=True)
+        while st.v[0, 2] < 0 or st.stats[6] > 0:
+            st.run(1)
+        out.append(st.v[0, 2] / 0.5)
+    assert out[1] == pytest.approx(out[0], rel=2e-3) and out[0] == pytest.approx(mech.restitution(0.1), rel=0.02)
+
+
 def test_a_near_parallel_collision_keeps_its_energy():
     """A rod falls flat onto another at 0.05 m/s turning slowly about the transverse axis, so the
     angle between them changes sign during the contact (no damping, friction or gravity). With the

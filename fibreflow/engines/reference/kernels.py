@@ -107,14 +107,17 @@ def _spring_dashpot_slider(n, delta, vr, hist, k, kt, gamma, mu, dt):
 
 
 @njit(cache=True)
-def _wall_contact(i, slot, p_end, n, delta, x, v, w, whist, F, T, prm):
+def _wall_contact(i, slot, p_end, n, delta, x, v, w, whist, F, T, prm, scale):
+    """One end sphere against a wall, its stiffnesses and dashpots times scale (1/2 each for an
+    element lying along the wall: one line contact, not two)."""
     r = prm[P_R]
     cp = _sub(p_end, _mul(n, r - 0.5 * delta))  # the middle of the overlap
     xi_ = _row(x, i)
     arm = _sub(cp, xi_)
     vr = _add(_row(v, i), _cross(_row(w, i), arm))
     hist = (whist[i, slot, 0], whist[i, slot, 1], whist[i, slot, 2])
-    f, h, e = _spring_dashpot_slider(n, delta, vr, hist, prm[P_K], prm[P_KT], prm[P_GW], prm[P_MUW], prm[P_DT])
+    f, h, e = _spring_dashpot_slider(n, delta, vr, hist, prm[P_K] * scale, prm[P_KT] * scale, prm[P_GW] * scale,
+                                     prm[P_MUW], prm[P_DT])
     whist[i, slot, 0], whist[i, slot, 1], whist[i, slot, 2] = h
     _addto(F, i, f)
     _addto(T, i, _cross(arm, f))
@@ -301,19 +304,28 @@ def compute_forces(x, u, p, v, L, w, active, mode, pairs, npairs, phist, whist, 
         _addto(T, j, _cross(rj, _mul(f, -1.0)))
         energy += e
         ncontact += 1
-    # ---- floor (z = 0) and the vessel's cylindrical wall, from each end sphere of the segment
+    # ---- floor (z = 0) and the vessel's cylindrical wall, from each end sphere of the segment. An
+    # element lying along a wall (flat on the floor, upright against the cylinder) is one line
+    # contact: each end's spring and dashpot halved, blended in the angle as for near-parallel pairs
+    # (U = (1 - w/2) sum 1/2 k delta^2, with the blend's torque), so a flat landing is one contact
     R = prm[P_VR]
     floor = prm[P_FLOOR] > 0.0
+    kk = prm[P_K]
     for i in range(n_el):
         if not active[i]:
             continue
         xi_, ui = _row(x, i), _row(u, i)
+        wf, dwf = near_parallel_weight(ui[2] * ui[2], h, d) if floor else (0.0, 0.0)
+        wc, dwc = near_parallel_weight(1.0 - ui[2] * ui[2], h, d) if R > 0.0 else (0.0, 0.0)
+        en_f, en_c = 0.0, 0.0
         for end in range(2):
             pe = _add(xi_, _mul(ui, h if end else -h))
             if floor:
                 delta = r - pe[2]
                 if delta > 0.0:
-                    energy += _wall_contact(i, end, pe, (0.0, 0.0, 1.0), delta, x, v, w, whist, F, T, prm)
+                    energy += _wall_contact(i, end, pe, (0.0, 0.0, 1.0), delta, x, v, w, whist, F, T, prm,
+                                            1.0 - 0.5 * wf)
+                    en_f += 0.5 * kk * delta * delta
                     ncontact += 1
                     worst = max(worst, delta / d)
                 else:
@@ -323,11 +335,16 @@ def compute_forces(x, u, p, v, L, w, active, mode, pairs, npairs, phist, whist, 
                 delta = rho + r - R
                 if delta > 0.0 and rho > 0.0:
                     n = (-pe[0] / rho, -pe[1] / rho, 0.0)
-                    energy += _wall_contact(i, 2 + end, pe, n, delta, x, v, w, whist, F, T, prm)
+                    energy += _wall_contact(i, 2 + end, pe, n, delta, x, v, w, whist, F, T, prm, 1.0 - 0.5 * wc)
+                    en_c += 0.5 * kk * delta * delta
                     ncontact += 1
                     worst = max(worst, delta / d)
                 else:
                     whist[i, 2 + end, 0] = whist[i, 2 + end, 1] = whist[i, 2 + end, 2] = 0.0
+        # -u x dU/du: the floor's w is of u_z^2, the cylinder's of 1 - u_z^2; u x z = (u_y, -u_x, 0)
+        g = dwf * en_f * ui[2] - dwc * en_c * ui[2]
+        if g != 0.0:
+            _addto(T, i, (g * ui[1], -g * ui[0], 0.0))
     # ---- joints (Appendix A): end b of element e to end a of element e + 1
     kj, cj, kb, cb, kt, ct = prm[P_KJ], prm[P_CJ], prm[P_KB], prm[P_CB], prm[P_KTOR], prm[P_CTOR]
     gap_w, bend_w, twist_w = 0.0, 0.0, 0.0
