@@ -62,6 +62,19 @@ def scene_k(m: float) -> float:
     return contact_stiffness({"stiffness": "paper", "stiffness_scale": 1.0}, m)
 
 
+def through_contact(step, limit: int = 200000) -> tuple[int, int]:
+    """Step (``step()`` advances one step and returns the contacts touching) until the bodies have
+    met and parted: (steps in contact, most contacts at once)."""
+    on, most = 0, 0
+    for _ in range(limit):
+        c = step()
+        if c or on:
+            if not c:
+                return on, most
+            on, most = on + 1, max(most, c)
+    raise RuntimeError(f"the bodies had not met and parted after {limit} steps")
+
+
 def lammps_impact(sc, impact: str) -> tuple[float, float, int]:
     """(restitution, duration, most sphere pairs touching at once) on the LAMMPS rigid chain."""
     from fibreflow.engines.lammps.lib import new_lammps
@@ -107,23 +120,16 @@ def lammps_impact(sc, impact: str) -> tuple[float, float, int]:
         lmp.command(f"variable v{b} equal vcm(b{b},z)")
     v0 = vz()
     rel0 = v0[0] - (v0[1] if len(v0) > 1 else 0.0)
-    touching, most, t_on, t_off = False, 0, None, None
-    for step in range(1, 200000):
+    def step():
         lmp.command("run 1 pre no post no")
-        # contact/atom counts each sphere's touches; with a wall, the wall's too
         c = lmp.numpy.extract_compute("ncn", 0, 1)
-        pairs = int(round(c[1] if len(bodies) == 1 else c[0] / 2))
-        if pairs and not touching:
-            touching, t_on = True, step
-        if touching:
-            most = max(most, pairs)
-            if not pairs:
-                t_off = step
-                break
+        return int(round(c[1] if len(bodies) == 1 else c[0] / 2))
+
+    steps, most = through_contact(step)
     v1 = vz()
     rel1 = v1[0] - (v1[1] if len(v1) > 1 else 0.0)
     lmp.close()
-    return -rel1 / rel0, (t_off - t_on) * dt, most
+    return -rel1 / rel0, steps * dt, most
 
 
 def reference_impact(sc, impact: str) -> tuple[float, float, int]:
@@ -144,19 +150,13 @@ def reference_impact(sc, impact: str) -> tuple[float, float, int]:
     st = State(active=np.ones(len(el["x"])), mode=np.zeros(len(el["x"])),
                prm=params(m, s, dt, floor=len(bodies) == 1), **el)
     rel0 = v[0, 2] - (v[1, 2] if len(v) > 1 else 0.0)
-    touching, most, t_on, t_off = False, 0, None, None
-    for step in range(1, 200000):
+    def step():
         st.run(1)
-        c = int(st.stats[6])
-        if c and not touching:
-            touching, t_on = True, step
-        if touching:
-            most = max(most, c)
-            if not c:
-                t_off = step
-                break
+        return int(st.stats[6])
+
+    steps, most = through_contact(step)
     rel1 = st.v[0, 2] - (st.v[1, 2] if len(v) > 1 else 0.0)
-    return -rel1 / rel0, (t_off - t_on) * dt, most
+    return -rel1 / rel0, steps * dt, most
 
 
 def main(argv=None) -> int:
