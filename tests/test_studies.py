@@ -37,6 +37,17 @@ def test_grid_zip_cases_and_seeds_expand_with_readable_names(tmp_path):
     assert all(sorted(x.seed for x in sw.runs if x.case == c) == [1, 2] for c in sw.cases)
 
 
+def test_a_case_that_names_its_engine_runs_on_it_alone(tmp_path):
+    sw = load_sweep(sweep_file(tmp_path, 'seeds = [1, 2]\n[[case]]\nlabel = "both"\n'
+                                         '[[case]]\nlabel = "beam"\nengine = "lammps"\n"fibre.flex_mode" = "beam"\n'))
+    assert sw.engines == ["reference", "lammps"]
+    assert sw.case_engines == [("base", "reference"), ("beam", "lammps")]
+    assert [r.dirname for r in sw.runs] == ["base_reference_s1", "base_reference_s2", "beam_lammps_s1", "beam_lammps_s2"]
+    assert all(r.scene["fibre"]["flex_mode"] == "beam" for r in sw.runs if r.case == "beam")
+    with pytest.raises(SweepError, match="engine = 'gromacs'"):
+        load_sweep(sweep_file(tmp_path, '[[case]]\nlabel = "x"\nengine = "gromacs"\n'))
+
+
 def test_a_subset_of_engines_and_seeds_keeps_the_directory_names(tmp_path):
     sw = load_sweep(sweep_file(tmp_path, 'seeds = [1, 2, 3]\nengines = ["reference", "lammps"]\n'
                                          '[grid]\n"contact.friction" = [0.1, 0.3]\n'))

@@ -31,18 +31,17 @@ def collect(sweep_dir: Path) -> tuple[list[dict], list[dict]]:
             row[m] = (s or {}).get(m)
         runs.append(row)
     cases = []
-    for case in sweep.cases:
-        for engine in sweep.engines:
-            rows = [x for x in runs if x["case"] == case and x["engine"] == engine]
-            ok = [x for x in rows if x["status"] == "settled"]
-            c = {"case": case, "engine": engine, "runs": len(rows), "settled": len(ok),
-                 "failed": sum(x["status"] == "failed" for x in rows)}
-            for m in MEASURES:
-                vals = [x[m] for x in ok if isinstance(x[m], (int, float)) and math.isfinite(x[m])]
-                c[m] = statistics.mean(vals) if vals else math.nan
-                c[m + "_sd"] = statistics.stdev(vals) if len(vals) > 1 else math.nan
-                c[m + "_ci95"] = ci95_half(vals)
-            cases.append(c)
+    for case, engine in sweep.case_engines:
+        rows = [x for x in runs if x["case"] == case and x["engine"] == engine]
+        ok = [x for x in rows if x["status"] == "settled"]
+        c = {"case": case, "engine": engine, "runs": len(rows), "settled": len(ok),
+             "failed": sum(x["status"] == "failed" for x in rows)}
+        for m in MEASURES:
+            vals = [x[m] for x in ok if isinstance(x[m], (int, float)) and math.isfinite(x[m])]
+            c[m] = statistics.mean(vals) if vals else math.nan
+            c[m + "_sd"] = statistics.stdev(vals) if len(vals) > 1 else math.nan
+            c[m + "_ci95"] = ci95_half(vals)
+        cases.append(c)
     return runs, cases
 
 

@@ -68,16 +68,15 @@ def gather(sweep_dir: Path) -> list[dict]:
     sweep_dir = Path(sweep_dir)
     sw = load_sweep(sweep_dir / SWEEP_FILE)
     out = []
-    for case in sw.cases:
-        for engine in sw.engines:
-            runs = [r for r in sw.runs if r.case == case and r.engine == engine]
-            sums = [rd.read_summary(run_dir(sweep_dir.parent, sw, r)) for r in runs]
-            ok = [s for s in sums if s and s.get("status") == "settled" and "vf_sensor" in s]
-            vals = {k: [s[k] for s in ok if isinstance(s.get(k), (int, float))]
-                    for k in ("vf_sensor", "vf_larger", "vf_bed", "s2", "share_within_30_deg", "wall_time_s")}
-            out.append({"case": case, "engine": engine, "ident": identity(runs[0].scene), "runs": len(runs),
-                        "settled": len(ok), "seeds": [s["resolved_scene"]["seed"] for s in ok], "values": vals,
-                        "dirs": [run_dir(sweep_dir.parent, sw, r) for r in runs]})
+    for case, engine in sw.case_engines:
+        runs = [r for r in sw.runs if r.case == case and r.engine == engine]
+        sums = [rd.read_summary(run_dir(sweep_dir.parent, sw, r)) for r in runs]
+        ok = [s for s in sums if s and s.get("status") == "settled" and "vf_sensor" in s]
+        vals = {k: [s[k] for s in ok if isinstance(s.get(k), (int, float))]
+                for k in ("vf_sensor", "vf_larger", "vf_bed", "s2", "share_within_30_deg", "wall_time_s")}
+        out.append({"case": case, "engine": engine, "ident": identity(runs[0].scene), "runs": len(runs),
+                    "settled": len(ok), "seeds": [s["resolved_scene"]["seed"] for s in ok], "values": vals,
+                    "dirs": [run_dir(sweep_dir.parent, sw, r) for r in runs]})
     return out
 
 

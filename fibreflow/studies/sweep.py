@@ -16,6 +16,7 @@ neighbouring cases are paired comparisons.
     [[case]]                            # named cases (rows), each with its own overrides
     label = "layers"
     "pour.fill" = "layers"
+    engine = "lammps"                   # optional: this case on this engine only
 """
 from __future__ import annotations
 
@@ -64,6 +65,11 @@ class Sweep:
     @property
     def cases(self) -> list[str]:
         return list(dict.fromkeys(r.case for r in self.runs))
+
+    @property
+    def case_engines(self) -> list[tuple[str, str]]:
+        """(case, engine) of every case on each engine it runs on, in the sweep's order."""
+        return list(dict.fromkeys((r.case, r.engine) for r in self.runs))
 
 
 def _key(where: str, dotted: object) -> tuple[str, str]:
@@ -169,12 +175,18 @@ def load_sweep(path: str | Path) -> Sweep:
     labels = [l for l, _ in combos]
     if len(set(labels)) != len(labels):
         raise SweepError(f"{path}: two cases have the same label; allowed: a distinct label per [[case]]")
+    # a case that names its engine runs on it alone (a setting only one engine has)
+    pinned = {label: over.pop("engine") for label, over in combos if "engine" in over}
+    for label, e in pinned.items():
+        if e not in allowed:
+            raise SweepError(f"{path}: case {label!r}: engine = {shown(repr(e))}: allowed: " + ", ".join(map(repr, allowed)))
+    all_engines = list(dict.fromkeys([*engines, *pinned.values()]))
     runs = []
     base_raw = base_scene.to_dict()
     for label, over in combos:
-        for engine in engines:
+        for engine in [pinned[label]] if label in pinned else engines:
             for seed in seeds:
-                dirname = _safe(label) + (f"_{engine}" if len(engines) > 1 else "") + f"_s{seed}"
+                dirname = _safe(label) + (f"_{engine}" if len(all_engines) > 1 else "") + f"_s{seed}"
                 raw_scene = _apply(_apply(base_raw, f"{path} [set]", common), f"{path} case {label!r}", over)
                 raw_scene.update(name=_safe(f"{name}_{dirname}")[:64], engine=engine, seed=seed)
                 try:
@@ -187,7 +199,7 @@ def load_sweep(path: str | Path) -> Sweep:
         dup = sorted({d for d in dirs if dirs.count(d) > 1})[:3]
         raise SweepError(f"{path}: cases whose directory names coincide ({', '.join(dup)}); allowed: labels that "
                          "differ in their first 48 characters")
-    return Sweep(name, path, base, seeds, engines, str(raw.get("description", "")), runs)
+    return Sweep(name, path, base, seeds, all_engines, str(raw.get("description", "")), runs)
 
 
 def ci95_half(values: list[float]) -> float:
