@@ -38,7 +38,7 @@ def test_grid_zip_cases_and_seeds_expand_with_readable_names(tmp_path):
 
 
 def test_a_case_that_names_its_engine_runs_on_it_alone(tmp_path):
-    sw = load_sweep(sweep_file(tmp_path, 'seeds = [1, 2]\n[[case]]\nlabel = "both"\n'
+    sw = load_sweep(sweep_file(tmp_path, 'seeds = [1, 2]\n[[case]]\nlabel = "base"\n'
                                          '[[case]]\nlabel = "beam"\nengine = "lammps"\n"fibre.flex_mode" = "beam"\n'))
     assert sw.engines == ["reference", "lammps"]
     assert sw.case_engines == [("base", "reference"), ("beam", "lammps")]
