@@ -155,8 +155,10 @@ def _cmd_sweep(a) -> int:
     if a.jobs < 1 or a.np < 1:
         raise SceneError(f"--jobs = {a.jobs}, --np = {a.np}: allowed: integers >= 1")
     est = estimate_s(sw)
-    print(f"sweep {sw.name}: {len(sw.cases)} cases x {len(a.engine or sw.engines)} engine(s) x "
-          f"{len(seeds or sw.seeds)} seeds = {len(sw.runs)} runs into {Path(a.out) / sw.name}; at most about {est / 3600:.2g} core-hours "
+    pairs = len(sw.case_engines)
+    shape = (f"{len(sw.cases)} cases x {len(a.engine or sw.engines)} engine(s)" if pairs == len(sw.cases) * len(
+        a.engine or sw.engines) else f"{pairs} (case, engine) pairs")
+    print(f"sweep {sw.name}: {shape} x {len(seeds or sw.seeds)} seeds = {len(sw.runs)} runs into {Path(a.out) / sw.name}; at most about {est / 3600:.2g} core-hours "
           "(every run to its max_time at the engines' measured speed)")
     if a.plan:
         for r in sw.runs:
@@ -171,6 +173,21 @@ def _cmd_sweep(a) -> int:
     counts = run_pool(sw, Path(a.out), jobs=a.jobs, ranks=a.np, retry_failed=a.retry_failed)
     print("runs: " + ", ".join(f"{v} {k}" for k, v in sorted(counts.items())))
     return 0 if not counts.get("failed") else 1
+
+
+def _cmd_bench(a) -> int:
+    from .studies.bench import bench
+
+    file = Path(a.file or ("runs/sweeps/bench_quick.toml" if a.quick else "runs/sweeps/bench.toml"))
+    if not file.exists():
+        raise SceneError(f"bench file {file} not found; allowed: a bench file (docs/bench.md), or run from the "
+                         "repository's top, where runs/sweeps/bench.toml and bench_quick.toml are")
+    if a.jobs < 1 or a.np < 1:
+        raise SceneError(f"--jobs = {a.jobs}, --np = {a.np}: allowed: integers >= 1")
+    path = bench(file, Path(a.out), jobs=a.jobs, ranks=a.np)
+    print(path.read_text())
+    print(f"wrote {path}, {path.with_suffix('.json')}, {path.with_suffix('.png')}")
+    return 0
 
 
 def _cmd_collect(a) -> int:
@@ -236,6 +253,14 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--mem-mb", type=int, default=2048, help="--emit slurm: memory per task, MB")
     q.add_argument("--hours", type=float, help="--emit slurm: time limit per task (default: from the plan)")
     q.set_defaults(func=_cmd_sweep)
+    q = sub.add_parser("bench", help="speed against error: every fidelity point of a bench file, timed, with its "
+                                     "error against the finest (docs/bench.md)")
+    q.add_argument("file", nargs="?", help="a bench file (default runs/sweeps/bench.toml, or bench_quick.toml)")
+    q.add_argument("--quick", action="store_true", help="the quick bench: a few minutes")
+    q.add_argument("--out", default="runs/out", help="the bench's directory goes under this (default runs/out)")
+    q.add_argument("--jobs", type=int, default=1, help="runs at a time (times are then measured side by side)")
+    q.add_argument("--np", type=int, default=1, help="MPI ranks per LAMMPS run")
+    q.set_defaults(func=_cmd_bench)
     q = sub.add_parser("collect", help="statistics over seeds of each case of sweep directories (CSV)")
     q.add_argument("dirs", nargs="+")
     q.add_argument("--keep", metavar="DEST", help="also copy the light files (CSVs, report, figures, each run's "

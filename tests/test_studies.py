@@ -175,3 +175,34 @@ def test_a_trend_is_held_only_beyond_the_scatter_of_the_seeds():
     assert "**within the scatter**" in aligned
     lines = trends([case(1, [0.40, 0.41, 0.39], [-0.4] * 3), case(3, [0.30, 0.31, 0.29], [-0.4] * 3)])
     assert "**not held**" in next(l for l in lines if "packs denser" in l)
+
+
+def test_the_bench_takes_each_points_error_seed_by_seed_against_the_finest(tmp_path):
+    """Known summaries in a bench directory: the paired error, its interval, the scatter rule and the
+    cheapest point within it."""
+    from fibreflow import rundir as rd
+    from fibreflow.studies.bench import cheapest, points, report
+    from fibreflow.studies.pool import prepare, run_dir
+
+    sw = load_sweep(sweep_file(tmp_path, 'seeds = [1, 2, 3]\n[[case]]\nlabel = "finest"\n'
+                                         '[[case]]\nlabel = "coarse"\n[[case]]\nlabel = "wrong"\n'))
+    out = tmp_path / "out"
+    prepare(sw, out)
+    vf = {"finest": [0.50, 0.52, 0.54], "coarse": [0.51, 0.53, 0.55], "wrong": [0.60, 0.62, 0.64]}
+    wall = {"finest": 10.0, "coarse": 2.0, "wrong": 1.0}
+    for r in sw.runs:
+        v = vf[r.case][r.seed - 1]
+        rd.write_json(run_dir(out, sw, r) / rd.SUMMARY, {
+            "status": "settled", "resolved_scene": r.scene.to_dict(), "vf_sensor": v, "vf_bed": v - 0.1,
+            "s2": -0.4, "wall_time_s": wall[r.case] + r.seed, "steps": 100, "timestep": 1e-5,
+            "atom_steps_per_s": 1e6, "fibre_steps_per_s": 3e5, "peak_memory_mb": 200.0})
+    rows = {r["point"]: r for r in points(out / "sw")}
+    assert rows["coarse"]["err_vf_sensor"] == pytest.approx(0.01) and rows["coarse"]["err_vf_sensor_ci95"] < 1e-9
+    assert rows["wrong"]["err_vf_sensor"] == pytest.approx(0.10)
+    # the finest's run-to-run sd is 0.02: 0.01 is within it, 0.10 is not
+    assert rows["coarse"]["within_scatter"] and not rows["wrong"]["within_scatter"]
+    assert rows["coarse"]["wall_time_s"] == 4.0  # the median of 3, 4, 5
+    assert cheapest(list(rows.values()), "reference")["point"] == "coarse"
+    text = report(out / "sw", (1.0, 1.1), "b.toml").read_text()
+    assert "Cheapest reference point within the scatter (flexible): **coarse**, 4.0 s" in text
+    assert (out / "sw" / "bench.png").exists() and (out / "sw" / "bench.json").exists()

@@ -1,0 +1,189 @@
+"""``fibreflow bench``: speed against error on one pour scene (docs/bench.md). A bench file is a sweep
+file (docs/sweeps.md) whose cases are the fidelity points, each pinned to its engine, all on the
+same seeds; the case labelled ``finest`` (and ``finest rigid`` for rigid fibres) is the reference
+against which each point's error is taken, seed by seed. Every time is also given in units of a
+fixed calibration scene timed in the same run, so that benches made on different days compare."""
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+from .. import rundir as rd
+from .compare import gather
+from .pool import run_dir, run_pool
+from .sweep import ci95_half, load_sweep
+
+MEASURES = ("vf_sensor", "vf_bed", "s2")
+FINEST = "finest"
+
+
+def calibrate(repeats: int = 3) -> float:
+    """Median wall time (s) of a fixed small pour on the reference engine, run to a fixed end."""
+    from ..run import run_scene
+    from ..scene import resolve
+
+    sc = resolve({"name": "calibration", "scene": "pour", "engine": "reference", "seed": 1,
+                  "fibre": {"aspect_ratio": 10.0}, "vessel": {"diameter": 0.21, "height": 1.0},
+                  "pour": {"count": 40, "fill": "layers"},
+                  "run": {"max_time": 0.6, "allow_partial_fill": True}})
+    times = []
+    for _ in range(repeats):
+        with tempfile.TemporaryDirectory() as d, open(Path(d) / "log", "w") as log, \
+                contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
+            t0 = time.perf_counter()
+            run_scene(sc, Path(d) / "run")
+            times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def finest_for(case: dict, cases: list[dict]) -> dict | None:
+    """The finest point of the same fibre model (rigid or flexible)."""
+    model = case["ident"]["model"]
+    cands = [c for c in cases if c["case"].startswith(FINEST) and c["ident"]["model"] == model]
+    return cands[0] if cands else None
+
+
+def paired_error(case: dict, ref: dict, key: str) -> tuple[float, float, int]:
+    """Mean and 95% half-width of the seed-by-seed difference case - ref of ``key``; the seeds both settled."""
+    common = [s for s in case["seeds"] if s in ref["seeds"]]
+    d = [case["values"][key][case["seeds"].index(s)] - ref["values"][key][ref["seeds"].index(s)] for s in common]
+    return (statistics.mean(d) if d else math.nan), ci95_half(d), len(d)
+
+
+def _median(xs):
+    xs = [x for x in xs if isinstance(x, (int, float)) and math.isfinite(x)]
+    return statistics.median(xs) if xs else math.nan
+
+
+def points(bench_dir: Path) -> list[dict]:
+    """One row per point: cost (medians over its finished runs) and accuracy against its finest."""
+    bench_dir = Path(bench_dir)
+    sw = load_sweep(bench_dir / "sweep.toml")
+    cases = gather(bench_dir)
+    rows = []
+    for c in cases:
+        sums = [rd.read_summary(d) for d in c["dirs"]]
+        done = [s for s in sums if s and s.get("status") in ("settled", "max_time")]
+        scene = next(r.scene for r in sw.runs if r.case == c["case"] and r.engine == c["engine"])
+        row = {"point": c["case"], "engine": c["engine"], "model": c["ident"]["model"], "runs": c["runs"],
+               "settled": c["settled"], "timestep_s": _median([s.get("timestep") for s in done]),
+               "wall_time_s": _median([s.get("wall_time_s") for s in done]),
+               "steps": _median([s.get("steps") for s in done]),
+               "atom_steps_per_s": _median([s.get("atom_steps_per_s") for s in done]),
+               "fibre_steps_per_s": _median([s.get("fibre_steps_per_s") for s in done]),
+               "peak_memory_mb": _median([s.get("peak_memory_mb") for s in done]),
+               "count": scene["pour"]["count"]}
+        for k in MEASURES:
+            v = c["values"][k]
+            row[k] = statistics.mean(v) if v else math.nan
+            row[k + "_ci95"] = ci95_half(v)
+            row[k + "_sd"] = statistics.stdev(v) if len(v) > 1 else math.nan
+        ref = finest_for(c, cases)
+        row["finest"] = ref["case"] if ref else None
+        for k in MEASURES:
+            e, h, n = paired_error(c, ref, k) if ref else (math.nan, math.nan, 0)
+            row[f"err_{k}"], row[f"err_{k}_ci95"], row["paired_seeds"] = e, h, n
+        rows.append(row)
+    for row in rows:
+        ref = next((r for r in rows if r["point"] == row["finest"]), None)
+        # within the scatter: the error no larger than the finest point's run-to-run spread
+        row["within_scatter"] = bool(ref and all(
+            math.isfinite(row[f"err_{k}"]) and abs(row[f"err_{k}"]) <= ref[k + "_sd"] for k in ("vf_sensor", "s2")))
+    return rows
+
+
+def cheapest(rows: list[dict], engine: str, model: str = "flexible") -> dict | None:
+    """The point of ``engine`` and fibre model with the least wall time whose error is within the scatter."""
+    ok = [r for r in rows if r["engine"] == engine and r["model"] == model and r["within_scatter"]
+          and math.isfinite(r["wall_time_s"])]
+    return min(ok, key=lambda r: r["wall_time_s"]) if ok else None
+
+
+def _f(v, digits=3):
+    return f"{v:.{digits}f}" if isinstance(v, (int, float)) and math.isfinite(v) else "-"
+
+
+def report(bench_dir: Path, calib: tuple[float, float] | None, file: str) -> Path:
+    """bench.md, bench.json and bench.png in the bench directory."""
+    bench_dir = Path(bench_dir)
+    rows = points(bench_dir)
+    before, after = calib or (math.nan, math.nan)
+    unit = before if math.isfinite(before) else math.nan
+    lines = [f"# fibreflow bench: {bench_dir.name}", "",
+             f"`fibreflow bench {file}`; each point's runs on the same seeds; error = the seed-by-seed "
+             "difference from the finest point of the same fibre model (mean ± 95%); times are medians over "
+             "the point's runs, also in units of the calibration scene (a fixed 40-fibre reference pour, timed "
+             f"in this run: {_f(before, 2)} s before the points, {_f(after, 2)} s after).", "",
+             "| point | engine | settled | step (s) | wall (s) | wall / calibration | steps | atom-steps/s | "
+             "peak MB | vf sensor | vf bed | S | error vf sensor | error S | within scatter |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(
+            f"| {r['point']} | {r['engine']} | {r['settled']}/{r['runs']} | {r['timestep_s']:.3g} | "
+            f"{_f(r['wall_time_s'], 1)} | {_f(r['wall_time_s'] / unit, 1)} | {_f(r['steps'], 0)} | "
+            f"{r['atom_steps_per_s']:.3g} | {_f(r['peak_memory_mb'], 0)} | "
+            f"{_f(r['vf_sensor'])} ± {_f(r['vf_sensor_ci95'])} | {_f(r['vf_bed'])} ± {_f(r['vf_bed_ci95'])} | "
+            f"{_f(r['s2'], 2)} ± {_f(r['s2_ci95'], 2)} | {_f(r['err_vf_sensor'])} ± {_f(r['err_vf_sensor_ci95'])} | "
+            f"{_f(r['err_s2'], 2)} ± {_f(r['err_s2_ci95'], 2)} | {'yes' if r['within_scatter'] else 'no'} |")
+    lines += ["", "Within scatter: the mean error of the sensor-cell packing and of S no larger than the finest "
+              "point's run-to-run standard deviation over its seeds.", ""]
+    for model in sorted({r["model"] for r in rows}):
+        for eng in sorted({r["engine"] for r in rows if r["model"] == model}):
+            best = cheapest(rows, eng, model)
+            lines.append(f"- Cheapest {eng} point within the scatter ({model}): "
+                         + (f"**{best['point']}**, {_f(best['wall_time_s'], 1)} s" if best else "none"))
+    fig = _plot(bench_dir, rows)
+    lines += ["", f"![speed against error]({fig.name})"]
+    rd.atomic_write(bench_dir / "bench.md", "\n".join(lines) + "\n")
+    rd.atomic_write(bench_dir / "bench.json", json.dumps(
+        {"calibration_s": {"before": before, "after": after}, "points": rows}, indent=1, default=str) + "\n")
+    return bench_dir / "bench.md"
+
+
+def _plot(bench_dir: Path, rows: list[dict]) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    for eng, marker in (("lammps", "o"), ("reference", "s")):
+        rs = [r for r in rows if r["engine"] == eng and math.isfinite(r["wall_time_s"])]
+        if not rs:
+            continue
+        x = [r["wall_time_s"] for r in rs]
+        y = [abs(r["err_vf_sensor"]) if math.isfinite(r["err_vf_sensor"]) else 0.0 for r in rs]
+        h = [r["err_vf_sensor_ci95"] if math.isfinite(r["err_vf_sensor_ci95"]) else 0.0 for r in rs]
+        ax.errorbar(x, y, yerr=h, fmt=marker, capsize=3, label=eng)
+        for r, xi, yi in zip(rs, x, y):
+            ax.annotate(r["point"], (xi, yi), fontsize=7, xytext=(3, 3), textcoords="offset points")
+    ax.set_xscale("log")
+    ax.set_xlabel("wall time to rest, median (s)")
+    ax.set_ylabel("|sensor-cell packing error| against the finest")
+    ax.axhline(0.0, color="k", lw=0.5)
+    ax.legend()
+    fig.tight_layout()
+    path = bench_dir / "bench.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def bench(file: Path, out: Path, jobs: int = 1, ranks: int = 1, log=print) -> Path:
+    """Calibrate, run every point (resumable: finished runs are kept), calibrate again, report."""
+    sw = load_sweep(file)
+    if not any(c.startswith(FINEST) for c in sw.cases):
+        from .sweep import SweepError
+
+        raise SweepError(f"{file}: a bench file needs a case labelled {FINEST!r} (the reference of the error)")
+    before = calibrate()
+    log(f"calibration scene: {before:.2f} s")
+    run_pool(sw, out, jobs=jobs, ranks=ranks, log=log)
+    after = calibrate()
+    bench_dir = run_dir(out, sw, sw.runs[0]).parent
+    return report(bench_dir, (before, after), str(file))
