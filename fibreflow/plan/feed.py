@@ -17,6 +17,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from .. import mechanics as mech
 
@@ -90,6 +91,27 @@ def approach(z: np.ndarray, vz: np.ndarray, v_fall: float, dt: float) -> np.ndar
     return z + np.maximum(vz - v_fall, 0.0) * dt
 
 
+@njit(cache=True)
+def _under(start, u, axis_length, cell, x0, y0, ground, fall):
+    """A candidate place of the stream, compiled (it is tried for every waiting fibre at every
+    check): the map cells under points of the axis no further apart than a cell seen from above
+    (as ``axis_points`` and ``TopMap.cells_of``, to the last bit), each point's height above the
+    lowest end-sphere centre, and the highest of ground - rise and of fall - rise over them."""
+    m = max(2, int(math.ceil(axis_length * math.hypot(u[0], u[1]) / cell)) + 1)
+    step = axis_length / (m - 1)  # numpy.linspace's points: k * step, the last one the end itself
+    n = ground.shape[0]
+    ii, jj, rise = np.empty(m, np.int64), np.empty(m, np.int64), np.empty(m)
+    g_max, f_max = -np.inf, -np.inf
+    for k in range(m):
+        sk = k * step if k < m - 1 else axis_length
+        i = min(max(int((start[0] + sk * u[0] - x0) / cell), 0), n - 1)
+        j = min(max(int((start[1] + sk * u[1] - y0) / cell), 0), n - 1)
+        ii[k], jj[k], rise[k] = i, j, sk * u[2]
+        g_max = max(g_max, ground[i, j] - rise[k])
+        f_max = max(f_max, fall[i, j] - rise[k])
+    return ii, jj, rise, g_max, f_max
+
+
 def axis_points(start: np.ndarray, axis: np.ndarray, axis_length: float, cell: float) -> tuple[np.ndarray, np.ndarray]:
     """(s, points) along a fibre's axis from its first end-sphere centre, no further apart than a
     cell seen from above."""
@@ -149,19 +171,19 @@ class Feeder:
                     r, ph = room * math.sqrt(rng.random()), 2 * math.pi * rng.random()
                     xy = np.array([r * math.cos(ph), r * math.sin(ph)])
                 start0 = np.array([*xy, 0.0]) - u * self.axis_length / 2
-                sk, pts = axis_points(start0, u, self.axis_length, tops.cell)
-                cells = tops.cells_of(pts)
-                rise = sk * u[2]  # each point's height above the fibre's lowest end-sphere centre
+                # rise: each point's height above the fibre's lowest end-sphere centre
+                ci, cj, rise, g_max, f_max = _under(start0, u, self.axis_length, tops.cell, tops.x0, tops.y0,
+                                                    ground, fall)
                 # drop_height between the fibre and the bed under each of its points
-                low = max(float(np.max(ground[cells] - rise)) + d, d / 2) + p["drop"]
-                if float(np.max(fall[cells] - rise)) + d < low:
+                low = max(float(g_max) + d, d / 2) + p["drop"]
+                if float(f_max) + d < low:
                     break
             else:
                 continue  # no free place now: the next check
             start = start0 + np.array([0.0, 0.0, low - start0[2]])
             # the fibre just let go is falling: later fibres of this check keep off it
             k = int(math.ceil(reach / tops.cell))
-            for (i, j), z in zip(zip(*cells), low + rise):
+            for i, j, z in zip(ci, cj, low + rise):
                 sl = (slice(max(i - k, 0), i + k + 1), slice(max(j - k, 0), j + k + 1))
                 np.maximum(fall[sl], z, out=fall[sl])
             out.append((int(f), start, u, self.v0[f].copy()))
