@@ -121,6 +121,9 @@ def run(scene, out: Path, seed: int, count: int) -> dict:
         raise SystemExit("liggghts is not installed (apt-get install -y liggghts)")
     out.mkdir(parents=True, exist_ok=True)
     deck, values = render(scene, seed, count)
+    done = rd.read_summary(out) if (out / rd.SUMMARY).exists() else None
+    if done and "vf_sensor" in done and (out / "in.liggghts").exists() and (out / "in.liggghts").read_text() == deck:
+        return done  # this deck has run here: kept
     (out / "in.liggghts").write_text(deck)
     t0 = time.perf_counter()
     p = subprocess.run(["liggghts", "-in", "in.liggghts", "-log", "log.liggghts", "-echo", "none"], cwd=out,
@@ -134,6 +137,28 @@ def run(scene, out: Path, seed: int, count: int) -> dict:
     return to_fibreflow(out, scene, values, steps, wall, status)
 
 
+def beside(sweep_dir: Path, peer: list[dict], peer_wall: float) -> list[str]:
+    """fibreflow's engines on the same scene (a sweep directory) beside the peer: medians, means, ratios."""
+    from fibreflow.studies.compare import fmt, gather
+
+    out = ["| engine | settled | median wall (s) | LIGGGHTS wall / this | median steps | vf sensor | vf bed | S |",
+           "|---|---|---|---|---|---|---|---|"]
+    vals = {k: [s[k] for s in peer if s["status"] == "settled"] for k in ("vf_sensor", "vf_bed", "s2")}
+    out.append(f"| LIGGGHTS | {len(vals['vf_sensor'])}/{len(peer)} | {peer_wall:.1f} | 1 | "
+               f"{statistics.median(s['steps'] for s in peer):.0f} | {fmt(vals['vf_sensor'])} | {fmt(vals['vf_bed'])} | "
+               f"{fmt(vals['s2'], 2)} |")
+    for c in gather(sweep_dir):
+        sums = [rd.read_summary(d) for d in c["dirs"]]
+        done = [x for x in sums if x and x.get("status") in ("settled", "max_time")]
+        if not done:
+            continue
+        wall = statistics.median(x["wall_time_s"] for x in done)
+        out.append(f"| fibreflow {c['engine']} | {c['settled']}/{c['runs']} | {wall:.1f} | {peer_wall / wall:.2f} | "
+                   f"{statistics.median(x['steps'] for x in done):.0f} | {fmt(c['values']['vf_sensor'])} | "
+                   f"{fmt(c['values']['vf_bed'])} | {fmt(c['values']['s2'], 2)} |")
+    return out
+
+
 def main(argv=None) -> int:
     a = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     a.add_argument("scene")
@@ -141,6 +166,8 @@ def main(argv=None) -> int:
     a.add_argument("--count", type=int, help="fibres (default: the scene's)")
     a.add_argument("--out", default="runs/out/peer_liggghts")
     a.add_argument("--report")
+    a.add_argument("--beside", help="a fibreflow sweep directory of the same scene (runs/sweeps/peer_rigid_l10.toml): "
+                                    "its engines' rows and the wall-time ratios beside LIGGGHTS's")
     args = a.parse_args(argv)
     base = load_scene(args.scene)
     count = args.count or base["pour"]["count"]
@@ -161,7 +188,10 @@ def main(argv=None) -> int:
              "| seed | status | steps | wall (s) | vf sensor | vf bed | S |", "|---|---|---|---|---|---|---|"]
     lines += [f"| {sd} | {s['status']} | {s['steps']} | {s['wall_time_s']:.1f} | {s['vf_sensor']:.3f} | "
               f"{s['vf_bed']:.3f} | {s['s2']:+.3f} |" for sd, s in zip(args.seeds, res)]
-    lines += ["", f"Median wall time {med:.1f} s.", "", "Differences from fibreflow's scene:",
+    lines += ["", f"Median wall time {med:.1f} s."]
+    if args.beside:
+        lines += ["", *beside(Path(args.beside), res, med)]
+    lines += ["", "Differences from fibreflow's scene:",
               *[f"- {x}" for x in DIFFERENCES]]
     text = "\n".join(lines) + "\n"
     print(text)
