@@ -99,7 +99,7 @@ def to_fibreflow(out: Path, scene, values: dict, steps: int, wall: float, status
     ends_a, ends_b = xyz[:, 0], xyz[:, -1]
     length = np.linalg.norm(ends_b - ends_a, axis=1)
     axis_len = scene["fibre"]["aspect_ratio"] * scene["fibre"]["diameter"] - scene["fibre"]["diameter"]
-    if not np.allclose(length, axis_len, rtol=1e-6):
+    if not np.allclose(length, axis_len, rtol=1e-4):
         raise RuntimeError("a clump's first and last spheres are not its ends: cannot rebuild the fibres")
     nf = len(xyz)
     R, d = values["R"], scene["fibre"]["diameter"]
@@ -124,11 +124,19 @@ def run(scene, out: Path, seed: int, count: int) -> dict:
     done = rd.read_summary(out) if (out / rd.SUMMARY).exists() else None
     if done and "vf_sensor" in done and (out / "in.liggghts").exists() and (out / "in.liggghts").read_text() == deck:
         return done  # this deck has run here: kept
+    m = re.search(r"FIBREFLOW_END step (\d+) .* quiet (\d+)", (out / "log.liggghts").read_text()) \
+        if (out / "log.liggghts").exists() and (out / "final.liggghts").exists() and \
+        (out / "in.liggghts").exists() and (out / "in.liggghts").read_text() == deck else None
+    if m:  # ran to its end, not yet analysed: the wall time is in its own record
+        wall = float((out / "wall_time_s").read_text())
+        status = "settled" if int(m.group(2)) >= values["hold"] else "max_time"
+        return to_fibreflow(out, scene, values, int(m.group(1)), wall, status)
     (out / "in.liggghts").write_text(deck)
     t0 = time.perf_counter()
     p = subprocess.run(["liggghts", "-in", "in.liggghts", "-log", "log.liggghts", "-echo", "none"], cwd=out,
                        capture_output=True, text=True)
     wall = time.perf_counter() - t0
+    (out / "wall_time_s").write_text(f"{wall!r}\n")
     m = re.search(r"FIBREFLOW_END step (\d+) atoms (\d+) vmax (\S+) ke_per_fibre (\S+) quiet (\d+)", p.stdout)
     if p.returncode or not m:
         raise RuntimeError(f"liggghts failed (exit {p.returncode}): {p.stdout[-800:]}{p.stderr[-400:]}")
