@@ -20,16 +20,6 @@ def check(scene: Scene) -> None:
     engine(scene.data[""]["engine"]).check(scene)
 
 
-def peak_memory_mb(ranks: int = 1) -> float:
-    """Peak resident memory of this process plus, for a run on MPI ranks started as child
-    processes, ranks times the largest child's (Linux reports kB)."""
-    import resource
-
-    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    return (own + (ranks * child if ranks > 1 else 0)) / 1024.0
-
-
 def run_scene(scene: Scene, out: Path, ranks: int = 1, force: bool = False, log=None) -> dict:
     """Run ``scene`` into ``out``. A directory holding another scene's run, or files fibreflow did not
     write, is refused (``rundir.claim``; ``force`` replaces fibreflow's files). A finished run (any
@@ -45,7 +35,10 @@ def run_scene(scene: Scene, out: Path, ranks: int = 1, force: bool = False, log=
     eng = engine(scene.data[""]["engine"])
     resume = None if force or held != "same" or scene.kind != "pour" else eng.resumable(out, scene, log)
     summary = eng.run(scene, out, ranks=ranks, resume=resume)
-    summary["peak_memory_mb"] = peak_memory_mb(ranks)
+    from .memory import peak_rss_mb
+
+    # this process (the reference engine runs in it) and the LAMMPS ranks' own peaks, summed
+    summary["peak_memory_mb"] = peak_rss_mb() + summary.get("worker_peak_memory_mb", 0.0)
     rd.write_json(out / rd.SUMMARY, summary)
     if scene.kind == "pour":
         from .analysis.analyse import analyse, final_bed_height

@@ -30,6 +30,8 @@ def test_small_pour_settles_in_the_vessel(tmp_path, fibre):
     s = resolve(raw)
     out = run_scene(s, tmp_path)
     assert out["status"] == "settled", out.get("reason")
+    # the worker's own peak (LAMMPS and the fibres: some tens of MB) within the run's
+    assert 20.0 < out["worker_peak_memory_mb"] < out["peak_memory_mb"] < 4096.0
     cols, data = read_dump_frame(tmp_path / "final.dump")
     assert cols == LAMMPS_COLUMNS.split()  # the documented contract (docs/files.md), in this order
     assert len(data) == out["n_atoms"] == 30 * fibre_model(s).n_spheres  # no atom lost

@@ -435,8 +435,10 @@ def test_reference_pour_settles_and_is_analysed(tmp_path):
     assert s["status"] == "settled", s.get("reason")
     assert s["engine"] == "reference" and s["n_atoms"] == 180 and s["n_bonds"] == 120
     for key in ("n_fibres", "steps", "timestep", "simulated_time", "wall_time_s", "atom_steps_per_s", "ranks",
-                "max_overlap_over_d", "versions", "resolved_scene", "vf_sensor", "vf_bed", "s2", "bed_height"):
+                "max_overlap_over_d", "versions", "resolved_scene", "vf_sensor", "vf_bed", "s2", "bed_height",
+                "peak_memory_mb"):
         assert key in s
+    assert 20.0 < s["peak_memory_mb"] < 4096.0
     # the bed holds the fibres' volume at a packing fraction between 0.1 and 0.6
     vol = 60 * fibre_body(sc["fibre"]).volume / (math.pi * 0.105**2)
     assert vol / 0.6 < s["bed_height"] + 0.05 < vol / 0.1 + 0.1

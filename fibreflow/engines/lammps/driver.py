@@ -112,6 +112,7 @@ def run(scene: Scene, out: Path, ranks: int = 1, resume: dict | None = None) -> 
     except EngineError as e:
         return _failed(out, summary, e, t0)
     summary["wall_time_s"] = res.wall_time_s
+    summary["worker_peak_memory_mb"] = res.peak_memory_mb
     summary["lammps_warnings"] = log_warnings(out, [rd.LOG])
     summary["atom_steps_per_s"] = steps * system.n_atoms / res.wall_time_s
     summary["simulated_time"] = steps * ctx["timestep"]
@@ -173,6 +174,7 @@ def _run_pour(scene, out: Path, ranks: int, ctx: dict, system, meta: dict, summa
     result = json.loads((out / rd.RESULT).read_text())
     summary.update(result)
     summary["wall_time_s"] = res.wall_time_s
+    summary["worker_peak_memory_mb"] = res.peak_memory_mb
     summary["simulated_time"] = result["steps"] * plan["timestep"]
     # steps run by this process (after a resume, those since the checkpoint)
     summary["atom_steps_per_s"] = (result["steps"] - first_step) * system.n_atoms / res.wall_time_s

@@ -22,6 +22,7 @@ class DeckResult:
     returncode: int
     stderr: str
     warnings: list = field(default_factory=list)
+    peak_memory_mb: float = 0.0  # the ranks' peak resident memory, summed
 
 
 def worker_command(deck: str, log: str, ranks: int = 1, plan: str | None = None) -> list[str]:
@@ -108,6 +109,7 @@ def run_deck(rundir: Path, deck: str, log: str, ranks: int = 1, timeout: float =
     killer = threading.Timer(timeout, kill)
     killer.start()
     warnings = []
+    peak = 0.0
     try:
         for line in p.stdout:
             if line.startswith("PROGRESS") and progress:
@@ -115,6 +117,8 @@ def run_deck(rundir: Path, deck: str, log: str, ranks: int = 1, timeout: float =
                 progress(int(step), float(t), float(ke), float(vmax), float(ov))
             elif line.startswith("WARNING"):
                 warnings.append(line.strip())
+            elif line.startswith("PEAK_MB"):
+                peak += float(line.split()[1])
         stderr = p.stderr.read()
         rc = p.wait()
     finally:
@@ -127,4 +131,4 @@ def run_deck(rundir: Path, deck: str, log: str, ranks: int = 1, timeout: float =
     if rc != 0:
         msg = last_error(Path(rundir) / log) or (stderr.strip().splitlines() or [f"exit code {rc}"])[-1]
         raise EngineError(msg)
-    return DeckResult(wall, rc, stderr, warnings)
+    return DeckResult(wall, rc, stderr, warnings, peak)

@@ -223,6 +223,9 @@ def main(argv: list[str]) -> int:
         return 3
     finally:
         lmp.close()
+        from fibreflow.memory import peak_rss_mb
+
+        print(f"PEAK_MB {peak_rss_mb()!r}", flush=True)  # every rank: the runner sums them
     return 0
 
 
