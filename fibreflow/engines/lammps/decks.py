@@ -137,7 +137,8 @@ def base_context(scene: Scene, model: FibreModel, system: System, dt: float, tem
         "boundary": "f f f", "n_elem": lay.n_elem,
         "bond_types": [bond_coeff_values(bt) for bt in model.bond_types],
         "rigid": rigid, "body_custom": "v_body", "comm_cutoff": max(reach, 2.0 * lay.spacing + lay.d, 2 * lay.d),
-        "skin": 0.2 * lay.d, "timestep": dt,
+        # skin 0.4 d: half the rebuilds of 0.2 d (docs/model.md), and short of the parked grid's 1.5 d
+        "skin": 0.4 * lay.d, "timestep": dt,
         "timestep_note": ("set in the scene" if governs == "set in the scene" else
                           f"auto: {scene['run']['timestep_safety']:g} x the {governs} limit"), "thermo_interval": scene["run"]["thermo_interval"],
         "contacts": scene.kind == "pour", "gravity": 0.0, "integrate_at_start": True, "feeding": False, "thermo_columns": " v_ke_fibre c_vmax v_zmax" if scene.kind == "pour" else "",
@@ -208,7 +209,7 @@ def torsion_context(scene: Scene) -> tuple[dict, System, dict]:
 
 def park(n: int, model: FibreModel, R: float, z0: float) -> tuple[np.ndarray, np.ndarray, float]:
     """(first-sphere centres, axes, top) of n fibres parked upright above ``z0``, on a hexagonal grid
-    too close for any two to be neighbours (pitch 1.5 d > the pair cut-off d plus skin), layer upon
+    too far apart for any two to be neighbours (pitch 1.5 d > the list's reach d + skin, 1.4 d), layer upon
     layer: where a stream's or a column's fibres wait before they enter. They are not integrated,
     take no part in contacts and their bonds are off (templates/pour.lmp.j2), so they cost nothing."""
     from ...plan.fill import _grid
