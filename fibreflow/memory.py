@@ -3,6 +3,8 @@ image (reset when a process execs another program; ru_maxrss is not, and counts 
 a child was forked from)."""
 from __future__ import annotations
 
+PEAK_FILE = "peak_mb.{rank}"  # a LAMMPS worker rank's peak, in its run directory, read by the runner
+
 
 def peak_rss_mb() -> float:
     try:

@@ -35,7 +35,7 @@ POUR_OUTPUTS = (CHECKPOINT, PREV_CHECKPOINT, DUMP, FINAL_DUMP, RESULT, "restart.
 # every name fibreflow writes in a run directory (docs/files.md); anything else is someone else's
 OURS = re.compile(r"(in\.lammps|data\.fibres|rigid_bodies\.txt|rigid_parked\.txt|release_bodies\.txt|log\.lammps|"
                   r"scene\.toml|summary\.json|plan\.json|result\.json|checkpoint(\.prev|\.bad)?\.json|run\.json|"
-                  r"dump\.lammpstrj|final\.dump|snapshot\.(png|jpg)|results\.h5(\.tmp)?|run\.out|"
+                  r"dump\.lammpstrj|final\.dump|snapshot\.(png|jpg)|results\.h5(\.tmp)?|run\.out|peak_mb\.\d+|"
                   r"restart\.[ab](\.rigid|\.npz)?|release\.tmp(\.rigid)?|(log\.)?resume\d+\.lammps|pour_\w+\.lmp|"
                   r"(bend|torsion)_\w+\.txt|(orientation|packing_vs_time|profiles|bed_side)\.png|"
                   r"\..+\.tmp|\.snapshot\.tmp\.png|\..*\.npz\.tmp)")

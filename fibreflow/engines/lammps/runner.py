@@ -109,7 +109,6 @@ def run_deck(rundir: Path, deck: str, log: str, ranks: int = 1, timeout: float =
     killer = threading.Timer(timeout, kill)
     killer.start()
     warnings = []
-    peak = 0.0
     try:
         for line in p.stdout:
             if line.startswith("PROGRESS") and progress:
@@ -117,13 +116,20 @@ def run_deck(rundir: Path, deck: str, log: str, ranks: int = 1, timeout: float =
                 progress(int(step), float(t), float(ke), float(vmax), float(ov))
             elif line.startswith("WARNING"):
                 warnings.append(line.strip())
-            elif line.startswith("PEAK_MB"):
-                peak += float(line.split()[1])
         stderr = p.stderr.read()
         rc = p.wait()
     finally:
         killer.cancel()
     wall = time.perf_counter() - t0
+    peak = 0.0
+    from ...memory import PEAK_FILE
+
+    for f in Path(rundir).glob(PEAK_FILE.format(rank="*")):
+        try:
+            peak += float(f.read_text())
+        except ValueError:
+            pass
+        f.unlink()
     if killed.is_set():
         raise EngineError(f"LAMMPS did not finish within {timeout:.0f} s (killed)")
     if rc < 0:

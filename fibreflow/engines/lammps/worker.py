@@ -207,11 +207,10 @@ def main(argv: list[str]) -> int:
     from fibreflow.engines.lammps.lib import new_lammps
 
     lmp = new_lammps(["-log", log, "-screen", "none", "-nocite"])
-    rank = 0
+    rank = lmp.extract_setting("world_rank")
     try:
         lmp.file(deck)
         if plan is not None:
-            rank = lmp.extract_setting("world_rank")
             res = drive(lmp, plan, rank)
             from fibreflow.rundir import RESULT, write_json
 
@@ -223,9 +222,10 @@ def main(argv: list[str]) -> int:
         return 3
     finally:
         lmp.close()
-        from fibreflow.memory import peak_rss_mb
+        from fibreflow.memory import PEAK_FILE, peak_rss_mb
 
-        print(f"PEAK_MB {peak_rss_mb()!r}", flush=True)  # every rank: the runner sums them
+        # every rank its own file (the ranks' output lines can interleave): the runner sums them
+        Path(PEAK_FILE.format(rank=rank)).write_text(f"{peak_rss_mb()!r}\n")
     return 0
 
 
