@@ -206,3 +206,32 @@ def test_the_bench_takes_each_points_error_seed_by_seed_against_the_finest(tmp_p
     text = report(out / "sw", (1.0, 1.1), "b.toml").read_text()
     assert "Cheapest reference point within the scatter (flexible): **coarse**, 4.0 s" in text
     assert (out / "sw" / "bench.png").exists() and (out / "sw" / "bench.json").exists()
+
+
+def test_a_killed_sweep_stops_its_runs_at_a_checkpoint_and_resumes(tmp_path):
+    """kill (SIGTERM) of `fibreflow sweep`: no new run starts, the running one is stopped (its own
+    session, so it must be told) and keeps its checkpoint, nothing is left running; the sweep run
+    again finishes every run."""
+    import signal
+    import time
+
+    p = sweep_file(tmp_path, 'seeds = [1, 2, 3]\n[set]\n"run.checkpoint_interval" = 0.02\n')
+    cli = [sys.executable, "-m", "fibreflow.cli"]
+    out = tmp_path / "out"
+    proc = subprocess.Popen(cli + ["sweep", str(p), "--out", str(out)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    first = out / "sw" / "base_s1"
+    deadline = time.time() + 120
+    while time.time() < deadline and not (first / "checkpoint.json").exists():
+        time.sleep(0.05)
+    assert (first / "checkpoint.json").exists(), "the first run wrote no checkpoint"
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=90) != 0
+    left = subprocess.run(["pgrep", "-f", f"fibreflow.cli run {out}"], capture_output=True, text=True).stdout
+    assert not left.strip(), f"runs left running: {left}"
+    from fibreflow.studies.pool import state_of
+
+    assert state_of(first) in ("started", "done")
+    assert state_of(out / "sw" / "base_s3") == "new" or not (out / "sw" / "base_s3" / "checkpoint.json").exists()
+    again = subprocess.run(cli + ["sweep", str(p), "--out", str(out)], capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0 and "runs: 3 done" in again.stdout, again.stdout + again.stderr

@@ -8,6 +8,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from pathlib import Path
@@ -33,7 +34,8 @@ def state_of(d: Path) -> str:
         s = None
     if s:
         return "failed" if s.get("status") == "failed" else "done"
-    return "started" if (d / rd.CHECKPOINT).exists() else "new"
+    # between rotating the last checkpoint and writing the next, only the previous one is there
+    return "started" if (d / rd.CHECKPOINT).exists() or (d / rd.PREV_CHECKPOINT).exists() else "new"
 
 
 def estimate_s(sweep: Sweep) -> float:
@@ -85,9 +87,11 @@ def run_pool(sweep: Sweep, out: Path, jobs: int = 1, ranks: int = 1, retry_faile
     log(f"sweep {sweep.name}: {len(sweep.runs)} runs, {done0} already finished or failed, {len(todo)} to run "
         f"on {jobs} worker(s) of {ranks} rank(s)")
     procs: dict = {}
-    stop = False
+    stopping = threading.Event()
 
     def one(r, d):
+        if stopping.is_set():  # interrupted before this run started
+            return r, d, None
         cmd = [sys.executable, "-m", "fibreflow.cli", "run", str(d), "--np", str(ranks)]
         if retry_failed and state_of(d) == "failed":
             cmd.append("--force")
@@ -98,29 +102,52 @@ def run_pool(sweep: Sweep, out: Path, jobs: int = 1, ranks: int = 1, retry_faile
         procs.pop(d, None)
         return r, d, rc
 
+    def _terminate(signum, frame):  # kill (SIGTERM) as Ctrl-C: the runs stop at a checkpoint, not orphaned
+        raise KeyboardInterrupt
+
+    try:
+        old_term = signal.signal(signal.SIGTERM, _terminate)
+    except ValueError:  # not the main thread: leave SIGTERM as it is
+        old_term = None
     t0 = time.monotonic()
     finished = 0
+    ex = ThreadPoolExecutor(max_workers=jobs)
     try:
-        with ThreadPoolExecutor(max_workers=jobs) as ex:
-            futs = {ex.submit(one, r, d) for r, d in todo}
-            while futs:
-                ready, futs = wait(futs, return_when=FIRST_COMPLETED)
-                for f in ready:
-                    r, d, rc = f.result()
-                    finished += 1
-                    el = time.monotonic() - t0
-                    eta = el / finished * (len(todo) - finished)
-                    log(f"[{finished}/{len(todo)}] {d.name}: {state_of(d)} (exit {rc}); {el:.0f} s so far, "
-                        f"about {eta:.0f} s left")
-                if stop:
-                    break
+        futs = {ex.submit(one, r, d) for r, d in todo}
+        while futs:
+            ready, futs = wait(futs, return_when=FIRST_COMPLETED)
+            for f in ready:
+                r, d, rc = f.result()
+                finished += 1
+                el = time.monotonic() - t0
+                eta = el / finished * (len(todo) - finished)
+                log(f"[{finished}/{len(todo)}] {d.name}: {state_of(d)} (exit {rc}); {el:.0f} s so far, "
+                    f"about {eta:.0f} s left")
     except KeyboardInterrupt:
+        # no new run starts; each running one gets SIGINT (its own session: the terminal's does not
+        # reach it), writes its checkpoint and exits; one that does not within a minute is killed
+        stopping.set()
+        ex.shutdown(wait=False, cancel_futures=True)
+        deadline, sent = time.monotonic() + 60.0, set()
+        while procs and time.monotonic() < deadline:
+            for d, p in list(procs.items()):
+                if d not in sent:  # once: a second SIGINT would cut its checkpoint short
+                    sent.add(d)
+                    try:
+                        os.killpg(p.pid, signal.SIGINT)
+                    except ProcessLookupError:
+                        pass
+            time.sleep(0.2)
         for p in list(procs.values()):
             try:
-                os.killpg(p.pid, signal.SIGINT)
+                os.killpg(p.pid, signal.SIGKILL)
             except ProcessLookupError:
                 pass
         raise
+    finally:
+        ex.shutdown(wait=True)
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
     counts: dict = {}
     for r in sweep.runs:
         s = state_of(run_dir(out, sweep, r))
