@@ -276,6 +276,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    import signal
+
+    # started in the background (`cmd &` ignores SIGINT), a run must still stop at a checkpoint when
+    # its sweep tells it to with SIGINT
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     a = build_parser().parse_args(argv)
     try:
         return a.func(a)
