@@ -24,6 +24,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from _study import emit  # noqa: E402
 from fibreflow import mechanics as mech  # noqa: E402
 from fibreflow.scene import resolve  # noqa: E402
 
@@ -188,10 +189,7 @@ def main(argv=None) -> int:
             row.append(f"{e:.3f}, {t / t_p:.2f}, {c}")
         lines.append("| " + " | ".join(row) + " |")
         print(lines[-1], flush=True)
-    text = "\n".join(lines) + "\n"
-    print(text)
-    if args.report:
-        Path(args.report).write_text(text)
+    emit("\n".join(lines), args.report)
     return 0
 
 

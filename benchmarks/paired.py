@@ -14,6 +14,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from _study import emit  # noqa: E402
 from fibreflow import rundir as rd  # noqa: E402
 from fibreflow.studies.pool import SWEEP_FILE, run_dir  # noqa: E402
 from fibreflow.studies.sweep import ci95_half, load_sweep  # noqa: E402
@@ -60,10 +61,7 @@ def main(argv=None) -> int:
     if len(args.cases) % 2:
         raise SystemExit("cases come in pairs: A B [C D ...]")
     pairs = list(zip(args.cases[::2], args.cases[1::2]))
-    text = "\n".join(table(Path(args.sweep_dir), pairs)) + "\n"
-    print(text)
-    if args.report:
-        Path(args.report).write_text(text)
+    emit("\n".join(table(Path(args.sweep_dir), pairs)), args.report)
     return 0
 
 

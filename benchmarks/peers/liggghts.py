@@ -29,7 +29,9 @@ import jinja2
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/_study.py
 
+from _study import emit  # noqa: E402
 from fibreflow import dumps, rundir as rd  # noqa: E402
 from fibreflow.scene import load_scene, resolve  # noqa: E402
 
@@ -201,10 +203,7 @@ def main(argv=None) -> int:
         lines += ["", *beside(Path(args.beside), res, med)]
     lines += ["", "Differences from fibreflow's scene:",
               *[f"- {x}" for x in DIFFERENCES]]
-    text = "\n".join(lines) + "\n"
-    print(text)
-    if args.report:
-        Path(args.report).write_text(text)
+    emit("\n".join(lines), args.report)
     return 0
 
 
