@@ -36,6 +36,15 @@ def _numba_cache_dir() -> None:
     os.environ["NUMBA_CACHE_DIR"] = str(cache)
 
 
+def _numba_threading() -> None:
+    """OpenMP first: its threads spin between the many short parallel loops of a reference step,
+    TBB's fall asleep (docs/reference.md, "Threads"). Read when numba starts its threads."""
+    import os
+
+    os.environ.setdefault("NUMBA_THREADING_LAYER_PRIORITY", "omp tbb workqueue")
+
+
 _numba_cache_dir()
+_numba_threading()
 
 __all__ = ["__version__"]

@@ -166,6 +166,74 @@ def test_neighbour_list_forces_equal_all_pairs():
     np.testing.assert_allclose(T3, T2, rtol=0, atol=1e-12 * np.abs(T).max())
 
 
+def test_threads_give_the_same_steps_to_the_bit():
+    """Serial and threaded stepping (kernels.py's fixed summation order) from the same state: every
+    array equal to the bit, with contacts, walls, joints, neighbour rebuilds and inactive elements."""
+    import copy
+
+    import numba
+
+    sc = _scene(fibre={"model": "flexible", "aspect_ratio": 10.0, "n_elem": 3})
+    m = ref_model(sc)
+    rng = np.random.default_rng(5)
+    starts, axes = _rods(rng, m, 60, 0.04, 0.1, gap=0.8)
+    st = _state(m, sc, 1e-5, starts, axes, rng.normal(size=(len(starts), 3)) * 0.5, vessel_radius=0.05, floor=True,
+                gravity=9.81)
+    st.active[: 3 * 10] = 0  # inactive ones among the active: the loops run over the active lists
+    st.refresh()
+    twin = copy.deepcopy(st)
+    numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+    for _ in range(4):
+        st.run(100, par=False)
+        twin.run(100, par=True)
+    assert st.stats[5] > 1 and st.stats[6] > 0  # rebuilt, in contact
+    for name in ("x", "u", "p", "v", "L", "w", "F", "T", "phist", "whist", "stats"):
+        assert np.array_equal(getattr(st, name), getattr(twin, name)), name
+    assert st.npairs == twin.npairs and np.array_equal(st.pairs[:st.npairs], twin.pairs[:twin.npairs])
+
+
+def test_thread_choice_keeps_the_faster_mode_and_probes_the_other(monkeypatch):
+    """ThreadChoice on a stand-in state and clock: threaded chunks cost 1 (then 3 once the machine
+    is "busy"), serial ones 2; it keeps the faster, tries the other every 25 chunks, and backs off
+    after a lost probe."""
+    import numba
+
+    from fibreflow.engines.reference import threads as th
+
+    clock = [0.0]
+    cost = {False: 2.0, True: 1.0}
+    modes = []
+
+    class Fake:
+        def run(self, n, par=False):
+            modes.append(par)
+            clock[0] += cost[par] * n
+
+    monkeypatch.setattr(th.time, "perf_counter", lambda: clock[0])
+    monkeypatch.setattr(numba, "set_num_threads", lambda n: None)
+    monkeypatch.setattr(numba.config, "NUMBA_NUM_THREADS", 2)
+    ch = th.ThreadChoice(2, probe=25, probe_max=400)
+    f = Fake()
+    for _ in range(60):
+        ch.run(f, 10)
+    # compile chunk, one serial, one threaded, then threaded with one serial probe every 25 chunks
+    assert modes[:3] == [False, False, True]
+    assert modes[3:28] == [True] * 25 and modes[28] is False and modes[29:54] == [True] * 25
+    # the machine gets busy: threads now cost 3; the next probe (serial) wins and serial stays
+    cost[True] = 3.0
+    for _ in range(40):
+        ch.run(f, 10)
+    assert ch.current is False
+    assert modes[-10:] == [False] * 10
+    assert ch.summary()["threads"] == 2 and 0.5 < ch.summary()["threaded_share"] < 1.0
+    # one thread asked: never threaded
+    one = th.ThreadChoice(1)
+    modes.clear()
+    for _ in range(30):
+        one.run(f, 10)
+    assert not any(modes) and one.summary() == {"threads": 1, "threaded_share": 0.0}
+
+
 # ------------------------------------------------------------------ conservation
 @pytest.mark.parametrize("oblique", [False, True])
 def test_rod_collisions_conserve_momentum(oblique):

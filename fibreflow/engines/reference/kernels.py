@@ -10,15 +10,26 @@ energy (J), 5 neighbour builds, 6 contacts."""
 from __future__ import annotations
 
 import math
+import types
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from ...geometry import closest_params
 from .model import (P_CB, P_CJ, P_CTOR, P_CV, P_CW, P_DT, P_FLOOR, P_G, P_GN, P_GW, P_H, P_IAX, P_ITR, P_K,
                     P_KB, P_KJ, P_KT, P_KTOR, P_M, P_MU, P_MUW, P_R, P_SKIN, P_VR, P_WDRIVE, P_WLIM)
 
 N_STATS = 7
+
+
+def _twins(loop):
+    """(parallel, serial) compilations of one loop over prange: the parallel one runs on numba's
+    threads, the serial one (prange read as range) costs no thread start-up, for one thread. The
+    serial twin is a copy under its own name, so that the two do not share a cache entry."""
+    serial = types.FunctionType(loop.__code__, loop.__globals__, loop.__name__ + "_ser", loop.__defaults__,
+                                loop.__closure__)
+    serial.__qualname__ = loop.__qualname__ + "_ser"
+    return njit(cache=True, parallel=True)(loop), njit(cache=True)(serial)
 
 
 @njit(cache=True)
@@ -156,9 +167,10 @@ def _on_segment(e, c, u, h):
 
 
 @njit(cache=True)
-def _normal_spring(i, j, ci, cj, k, gamma, scale, x, v, w, F, T, d):
+def _normal_spring(i, j, si, sj, ci, cj, k, gamma, scale, x, v, w, F, T, d):
     """Spring-dashpot k, gamma along cj -> ci (ci on element i, cj on j), applied times scale at the
-    middle of the two: returns (normal force, overlap, normal, contact point)."""
+    middle of the two and added to rows si (i's) and sj (j's) of F and T: returns (normal force,
+    overlap, normal, contact point)."""
     dv = _sub(ci, cj)
     dist = math.sqrt(_dot(dv, dv))
     cp = _mul(_add(ci, cj), 0.5)
@@ -170,18 +182,19 @@ def _normal_spring(i, j, ci, cj, k, gamma, scale, x, v, w, F, T, d):
     vr = _sub(_add(_row(v, i), _cross(_row(w, i), ri)), _add(_row(v, j), _cross(_row(w, j), rj)))
     fn = scale * (k * delta - gamma * _dot(vr, n))
     f = _mul(n, fn)
-    _addto(F, i, f)
-    _addto(F, j, _mul(f, -1.0))
-    _addto(T, i, _cross(ri, f))
-    _addto(T, j, _cross(rj, _mul(f, -1.0)))
+    _addto(F, si, f)
+    _addto(F, sj, _mul(f, -1.0))
+    _addto(T, si, _cross(ri, f))
+    _addto(T, sj, _cross(rj, _mul(f, -1.0)))
     return fn, delta, n, cp
 
 
 @njit(cache=True)
-def _near_parallel_pair(k, i, j, c1, c2, wgt, dwds, x, u, v, w, phist, prm, F, T):
+def _near_parallel_pair(k, i, j, si, sj, c1, c2, wgt, dwds, x, u, v, w, phist, prm, F, T):
     """The blended contact of a near-parallel pair whose paper's closest points are c1 (on i), c2
-    (on j) and whose axes overlap along their bisector; returns the elastic energy, or -1.0 when
-    the axes do not overlap (then the paper's contact applies alone)."""
+    (on j) and whose axes overlap along their bisector, added to rows si and sj of F and T; returns
+    the elastic energy, or -1.0 when the axes do not overlap (then the paper's contact applies
+    alone, and nothing was added)."""
     h, d = prm[P_H], 2.0 * prm[P_R]
     kk, gam = prm[P_K], prm[P_GN]
     xi_, xj_, ui, uj = _row(x, i), _row(x, j), _row(u, i), _row(u, j)
@@ -198,7 +211,7 @@ def _near_parallel_pair(k, i, j, c1, c2, wgt, dwds, x, u, v, w, phist, prm, F, T
     fsum, wsum = 0.0, 0.0
     pt, nt = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
     if wgt < 1.0:
-        fn, de, ne, cpe = _normal_spring(i, j, c1, c2, kk, gam, 1.0 - wgt, x, v, w, F, T, d)
+        fn, de, ne, cpe = _normal_spring(i, j, si, sj, c1, c2, kk, gam, 1.0 - wgt, x, v, w, F, T, d)
         u1 = 0.5 * kk * de * de
         fsum += fn
         we = (1.0 - wgt) * kk * de
@@ -214,7 +227,7 @@ def _near_parallel_pair(k, i, j, c1, c2, wgt, dwds, x, u, v, w, phist, prm, F, T
         else:
             cj = _add(xj_, _mul(uj, side * sg * h))
             ci = _on_segment(cj, xi_, ui, h)
-        fn, de, ne, cpe = _normal_spring(i, j, ci, cj, 0.5 * kk, 0.5 * gam, wgt, x, v, w, F, T, d)
+        fn, de, ne, cpe = _normal_spring(i, j, si, sj, ci, cj, 0.5 * kk, 0.5 * gam, wgt, x, v, w, F, T, d)
         u2 += 0.25 * kk * de * de
         fsum += fn
         we = wgt * 0.5 * kk * de
@@ -223,8 +236,8 @@ def _near_parallel_pair(k, i, j, c1, c2, wgt, dwds, x, u, v, w, phist, prm, F, T
     # the blend's own torque: -u x dU/du with U = U1 + w (U2 - U1), w a function of 1 - (ui.uj)^2
     if dwds != 0.0:
         tq = _mul(_cross(ui, uj), 2.0 * cs * dwds * (u2 - u1))
-        _addto(T, i, tq)
-        _addto(T, j, _mul(tq, -1.0))
+        _addto(T, si, tq)
+        _addto(T, sj, _mul(tq, -1.0))
     if wsum <= 0.0:  # only the middle of a crossing at a tiny angle overlaps (< 2e-3 d)
         phist[k, 0] = phist[k, 1] = phist[k, 2] = 0.0
         return 0.0
@@ -236,34 +249,31 @@ def _near_parallel_pair(k, i, j, c1, c2, wgt, dwds, x, u, v, w, phist, prm, F, T
     hist = (phist[k, 0], phist[k, 1], phist[k, 2])
     ft, xi = _tangential(nt, vr, hist, prm[P_KT], gam, prm[P_MU] * abs(fsum), prm[P_DT])
     phist[k, 0], phist[k, 1], phist[k, 2] = xi
-    _addto(F, i, ft)
-    _addto(F, j, _mul(ft, -1.0))
-    _addto(T, i, _cross(ri, ft))
-    _addto(T, j, _cross(rj, _mul(ft, -1.0)))
+    _addto(F, si, ft)
+    _addto(F, sj, _mul(ft, -1.0))
+    _addto(T, si, _cross(ri, ft))
+    _addto(T, sj, _cross(rj, _mul(ft, -1.0)))
     return u1 + wgt * (u2 - u1) + 0.5 * prm[P_KT] * _dot(xi, xi)
 
 
-@njit(cache=True)
-def compute_forces(x, u, p, v, L, w, active, mode, pairs, npairs, phist, whist, joints, prm, F, T, stats):
-    """Forces and torques on every element at the current positions and (half-step) velocities."""
-    n_el = x.shape[0]
-    r, h, d = prm[P_R], prm[P_H], 2.0 * prm[P_R]
-    i_ax, i_tr = prm[P_IAX], prm[P_ITR]
-    F[:, :] = 0.0
-    T[:, :] = 0.0
-    for i in range(n_el):
-        w[i, 0], w[i, 1], w[i, 2] = omega_of(_row(L, i), _row(u, i), i_ax, i_tr)
-    energy = 0.0
-    worst = 0.0
-    ncontact = 0
-    reach = 2.0 * (h + r)
-    # ---- element pairs from the neighbour list
-    for k in range(npairs):
+def _pair_loop_py(x, u, v, w, active, pairs, npairs, phist, prm, Fb, Tb, eb, ob):
+    """Each listed pair k (elements i < j): its contact force and torques written to rows 2k (on i)
+    and 2k + 1 (on j) of Fb and Tb, its elastic energy to eb[k] and its overlap / d to ob[k] (-1.0
+    when apart, the rows then untouched). The loop's body is written out, not a call: a call with
+    this many arrays costs more than the contact itself."""
+    for k in prange(npairs):
         i, j = pairs[k, 0], pairs[k, 1]
+        if not (active[i] and active[j]):
+            phist[k, 0] = phist[k, 1] = phist[k, 2] = 0.0
+            eb[k], ob[k] = 0.0, -1.0
+            continue
+        r, h, d = prm[P_R], prm[P_H], 2.0 * prm[P_R]
+        reach = 2.0 * (h + r)
         xi_, xj_ = _row(x, i), _row(x, j)
         dc = _sub(xi_, xj_)
-        if not (active[i] and active[j]) or _dot(dc, dc) >= reach * reach:  # enclosing spheres apart
+        if _dot(dc, dc) >= reach * reach:  # enclosing spheres apart
             phist[k, 0] = phist[k, 1] = phist[k, 2] = 0.0
+            eb[k], ob[k] = 0.0, -1.0
             continue
         ui, uj = _row(u, i), _row(u, j)
         ai, bi = _sub(xi_, _mul(ui, h)), _add(xi_, _mul(ui, h))
@@ -275,7 +285,11 @@ def compute_forces(x, u, p, v, L, w, active, mode, pairs, npairs, phist, whist, 
         dist = math.sqrt(_dot(dv, dv))
         if dist >= d:
             phist[k, 0] = phist[k, 1] = phist[k, 2] = 0.0
+            eb[k], ob[k] = 0.0, -1.0
             continue
+        si, sj = 2 * k, 2 * k + 1
+        for a in range(3):
+            Fb[si, a] = Fb[sj, a] = Tb[si, a] = Tb[sj, a] = 0.0
         if dist > 1e-12 * d:
             n = _mul(dv, 1.0 / dist)
         else:  # axes crossing exactly: any direction normal to both
@@ -283,14 +297,12 @@ def compute_forces(x, u, p, v, L, w, active, mode, pairs, npairs, phist, whist, 
             nn = math.sqrt(_dot(n, n))
             n = _mul(n, 1.0 / nn) if nn > 0.0 else (0.0, 0.0, 1.0)
         delta = d - dist
-        worst = max(worst, delta / d)
         cs = _dot(ui, uj)
         wgt, dwds = near_parallel_weight(1.0 - cs * cs, h, d)
         if wgt > 0.0 and dist > 1e-12 * d:
-            e = _near_parallel_pair(k, i, j, c1, c2, wgt, dwds, x, u, v, w, phist, prm, F, T)
+            e = _near_parallel_pair(k, i, j, si, sj, c1, c2, wgt, dwds, x, u, v, w, phist, prm, Fb, Tb)
             if e >= 0.0:
-                energy += e
-                ncontact += 1
+                eb[k], ob[k] = e, delta / d
                 continue
         cp = _mul(_add(c1, c2), 0.5)
         ri, rj = _sub(cp, xi_), _sub(cp, xj_)
@@ -298,35 +310,40 @@ def compute_forces(x, u, p, v, L, w, active, mode, pairs, npairs, phist, whist, 
         hist = (phist[k, 0], phist[k, 1], phist[k, 2])
         f, hn, e = _spring_dashpot_slider(n, delta, vr, hist, prm[P_K], prm[P_KT], prm[P_GN], prm[P_MU], prm[P_DT])
         phist[k, 0], phist[k, 1], phist[k, 2] = hn
-        _addto(F, i, f)
-        _addto(F, j, _mul(f, -1.0))
-        _addto(T, i, _cross(ri, f))
-        _addto(T, j, _cross(rj, _mul(f, -1.0)))
-        energy += e
-        ncontact += 1
-    # ---- floor (z = 0) and the vessel's cylindrical wall, from each end sphere of the segment. An
-    # element lying along a wall (flat on the floor, upright against the cylinder) is one line
-    # contact: each end's spring and dashpot halved, blended in the angle as for near-parallel pairs
-    # (U = (1 - w/2) sum 1/2 k delta^2, with the blend's torque), so a flat landing is one contact
-    R = prm[P_VR]
-    floor = prm[P_FLOOR] > 0.0
-    kk = prm[P_K]
-    for i in range(n_el):
-        if not active[i]:
-            continue
+        _addto(Fb, si, f)
+        _addto(Fb, sj, _mul(f, -1.0))
+        _addto(Tb, si, _cross(ri, f))
+        _addto(Tb, sj, _cross(rj, _mul(f, -1.0)))
+        eb[k], ob[k] = e, delta / d
+
+
+def _wall_loop_py(x, u, v, w, act, whist, prm, F, T, ew, ow):
+    """Each active element i (the list act) against the floor (z = 0) and the vessel's cylindrical
+    wall, from each end sphere of its segment, added to F[i] and T[i]. An element lying along a wall (flat on the floor,
+    upright against the cylinder) is one line contact: each end's spring and dashpot halved,
+    blended in the angle as for near-parallel pairs (U = (1 - w/2) sum 1/2 k delta^2, with the
+    blend's torque), so a flat landing is one contact. ew[i, 2 end + wall] is each contact's
+    energy (NaN: none); ow[i] is its worst overlap / d (0 without contact)."""
+    for t in prange(act.shape[0]):
+        i = act[t]
+        r, h, d = prm[P_R], prm[P_H], 2.0 * prm[P_R]
+        R = prm[P_VR]
+        floor = prm[P_FLOOR] > 0.0
+        kk = prm[P_K]
+        worst = 0.0
         xi_, ui = _row(x, i), _row(u, i)
         wf, dwf = near_parallel_weight(ui[2] * ui[2], h, d) if floor else (0.0, 0.0)
         wc, dwc = near_parallel_weight(1.0 - ui[2] * ui[2], h, d) if R > 0.0 else (0.0, 0.0)
         en_f, en_c = 0.0, 0.0
         for end in range(2):
+            ew[i, 2 * end] = ew[i, 2 * end + 1] = np.nan
             pe = _add(xi_, _mul(ui, h if end else -h))
             if floor:
                 delta = r - pe[2]
                 if delta > 0.0:
-                    energy += _wall_contact(i, end, pe, (0.0, 0.0, 1.0), delta, x, v, w, whist, F, T, prm,
-                                            1.0 - 0.5 * wf)
+                    ew[i, 2 * end] = _wall_contact(i, end, pe, (0.0, 0.0, 1.0), delta, x, v, w, whist, F, T, prm,
+                                                   1.0 - 0.5 * wf)
                     en_f += 0.5 * kk * delta * delta
-                    ncontact += 1
                     worst = max(worst, delta / d)
                 else:
                     whist[i, end, 0] = whist[i, end, 1] = whist[i, end, 2] = 0.0
@@ -335,9 +352,9 @@ def compute_forces(x, u, p, v, L, w, active, mode, pairs, npairs, phist, whist, 
                 delta = rho + r - R
                 if delta > 0.0 and rho > 0.0:
                     n = (-pe[0] / rho, -pe[1] / rho, 0.0)
-                    energy += _wall_contact(i, 2 + end, pe, n, delta, x, v, w, whist, F, T, prm, 1.0 - 0.5 * wc)
+                    ew[i, 2 * end + 1] = _wall_contact(i, 2 + end, pe, n, delta, x, v, w, whist, F, T, prm,
+                                                       1.0 - 0.5 * wc)
                     en_c += 0.5 * kk * delta * delta
-                    ncontact += 1
                     worst = max(worst, delta / d)
                 else:
                     whist[i, 2 + end, 0] = whist[i, 2 + end, 1] = whist[i, 2 + end, 2] = 0.0
@@ -345,13 +362,21 @@ def compute_forces(x, u, p, v, L, w, active, mode, pairs, npairs, phist, whist, 
         g = dwf * en_f * ui[2] - dwc * en_c * ui[2]
         if g != 0.0:
             _addto(T, i, (g * ui[1], -g * ui[0], 0.0))
-    # ---- joints (Appendix A): end b of element e to end a of element e + 1
-    kj, cj, kb, cb, kt, ct = prm[P_KJ], prm[P_CJ], prm[P_KB], prm[P_CB], prm[P_KTOR], prm[P_CTOR]
-    gap_w, bend_w, twist_w = 0.0, 0.0, 0.0
-    for q in range(joints.shape[0]):
+        ow[i] = worst
+
+
+def _joint_loop_py(x, u, p, v, w, jact, joints, prm, Fj, Tj, ej, jw):
+    """Joint q (Appendix A): end b of element e to end a of element f2. Its forces and torques
+    are written to rows 2q (on e) and 2q + 1 (on f2) of Fj and Tj, its stretch, bending and twist
+    energies to ej[q], (opening / r, bend, |twist|) to jw[q]; for the joints jact of active elements."""
+    for t in prange(jact.shape[0]):
+        q = jact[t]
         e, f2 = joints[q, 0], joints[q, 1]
-        if not (active[e] and active[f2]):
-            continue
+        r, h = prm[P_R], prm[P_H]
+        kj, cj, kb, cb, kt, ct = prm[P_KJ], prm[P_CJ], prm[P_KB], prm[P_CB], prm[P_KTOR], prm[P_CTOR]
+        se, sf = 2 * q, 2 * q + 1
+        for a in range(3):
+            Fj[se, a] = Fj[sf, a] = Tj[se, a] = Tj[sf, a] = 0.0
         xe, xf, ue, uf = _row(x, e), _row(x, f2), _row(u, e), _row(u, f2)
         we, wf = _row(w, e), _row(w, f2)
         pb, pa = _add(xe, _mul(ue, h)), _sub(xf, _mul(uf, h))
@@ -359,25 +384,24 @@ def compute_forces(x, u, p, v, L, w, active, mode, pairs, npairs, phist, whist, 
         gap = _sub(pa, pb)
         dvel = _sub(_add(_row(v, f2), _cross(wf, rf)), _add(_row(v, e), _cross(we, re)))
         fj = _add(_mul(gap, kj), _mul(dvel, cj))  # on e, pulling its end towards the other's
-        _addto(F, e, fj)
-        _addto(F, f2, _mul(fj, -1.0))
-        _addto(T, e, _cross(re, fj))
-        _addto(T, f2, _cross(rf, _mul(fj, -1.0)))
+        _addto(Fj, se, fj)
+        _addto(Fj, sf, _mul(fj, -1.0))
+        _addto(Tj, se, _cross(re, fj))
+        _addto(Tj, sf, _cross(rf, _mul(fj, -1.0)))
         g2 = _dot(gap, gap)
-        energy += 0.5 * kj * g2
-        gap_w = max(gap_w, math.sqrt(g2) / r)
+        ej[q, 0] = 0.5 * kj * g2
         # bending: the angle between the axes, about their common normal
         cr = _cross(ue, uf)
         sn = math.sqrt(_dot(cr, cr))
         cs = _dot(ue, uf)
         theta = math.atan2(sn, cs)
+        nb = (0.0, 0.0, 0.0)
         if sn > 0.0:
             nb = _mul(cr, 1.0 / sn)
             mb = _mul(nb, kb * theta)  # turns e towards f2, f2 towards e
-            _addto(T, e, mb)
-            _addto(T, f2, _mul(mb, -1.0))
-        energy += 0.5 * kb * theta * theta
-        bend_w = max(bend_w, theta)
+            _addto(Tj, se, mb)
+            _addto(Tj, sf, _mul(mb, -1.0))
+        ej[q, 1] = 0.5 * kb * theta * theta
         # twist: e's reference direction carried onto f2's axis by the smallest rotation, then
         # its angle to f2's about f2's axis
         pe_ = _row(p, e)
@@ -386,10 +410,9 @@ def compute_forces(x, u, p, v, L, w, active, mode, pairs, npairs, phist, whist, 
         pf = _row(p, f2)
         phi = math.atan2(_dot(_cross(pe_, pf), uf), _dot(pe_, pf))
         mt = _mul(uf, kt * phi)
-        _addto(T, e, mt)
-        _addto(T, f2, _mul(mt, -1.0))
-        energy += 0.5 * kt * phi * phi
-        twist_w = max(twist_w, abs(phi))
+        _addto(Tj, se, mt)
+        _addto(Tj, sf, _mul(mt, -1.0))
+        ej[q, 2] = 0.5 * kt * phi * phi
         # damping on the relative angular velocity, split along and across the mean axis
         um = _add(ue, uf)
         um = _mul(um, 1.0 / math.sqrt(_dot(um, um)))
@@ -397,12 +420,47 @@ def compute_forces(x, u, p, v, L, w, active, mode, pairs, npairs, phist, whist, 
         dwa = _dot(dw, um)
         dwp = _sub(dw, _mul(um, dwa))
         md = _add(_mul(dwp, cb), _mul(um, ct * dwa))
-        _addto(T, e, md)
-        _addto(T, f2, _mul(md, -1.0))
-    # ---- gravity and the single-fibre tests' extra damping
+        _addto(Tj, se, md)
+        _addto(Tj, sf, _mul(md, -1.0))
+        jw[q, 0], jw[q, 1], jw[q, 2] = math.sqrt(g2) / r, theta, abs(phi)
+
+
+def _omegas_py(L, u, w, prm):
+    for i in prange(L.shape[0]):
+        w[i, 0], w[i, 1], w[i, 2] = omega_of(_row(L, i), _row(u, i), prm[P_IAX], prm[P_ITR])
+
+
+_pair_loop_par, _pair_loop_ser = _twins(_pair_loop_py)
+_wall_loop_par, _wall_loop_ser = _twins(_wall_loop_py)
+_joint_loop_par, _joint_loop_ser = _twins(_joint_loop_py)
+_omegas_par, _omegas_ser = _twins(_omegas_py)
+
+
+@njit(cache=True)
+def active_lists(active, joints):
+    """(the active elements, the joints between two active ones), each in increasing order: the
+    parallel loops share these out evenly (a pour's active elements are the first ones)."""
+    act = np.empty(active.shape[0], np.int64)
+    n = 0
+    for i in range(active.shape[0]):
+        if active[i]:
+            act[n] = i
+            n += 1
+    jact = np.empty(joints.shape[0], np.int64)
+    nj = 0
+    for q in range(joints.shape[0]):
+        if active[joints[q, 0]] and active[joints[q, 1]]:
+            jact[nj] = q
+            nj += 1
+    return act[:n], jact[:nj]
+
+
+@njit(cache=True)
+def _body_forces(v, w, active, mode, prm, F, T):
+    """Gravity and the single-fibre tests' extra damping."""
     mg = prm[P_M] * prm[P_G]
     cv, cw = prm[P_CV], prm[P_CW]
-    for i in range(n_el):
+    for i in range(v.shape[0]):
         if active[i]:
             F[i, 2] -= mg
             if cv > 0.0 and mode[i] == 0:
@@ -413,6 +471,92 @@ def compute_forces(x, u, p, v, L, w, active, mode, pairs, npairs, phist, whist, 
                 T[i, 0] -= cw * w[i, 0]
                 T[i, 1] -= cw * w[i, 1]
                 T[i, 2] -= cw * w[i, 2]
+
+
+@njit(cache=True)
+def compute_forces(x, u, p, v, L, w, active, mode, pairs, npairs, phist, whist, joints, prm, F, T, stats,
+                   par=False):
+    """Forces and torques on every element at the current positions and (half-step) velocities
+    (and w, the angular velocities, from L and u)."""
+    if par:
+        _omegas_par(L, u, w, prm)
+    else:
+        _omegas_ser(L, u, w, prm)
+    act, jact = active_lists(active, joints)
+    _forces(x, u, p, v, L, w, active, act, jact, mode, pairs, npairs, phist, whist, joints, prm, F, T, stats, par)
+
+
+@njit(cache=True)
+def _forces(x, u, p, v, L, w, active, act, jact, mode, pairs, npairs, phist, whist, joints, prm, F, T, stats,
+            par):
+    """compute_forces at known angular velocities w. Contacts, walls and joints are computed (in
+    parallel with ``par``) each into its own rows; the sums onto elements, and of the energy, are
+    then made in one fixed order (pairs in list order, then each element's walls, then joints,
+    then gravity), so that the result is the same to the bit on any number of threads."""
+    n_el = x.shape[0]
+    nj = joints.shape[0]
+    F[:, :] = 0.0
+    T[:, :] = 0.0
+    energy = 0.0
+    worst = 0.0
+    ncontact = 0
+    # ---- element pairs from the neighbour list
+    Fb = np.empty((2 * npairs, 3))
+    Tb = np.empty((2 * npairs, 3))
+    eb = np.empty(npairs)
+    ob = np.empty(npairs)
+    if par:
+        _pair_loop_par(x, u, v, w, active, pairs, npairs, phist, prm, Fb, Tb, eb, ob)
+    else:
+        _pair_loop_ser(x, u, v, w, active, pairs, npairs, phist, prm, Fb, Tb, eb, ob)
+    for k in range(npairs):
+        if ob[k] >= 0.0:
+            i, j = pairs[k, 0], pairs[k, 1]
+            for a in range(3):
+                F[i, a] += Fb[2 * k, a]
+                F[j, a] += Fb[2 * k + 1, a]
+                T[i, a] += Tb[2 * k, a]
+                T[j, a] += Tb[2 * k + 1, a]
+            energy += eb[k]
+            ncontact += 1
+            worst = max(worst, ob[k])
+    # ---- floor and cylinder: each element's own rows, so added in place
+    ew = np.empty((n_el, 4))
+    ow = np.zeros(n_el)
+    if par:
+        _wall_loop_par(x, u, v, w, act, whist, prm, F, T, ew, ow)
+    else:
+        _wall_loop_ser(x, u, v, w, act, whist, prm, F, T, ew, ow)
+    for i in act:
+        for q in range(4):
+            if not math.isnan(ew[i, q]):
+                energy += ew[i, q]
+                ncontact += 1
+        worst = max(worst, ow[i])
+    # ---- joints (Appendix A)
+    Fj = np.empty((2 * nj, 3))
+    Tj = np.empty((2 * nj, 3))
+    ej = np.empty((nj, 3))
+    jw = np.empty((nj, 3))
+    if par:
+        _joint_loop_par(x, u, p, v, w, jact, joints, prm, Fj, Tj, ej, jw)
+    else:
+        _joint_loop_ser(x, u, p, v, w, jact, joints, prm, Fj, Tj, ej, jw)
+    gap_w, bend_w, twist_w = 0.0, 0.0, 0.0
+    for q in jact:
+        e, f2 = joints[q, 0], joints[q, 1]
+        for a in range(3):
+            F[e, a] += Fj[2 * q, a]
+            F[f2, a] += Fj[2 * q + 1, a]
+            T[e, a] += Tj[2 * q, a]
+            T[f2, a] += Tj[2 * q + 1, a]
+        energy += ej[q, 0]
+        energy += ej[q, 1]
+        energy += ej[q, 2]
+        gap_w = max(gap_w, jw[q, 0])
+        bend_w = max(bend_w, jw[q, 1])
+        twist_w = max(twist_w, jw[q, 2])
+    _body_forces(v, w, active, mode, prm, F, T)
     stats[0] = max(stats[0], worst)
     stats[1] = max(stats[1], gap_w)
     stats[2] = max(stats[2], bend_w)
@@ -421,14 +565,64 @@ def compute_forces(x, u, p, v, L, w, active, mode, pairs, npairs, phist, whist, 
     stats[6] = ncontact
 
 
+def _pairs_by_chunk_py(x, u, act, fibre, cell, head, nxt, dims, prm, nch, capc, buf, cnt):
+    """Chunk c of the active elements act (consecutive in it) writes its pairs to
+    buf[c capc:(c + 1) capc] in the order of a serial sweep over i, and its count (which may exceed
+    capc) to cnt[c]."""
+    r, h, skin = prm[P_R], prm[P_H], prm[P_SKIN]
+    cut = 2.0 * r + skin
+    reach = 2.0 * (h + r) + skin
+    nact = act.shape[0]
+    for c in prange(nch):
+        m = 0
+        base = c * capc
+        for t in range(c * nact // nch, (c + 1) * nact // nch):
+            i = act[t]
+            xi_, ui = _row(x, i), _row(u, i)
+            ai, bi = _sub(xi_, _mul(ui, h)), _add(xi_, _mul(ui, h))
+            for dx in range(-1, 2):
+                cx = cell[i, 0] + dx
+                if cx < 0 or cx >= dims[0]:
+                    continue
+                for dy in range(-1, 2):
+                    cy = cell[i, 1] + dy
+                    if cy < 0 or cy >= dims[1]:
+                        continue
+                    for dz in range(-1, 2):
+                        cz = cell[i, 2] + dz
+                        if cz < 0 or cz >= dims[2]:
+                            continue
+                        j = head[(cx * dims[1] + cy) * dims[2] + cz]
+                        while j >= 0:
+                            if j > i and fibre[j] != fibre[i]:
+                                xj_ = _row(x, j)
+                                dc = _sub(xi_, xj_)
+                                if _dot(dc, dc) < reach * reach:
+                                    uj = _row(u, j)
+                                    aj, bj = _sub(xj_, _mul(uj, h)), _add(xj_, _mul(uj, h))
+                                    s, t = closest_params(ai, bi, aj, bj)
+                                    dv = _sub(_add(ai, _mul(_sub(bi, ai), s)), _add(aj, _mul(_sub(bj, aj), t)))
+                                    if _dot(dv, dv) < cut * cut:
+                                        if m < capc:
+                                            buf[base + m, 0] = i
+                                            buf[base + m, 1] = j
+                                        m += 1
+                            j = nxt[j]
+        cnt[c] = m
+
+
+_pairs_by_chunk_par, _pairs_by_chunk_ser = _twins(_pairs_by_chunk_py)
+N_CHUNKS = 64  # of the neighbour search; the list does not depend on it or on the thread count
+
+
 @njit(cache=True)
-def build_pairs(x, u, active, fibre, prm, cap):
+def build_pairs(x, u, active, fibre, prm, cap, par=False):
     """Element pairs of different fibres whose axis segments are closer than d + skin: cells of the
-    enclosing-sphere reach, the 27 around each element's cell, then the exact segment distance.
+    enclosing-sphere reach, the 27 around each element's cell, then the exact segment distance;
+    ordered by the first element, then as found (the same list for any number of threads).
     Returns (pairs, npairs); cap is the first guess of the list's length."""
     n_el = x.shape[0]
     r, h, skin = prm[P_R], prm[P_H], prm[P_SKIN]
-    cut = 2.0 * r + skin
     reach = 2.0 * (h + r) + skin
     lo = np.full(3, np.inf)
     hi = np.full(3, -np.inf)
@@ -439,9 +633,8 @@ def build_pairs(x, u, active, fibre, prm, cap):
             for a in range(3):
                 lo[a] = min(lo[a], x[i, a])
                 hi[a] = max(hi[a], x[i, a])
-    pairs = np.empty((max(cap, 16), 2), np.int64)
     if nact < 2:
-        return pairs, 0
+        return np.empty((16, 2), np.int64), 0
     size = reach
     dims = np.empty(3, np.int64)
     for a in range(3):
@@ -453,7 +646,7 @@ def build_pairs(x, u, active, fibre, prm, cap):
     ncell = dims[0] * dims[1] * dims[2]
     head = np.full(ncell, -1, np.int64)
     nxt = np.full(n_el, -1, np.int64)
-    cell = np.empty((n_el, 3), np.int64)
+    cell = np.zeros((n_el, 3), np.int64)
     for i in range(n_el):
         if not active[i]:
             continue
@@ -462,43 +655,25 @@ def build_pairs(x, u, active, fibre, prm, cap):
         c = (cell[i, 0] * dims[1] + cell[i, 1]) * dims[2] + cell[i, 2]
         nxt[i] = head[c]
         head[c] = i
-    npairs = 0
-    for i in range(n_el):
-        if not active[i]:
-            continue
-        xi_, ui = _row(x, i), _row(u, i)
-        ai, bi = _sub(xi_, _mul(ui, h)), _add(xi_, _mul(ui, h))
-        for dx in range(-1, 2):
-            cx = cell[i, 0] + dx
-            if cx < 0 or cx >= dims[0]:
-                continue
-            for dy in range(-1, 2):
-                cy = cell[i, 1] + dy
-                if cy < 0 or cy >= dims[1]:
-                    continue
-                for dz in range(-1, 2):
-                    cz = cell[i, 2] + dz
-                    if cz < 0 or cz >= dims[2]:
-                        continue
-                    j = head[(cx * dims[1] + cy) * dims[2] + cz]
-                    while j >= 0:
-                        if j > i and fibre[j] != fibre[i]:
-                            xj_ = _row(x, j)
-                            dc = _sub(xi_, xj_)
-                            if _dot(dc, dc) < reach * reach:
-                                uj = _row(u, j)
-                                aj, bj = _sub(xj_, _mul(uj, h)), _add(xj_, _mul(uj, h))
-                                s, t = closest_params(ai, bi, aj, bj)
-                                dv = _sub(_add(ai, _mul(_sub(bi, ai), s)), _add(aj, _mul(_sub(bj, aj), t)))
-                                if _dot(dv, dv) < cut * cut:
-                                    if npairs == pairs.shape[0]:
-                                        grown = np.empty((2 * npairs, 2), np.int64)
-                                        grown[:npairs] = pairs[:npairs]
-                                        pairs = grown
-                                    pairs[npairs, 0] = i
-                                    pairs[npairs, 1] = j
-                                    npairs += 1
-                        j = nxt[j]
+    nch = N_CHUNKS if par else 1
+    act = active_lists(active, np.empty((0, 2), np.int64))[0]
+    capc = 2 * max(cap, 16) // nch + 64
+    cnt = np.zeros(nch, np.int64)
+    while True:
+        buf = np.empty((nch * capc, 2), np.int64)
+        if par:
+            _pairs_by_chunk_par(x, u, act, fibre, cell, head, nxt, dims, prm, nch, capc, buf, cnt)
+        else:
+            _pairs_by_chunk_ser(x, u, act, fibre, cell, head, nxt, dims, prm, nch, capc, buf, cnt)
+        if cnt.max() <= capc:
+            break
+        capc = cnt.max() + cnt.max() // 4  # a chunk overflowed: again with room for the fullest
+    npairs = cnt.sum()
+    pairs = np.empty((max(npairs, 16), 2), np.int64)
+    m = 0
+    for c in range(nch):
+        pairs[m:m + cnt[c]] = buf[c * capc:c * capc + cnt[c]]
+        m += cnt[c]
     return pairs, npairs
 
 
@@ -520,84 +695,81 @@ def carry_history(old_pairs, old_n, old_hist, new_pairs, new_n, n_el):
     return hist
 
 
-@njit(cache=True)
-def _kick(v, L, F, T, active, mode, prm, half_dt):
-    m = prm[P_M]
-    for i in range(v.shape[0]):
-        if active[i] and mode[i] == 0:
+def _kick_drift_py(x, u, p, v, L, w, F, T, xb, ub, act, mode, prm, half_dt):
+    """First half kick and drift of every active element (the list act), then its angular velocity
+    at the new state (for the forces); returns the largest displacement of an element's end point
+    since the neighbour list was built (a bound). Bodies written out, as in the force loops."""
+    m, h = prm[P_M], prm[P_H]
+    dt, i_ax, i_tr = prm[P_DT], prm[P_IAX], prm[P_ITR]
+    worst = 0.0
+    for t in prange(act.shape[0]):
+        i = act[t]
+        if mode[i] == 0:
             for a in range(3):
                 v[i, a] += half_dt * F[i, a] / m
                 L[i, a] += half_dt * T[i, a]
-
-
-@njit(cache=True)
-def _limit_omega(L, u, active, mode, prm):
-    """The paper's angular-velocity limit: an element spinning faster than P_WLIM is slowed to it."""
-    wlim = prm[P_WLIM]
-    if not wlim < np.inf:
-        return
-    for i in range(L.shape[0]):
-        if active[i] and mode[i] == 0:
-            wv = omega_of(_row(L, i), _row(u, i), prm[P_IAX], prm[P_ITR])
-            wm = math.sqrt(_dot(wv, wv))
-            if wm > wlim:
-                s = wlim / wm
-                L[i, 0] *= s
-                L[i, 1] *= s
-                L[i, 2] *= s
-
-
-@njit(cache=True)
-def _drift(x, u, p, v, L, active, mode, prm):
-    dt, i_ax, i_tr = prm[P_DT], prm[P_IAX], prm[P_ITR]
-    for i in range(x.shape[0]):
-        if not active[i] or mode[i] == 1:
-            continue
-        ui, pi = _row(u, i), _row(p, i)
         if mode[i] == 2:  # turned about its own axis at the prescribed rate
-            a = prm[P_WDRIVE] * dt
-            pi = _rotate(pi, ui, math.cos(a), math.sin(a))
+            ang = prm[P_WDRIVE] * dt
+            pi = _rotate(_row(p, i), _row(u, i), math.cos(ang), math.sin(ang))
             p[i, 0], p[i, 1], p[i, 2] = pi
-            continue
-        for a in range(3):
-            x[i, a] += dt * v[i, a]
-        Li = _row(L, i)
-        # exact free symmetric top: spin about the body axis, then precession about L
-        alpha = _dot(Li, ui) * (1.0 / i_ax - 1.0 / i_tr) * dt
-        if alpha != 0.0:
-            pi = _rotate(pi, ui, math.cos(alpha), math.sin(alpha))
-        lm = math.sqrt(_dot(Li, Li))
-        if lm > 0.0:
-            k = _mul(Li, 1.0 / lm)
-            beta = lm / i_tr * dt
-            c, s = math.cos(beta), math.sin(beta)
-            ui = _rotate(ui, k, c, s)
-            pi = _rotate(pi, k, c, s)
-        # keep the frame orthonormal against round-off
-        ui = _mul(ui, 1.0 / math.sqrt(_dot(ui, ui)))
-        pi = _sub(pi, _mul(ui, _dot(pi, ui)))
-        pi = _mul(pi, 1.0 / math.sqrt(_dot(pi, pi)))
-        u[i, 0], u[i, 1], u[i, 2] = ui
-        p[i, 0], p[i, 1], p[i, 2] = pi
-
-
-@njit(cache=True)
-def _moved(x, u, xb, ub, active, h):
-    """Largest displacement of any active element's end point since the list was built (bound)."""
-    worst = 0.0
-    for i in range(x.shape[0]):
-        if active[i]:
-            dx = math.sqrt((x[i, 0] - xb[i, 0]) ** 2 + (x[i, 1] - xb[i, 1]) ** 2 + (x[i, 2] - xb[i, 2]) ** 2)
-            du = math.sqrt((u[i, 0] - ub[i, 0]) ** 2 + (u[i, 1] - ub[i, 1]) ** 2 + (u[i, 2] - ub[i, 2]) ** 2)
-            worst = max(worst, dx + h * du)
+        elif mode[i] == 0:
+            ui, pi = _row(u, i), _row(p, i)
+            for a in range(3):
+                x[i, a] += dt * v[i, a]
+            Li = _row(L, i)
+            # exact free symmetric top: spin about the body axis, then precession about L
+            alpha = _dot(Li, ui) * (1.0 / i_ax - 1.0 / i_tr) * dt
+            if alpha != 0.0:
+                pi = _rotate(pi, ui, math.cos(alpha), math.sin(alpha))
+            lm = math.sqrt(_dot(Li, Li))
+            if lm > 0.0:
+                k = _mul(Li, 1.0 / lm)
+                beta = lm / i_tr * dt
+                c, sb = math.cos(beta), math.sin(beta)
+                ui = _rotate(ui, k, c, sb)
+                pi = _rotate(pi, k, c, sb)
+            # keep the frame orthonormal against round-off
+            ui = _mul(ui, 1.0 / math.sqrt(_dot(ui, ui)))
+            pi = _sub(pi, _mul(ui, _dot(pi, ui)))
+            pi = _mul(pi, 1.0 / math.sqrt(_dot(pi, pi)))
+            u[i, 0], u[i, 1], u[i, 2] = ui
+            p[i, 0], p[i, 1], p[i, 2] = pi
+        w[i, 0], w[i, 1], w[i, 2] = omega_of(_row(L, i), _row(u, i), i_ax, i_tr)
+        dx = math.sqrt((x[i, 0] - xb[i, 0]) ** 2 + (x[i, 1] - xb[i, 1]) ** 2 + (x[i, 2] - xb[i, 2]) ** 2)
+        du = math.sqrt((u[i, 0] - ub[i, 0]) ** 2 + (u[i, 1] - ub[i, 1]) ** 2 + (u[i, 2] - ub[i, 2]) ** 2)
+        worst = max(worst, dx + h * du)
     return worst
 
 
+def _kick_limit_py(v, L, u, F, T, act, mode, prm, half_dt):
+    """Second half kick, then the paper's angular-velocity limit: an element spinning faster than
+    P_WLIM is slowed to it."""
+    m, wlim = prm[P_M], prm[P_WLIM]
+    for t in prange(act.shape[0]):
+        i = act[t]
+        if mode[i] == 0:
+            for a in range(3):
+                v[i, a] += half_dt * F[i, a] / m
+                L[i, a] += half_dt * T[i, a]
+            if wlim < np.inf:
+                wv = omega_of(_row(L, i), _row(u, i), prm[P_IAX], prm[P_ITR])
+                wm = math.sqrt(_dot(wv, wv))
+                if wm > wlim:
+                    sc = wlim / wm
+                    L[i, 0] *= sc
+                    L[i, 1] *= sc
+                    L[i, 2] *= sc
+
+
+_kick_drift_par, _kick_drift_ser = _twins(_kick_drift_py)
+_kick_limit_par, _kick_limit_ser = _twins(_kick_limit_py)
+
+
 @njit(cache=True)
-def _rebuild(x, u, active, fibre, pairs, npairs, phist, xb, ub, prm, stats):
+def _rebuild(x, u, active, fibre, pairs, npairs, phist, xb, ub, prm, stats, par):
     """A new neighbour list with the old one's tangential history, and the positions it was built at."""
     n_el = x.shape[0]
-    newp, newn = build_pairs(x, u, active, fibre, prm, max(npairs + npairs // 2, 8 * n_el))
+    newp, newn = build_pairs(x, u, active, fibre, prm, max(npairs + npairs // 2, 8 * n_el), par)
     phist = carry_history(pairs, npairs, phist, newp, newn, n_el)
     xb[:, :] = x
     ub[:, :] = u
@@ -607,25 +779,29 @@ def _rebuild(x, u, active, fibre, pairs, npairs, phist, xb, ub, prm, stats):
 
 @njit(cache=True)
 def advance(nsteps, x, u, p, v, L, w, F, T, active, mode, fibre, joints, pairs, npairs, phist, whist,
-            xb, ub, prm, stats, rebuild):
+            xb, ub, prm, stats, rebuild, par=False):
     """nsteps of kick-drift-kick. F and T hold the forces of the current state on entry and on
     return. The neighbour list is rebuilt when an end point may have moved half the skin (and at
-    once if ``rebuild``). Returns (pairs, npairs, phist)."""
+    once if ``rebuild``). With ``par`` the loops run on numba's threads (the same result to the
+    bit). Returns (pairs, npairs, phist)."""
     half = 0.5 * prm[P_DT]
-    h, skin = prm[P_H], prm[P_SKIN]
-    n_el = x.shape[0]
+    skin = prm[P_SKIN]
+    act, jact = active_lists(active, joints)  # fixed within a call: only the driver releases elements
     if rebuild:
-        pairs, npairs, phist = _rebuild(x, u, active, fibre, pairs, npairs, phist, xb, ub, prm, stats)
-        compute_forces(x, u, p, v, L, w, active, mode, pairs, npairs, phist, whist, joints, prm, F, T, stats)
+        pairs, npairs, phist = _rebuild(x, u, active, fibre, pairs, npairs, phist, xb, ub, prm, stats, par)
+        compute_forces(x, u, p, v, L, w, active, mode, pairs, npairs, phist, whist, joints, prm, F, T, stats, par)
     for _ in range(nsteps):
-        _kick(v, L, F, T, active, mode, prm, half)
-        _drift(x, u, p, v, L, active, mode, prm)
-        if _moved(x, u, xb, ub, active, h) > 0.5 * skin:
-            pairs, npairs, phist = _rebuild(x, u, active, fibre, pairs, npairs, phist, xb, ub, prm, stats)
-        compute_forces(x, u, p, v, L, w, active, mode, pairs, npairs, phist, whist, joints, prm, F, T, stats)
-        _kick(v, L, F, T, active, mode, prm, half)
-        _limit_omega(L, u, active, mode, prm)
-    # angular velocities of the state returned (end of the last step)
-    for i in range(n_el):
-        w[i, 0], w[i, 1], w[i, 2] = omega_of(_row(L, i), _row(u, i), prm[P_IAX], prm[P_ITR])
+        if par:
+            moved = _kick_drift_par(x, u, p, v, L, w, F, T, xb, ub, act, mode, prm, half)
+        else:
+            moved = _kick_drift_ser(x, u, p, v, L, w, F, T, xb, ub, act, mode, prm, half)
+        if moved > 0.5 * skin:
+            pairs, npairs, phist = _rebuild(x, u, active, fibre, pairs, npairs, phist, xb, ub, prm, stats, par)
+        _forces(x, u, p, v, L, w, active, act, jact, mode, pairs, npairs, phist, whist, joints, prm, F, T, stats,
+                par)
+        if par:
+            _kick_limit_par(v, L, u, F, T, act, mode, prm, half)
+        else:
+            _kick_limit_ser(v, L, u, F, T, act, mode, prm, half)
+    _omegas_ser(L, u, w, prm)  # angular velocities of the state returned (end of the last step)
     return pairs, npairs, phist

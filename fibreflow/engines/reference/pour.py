@@ -132,11 +132,16 @@ def _feed(state: State, m, plan: dict, feeder: Feeder, mon, vmax: float, chunk_t
         state.refresh()
 
 
-def drive(state: State, model, plan: dict, out: Path, v_release: np.ndarray, resume: dict | None, progress) -> dict:
+def drive(state: State, model, plan: dict, out: Path, v_release: np.ndarray, resume: dict | None, progress,
+          threads: int = 1) -> dict:
     """Chunks until settled, failed or max_steps, by the same rules as the LAMMPS worker
     (fibreflow.plan.rules); checkpoints restart.a.npz and restart.b.npz alternately, then
-    checkpoint.json naming the good one."""
+    checkpoint.json naming the good one. Each chunk on one thread or ``threads``, whichever is
+    faster at the time (threads.py: the same result either way)."""
     from ...plan.rules import PourMonitor, WallParts
+    from .threads import ThreadChoice
+
+    stepper = ThreadChoice(threads)
 
     parts = WallParts()
     box = np.array(plan["box"])
@@ -160,7 +165,7 @@ def drive(state: State, model, plan: dict, out: Path, v_release: np.ndarray, res
         n = min(plan["chunk_steps"], plan["max_steps"] - state.step)
         state.stats[:4] = 0.0
         with parts("steps"):
-            state.run(n)
+            stepper.run(state, n)
         ke, vmax = _speeds(state)
         ov, bend, twist = float(state.stats[0]), float(state.stats[2]), float(state.stats[3])
         ex["worst_bend"], ex["worst_twist"] = max(ex["worst_bend"], bend), max(ex["worst_twist"], twist)
@@ -201,11 +206,12 @@ def drive(state: State, model, plan: dict, out: Path, v_release: np.ndarray, res
         dump.write_final(out / rd.FINAL_DUMP, state, box)
     res = mon.result(status, reason, state.step)
     res["wall_parts_s"] = parts.rounded()
+    res.update(stepper.summary())
     res.update(max_joint_bend_deg=math.degrees(ex["worst_bend"]), max_joint_twist_deg=math.degrees(ex["worst_twist"]))
     return res
 
 
-def run_pour(scene: Scene, out: Path, summary: dict, resume: dict | None) -> dict:
+def run_pour(scene: Scene, out: Path, summary: dict, resume: dict | None, threads: int = 1) -> dict:
     from ...progress import pour_bar
 
     state, m, plan, v_release = initial_state(scene)
@@ -224,7 +230,7 @@ def run_pour(scene: Scene, out: Path, summary: dict, resume: dict | None) -> dic
 
     t0 = time.perf_counter()
     try:
-        result = drive(state, m, plan, out, v_release, resume, progress)
+        result = drive(state, m, plan, out, v_release, resume, progress, threads)
     finally:
         bar.close()
     wall = time.perf_counter() - t0

@@ -21,27 +21,31 @@ def resumable(out: Path, scene: Scene, log=None) -> dict | None:
     return rd.resumable_checkpoint(out, scene.to_toml(), "reference", log=log)
 
 
-def base_summary(scene: Scene) -> dict:
+def base_summary(scene: Scene, threads: int = 1) -> dict:
     import numba
 
     m = ref_model(scene)
     n_f = scene["pour"]["count"] if scene.kind == "pour" else 1
     # key names kept from the LAMMPS engine: atoms are elements here, bonds are joints
     return rd.summary_head(scene, "reference", m.kind, n_f, n_f * m.n_elem, n_f * (m.n_elem - 1), m.contact_k,
-                           m.notes, 1, {"lammps": None, "numba": numba.__version__}, counts_are="elements and joints")
+                           m.notes, threads, {"lammps": None, "numba": numba.__version__}, counts_are="elements and joints")
 
 
 def run(scene: Scene, out: Path, ranks: int = 1, resume: dict | None = None) -> dict:
-    """Run ``scene`` into ``out`` on one core (``ranks`` is the LAMMPS engine's; ignored here)."""
+    """Run ``scene`` into ``out``; a pour on up to ``ranks`` threads (the cores the LAMMPS engine
+    would give MPI ranks; at most numba's thread count, the CPUs this process may use)."""
+    import numba
+
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rd.atomic_write(out / rd.SCENE, scene.to_toml())
-    summary = base_summary(scene)
+    threads = max(1, min(int(ranks), numba.config.NUMBA_NUM_THREADS)) if scene.kind == "pour" else 1
+    summary = base_summary(scene, threads)
     if scene.kind == "bend":
         summary = single.run_bend(scene, out, summary)
     elif scene.kind == "torsion":
         summary = single.run_torsion(scene, out, summary)
     else:
-        return pour.run_pour(scene, out, summary, resume)
+        return pour.run_pour(scene, out, summary, resume, threads)
     rd.write_json(out / rd.SUMMARY, summary)
     return summary

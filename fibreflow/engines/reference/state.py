@@ -59,12 +59,13 @@ class State:
     def n(self) -> int:
         return len(self.x)
 
-    def run(self, nsteps: int) -> None:
-        """nsteps of the integrator; stats[0:4] keep the worst values since the last reset."""
+    def run(self, nsteps: int, par: bool = False) -> None:
+        """nsteps of the integrator; stats[0:4] keep the worst values since the last reset. With
+        ``par`` on numba's threads (numba.set_num_threads), the same to the bit (threads.py)."""
         self.pairs, self.npairs, self.phist = kn.advance(
             int(nsteps), self.x, self.u, self.p, self.v, self.L, self.w, self.F, self.T, self.active, self.mode,
             self.fibre, self.joints, self.pairs, self.npairs, self.phist, self.whist, self.xb, self.ub,
-            self.prm, self.stats, self.stale)
+            self.prm, self.stats, self.stale, bool(par))
         self.stale = False
         self.step += int(nsteps)
 
