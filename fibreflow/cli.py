@@ -171,7 +171,12 @@ def _cmd_sweep(a) -> int:
         path = emit_slurm(sw, Path(a.out), ranks=a.np, mem_mb=a.mem_mb, hours=a.hours)
         print(f"wrote {path}: submit it with `sbatch {path}`; then `fibreflow collect {path.parent}`")
         return 0
-    counts = run_pool(sw, Path(a.out), jobs=a.jobs, ranks=a.np, retry_failed=a.retry_failed)
+    try:
+        counts = run_pool(sw, Path(a.out), jobs=a.jobs, ranks=a.np, retry_failed=a.retry_failed)
+    except KeyboardInterrupt:  # Ctrl-C or kill: the runs have stopped at their checkpoints
+        print(f"\ninterrupted; the same command resumes the sweep: `fibreflow sweep {a.file}`"
+              + (f" --out {a.out}" if a.out != "runs/out" else ""), file=sys.stderr)
+        return 130
     print("runs: " + ", ".join(f"{v} {k}" for k, v in sorted(counts.items())))
     return 0 if not counts.get("failed") else 1
 

@@ -219,14 +219,16 @@ def test_a_killed_sweep_stops_its_runs_at_a_checkpoint_and_resumes(tmp_path):
     cli = [sys.executable, "-m", "fibreflow.cli"]
     out = tmp_path / "out"
     proc = subprocess.Popen(cli + ["sweep", str(p), "--out", str(out)], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+                            stderr=subprocess.PIPE, text=True)
     first = out / "sw" / "base_s1"
     deadline = time.time() + 120
     while time.time() < deadline and not (first / "checkpoint.json").exists():
         time.sleep(0.05)
     assert (first / "checkpoint.json").exists(), "the first run wrote no checkpoint"
     proc.send_signal(signal.SIGTERM)
-    assert proc.wait(timeout=90) != 0
+    err = proc.communicate(timeout=90)[1]
+    # the interrupt's code and a line saying how to resume, not a traceback
+    assert proc.returncode == 130 and "resumes the sweep" in err and "Traceback" not in err, err
     left = subprocess.run(["pgrep", "-f", f"fibreflow.cli run {out}"], capture_output=True, text=True).stdout
     assert not left.strip(), f"runs left running: {left}"
     from fibreflow.studies.pool import state_of
