@@ -9,7 +9,7 @@ second, measured in this one run; the aim is at most 10 minutes on 2 cores.
 time went: fibreflow's parts (stepping, fill, checkpoints, dumps) and LAMMPS's sections.
 --set overrides a scene key (e.g. --set pour.fill=layers to time the old fill).
 
-The reference engine is single-threaded: --np does not apply to it.
+On the reference engine --np is its thread count (docs/reference.md, "Threads").
 
 A killed benchmark resumes from its checkpoint when run again with the same --out.
 """
@@ -46,8 +46,6 @@ def main() -> None:
             pass
         raw.setdefault(section, {})[name] = value
     scene = resolve(raw)
-    if scene.data[""]["engine"] == "reference":
-        args.np = 1
     s = run_scene(scene, Path(args.out), ranks=args.np)
     print(f"scene {args.scene}: {s['n_fibres']} fibres, {s['n_atoms']} atoms, {s['n_bonds']} bonds, {args.np} rank(s)")
     print(f"status {s['status']} {s.get('reason', '')}")
