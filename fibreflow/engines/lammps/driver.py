@@ -124,7 +124,9 @@ def run(scene: Scene, out: Path, ranks: int = 1, resume: dict | None = None) -> 
     return summary
 
 
-def _resume_pour(scene: Scene, out: Path, ranks: int, state: dict) -> dict:
+def resume_context(scene: Scene, state: dict):
+    """(template, context, system, meta) of a pour's deck that goes on from the checkpoint ``state``
+    (also used by benchmarks/driver_overhead.py, which runs the same deck without the driver)."""
     template, ctx, system, meta = prepare(scene)
     ctx["restart_file"] = state["file"]
     if ctx["rigid"] == "fibre":
@@ -136,6 +138,11 @@ def _resume_pour(scene: Scene, out: Path, ranks: int, state: dict) -> dict:
         # the deck (the rigid bodies from the restart's own record of them), as before the checkpoint
         ctx.update(integrate_at_start=True, integrate_group="released", n_resumed=len(state["entered"]),
                    resumed_ids=id_ranges(state["entered"], meta["plan"]["spheres"]))
+    return template, ctx, system, meta
+
+
+def _resume_pour(scene: Scene, out: Path, ranks: int, state: dict) -> dict:
+    template, ctx, system, meta = resume_context(scene, state)
     n = 1 + sum(1 for _ in out.glob("log.resume*.lammps"))
     deck, log = f"resume{n}.lammps", f"log.resume{n}.lammps"
     rd.atomic_write(out / deck, render(template, ctx))

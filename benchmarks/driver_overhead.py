@@ -1,0 +1,110 @@
+"""Benchmark: fibreflow's Python driver of a LAMMPS pour against one uninterrupted LAMMPS `run` of
+the same steps on the same deck. A pour (default: 300 fibres of the base case) runs with the driver
+until its fill is over and it has written a checkpoint; from that checkpoint the same resume deck
+then goes on for the same steps twice over, alternately: (a) driven, in chunks of
+run.check_interval with the driver's checks, progress lines and checkpoints, as `fibreflow run`
+does; (b) one `run N` of LAMMPS after the deck, nothing else. Both run in the worker process under
+the same ranks, so start-up and the restart read are in both. The overhead is (a)/(b) - 1; the
+driver's parts (its steps, checkpoints) are printed beside it.
+
+    .venv/bin/python benchmarks/driver_overhead.py [--count 300] [--settle 1.0] [--repeats 3] [--np 1]
+        [--out DIR] [--report FILE]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import statistics
+from pathlib import Path
+
+from _study import emit
+
+from fibreflow import rundir as rd
+from fibreflow.engines.lammps import driver
+from fibreflow.engines.lammps.runner import run_deck
+from fibreflow.plan.rules import check_checkpoint
+from fibreflow.render import render
+from fibreflow.run import run_scene
+from fibreflow.scene import load_scene, resolve
+
+
+def main() -> None:
+    a = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    a.add_argument("--scene", default=str(Path(__file__).parents[1] / "runs" / "table3_flexible_l20.toml"))
+    a.add_argument("--count", type=int, default=300)
+    a.add_argument("--settle", type=float, default=1.0, help="simulated seconds compared, after the fill")
+    a.add_argument("--repeats", type=int, default=3)
+    a.add_argument("--np", type=int, default=1)
+    a.add_argument("--out", default="runs/out/bench_driver_overhead")
+    a.add_argument("--report")
+    args = a.parse_args()
+    raw = load_scene(args.scene).to_dict()
+    raw.update(engine="lammps", name="driver_overhead")
+    raw["pour"]["count"] = args.count
+    # the first pour: past the last fibre's arrival and two checkpoints more (run.max_time cut)
+    from fibreflow.engines.lammps.decks import pour_context
+
+    plan = pour_context(resolve(raw))[2]["plan"]
+    fill_end = float(max(plan["feed"]["arrival"])) if plan.get("feed") else 0.0
+    ck = raw["run"]["checkpoint_interval"]
+    t_first = fill_end + 2.0 * ck + 0.3
+    raw["run"].update(max_time=t_first, allow_partial_fill=False)
+    base = Path(args.out)
+    first = base / "pour"
+    s = run_scene(resolve(raw), first, ranks=args.np)
+    state = check_checkpoint(rd.read_json(first / rd.CHECKPOINT), rd.RESTART_FILES["lammps"])
+    print(f"pour of {args.count} fibres to {t_first:.3g} s ({s['status']}, {s['wall_time_s']:.1f} s); "
+          f"checkpoint at step {state['step']}, {len(state['entered'])} fibres in", flush=True)
+    if len(state["entered"]) < args.count:
+        raise SystemExit("the checkpoint was written before every fibre was in: no fill-free segment to compare")
+    # the continuation: the same scene going on to settle more seconds
+    raw["run"]["max_time"] = state["step"] * plan["timestep"] + args.settle
+    scene = resolve(raw)
+    times = {"driven": [], "uninterrupted": []}
+    parts, steps = [], None
+    for rep in range(args.repeats):
+        # (a) driven from the checkpoint, in a copy of the first pour's directory
+        d = base / f"driven_r{rep}"
+        shutil.rmtree(d, ignore_errors=True)
+        shutil.copytree(first, d)
+        (d / rd.SUMMARY).unlink(missing_ok=True)
+        r = driver._resume_pour(scene, d, args.np, state)
+        n = r["steps"] - state["step"]
+        if steps is not None and n != steps:
+            raise SystemExit(f"the driven runs made {steps} and {n} steps: not comparable")
+        steps = n
+        times["driven"].append(r["wall_time_s"])
+        parts.append(r.get("wall_parts_s", {}))
+        print(f"  driven r{rep}: {n} steps, {r['wall_time_s']:.2f} s ({r['status']}), parts {parts[-1]}", flush=True)
+        # (b) the same deck, one run of the same steps
+        u = base / f"uninterrupted_r{rep}"
+        shutil.rmtree(u, ignore_errors=True)
+        shutil.copytree(first, u)
+        template, ctx, system, meta = driver.resume_context(scene, state)
+        pl = meta["plan"]
+        lines = [render(template, ctx),
+                 f"variable        nreleased equal {len(state['entered'])}",
+                 f"variable        wlim equal {pl['wlim_settle']!r}" if pl.get("omega_cap") else "",
+                 f"run             {n}", ""]
+        rd.atomic_write(u / "uninterrupted.lammps", "\n".join(lines))
+        res = run_deck(u, "uninterrupted.lammps", "log.uninterrupted.lammps", ranks=args.np, timeout=3600.0)
+        times["uninterrupted"].append(res.wall_time_s)
+        print(f"  uninterrupted r{rep}: {n} steps, {res.wall_time_s:.2f} s", flush=True)
+    md, mu = statistics.median(times["driven"]), statistics.median(times["uninterrupted"])
+    out = [f"# The Python driver's overhead ({args.scene})", "",
+           f"{args.count} fibres of the scene, LAMMPS on {args.np} rank(s); from the checkpoint at step "
+           f"{state['step']} ({state['step'] * plan['timestep']:.3g} s, the fill over), {steps} steps "
+           f"({args.settle:g} s simulated) of the same deck, {args.repeats} repeats alternating.", "",
+           "| | median wall time (s) | all (s) |", "|---|---|---|",
+           f"| driven (fibreflow's chunks, checks, checkpoints) | {md:.2f} | "
+           + ", ".join(f"{t:.2f}" for t in times["driven"]) + " |",
+           f"| one uninterrupted `run` | {mu:.2f} | " + ", ".join(f"{t:.2f}" for t in times["uninterrupted"]) + " |",
+           "", f"Overhead of the driver: {100 * (md / mu - 1):+.1f}% (target: at most 3%).", "",
+           "Driver's parts (s, median): " + ", ".join(
+               f"{k} {statistics.median(p.get(k, 0.0) for p in parts):.2f}" for k in sorted({k for p in parts for k in p}))]
+    emit("\n".join(out), args.report)
+
+
+if __name__ == "__main__":
+    main()
