@@ -7,6 +7,9 @@ speed of each, single-threaded, with the ratios. Markdown; --report writes it to
         [--out runs/out/engines] [--report FILE]
 
 Runs one at a time (timings on a shared machine: medians); finished runs are kept and not rerun.
+The same study as a sweep, run on the pool and compared case by case between the engines:
+`fibreflow sweep runs/sweeps/engines_l10_100.toml && fibreflow compare runs/out/engines_l10_100`;
+this script adds the speed ratios of the engines measured in one run.
 """
 from __future__ import annotations
 

@@ -7,6 +7,8 @@ with the wall time of each. Prints a markdown table from this one run (--report 
 
 The release height sets the impact speed, sqrt(u0^2 + 2 g h), and how long each layer falls; the
 paper's fibres fell from heights spread over a 10 m vessel. Finished runs are kept and not rerun.
+The same study as a sweep: `fibreflow sweep runs/sweeps/release_height.toml` (the layered fill set
+there explicitly, as the script's scene had it by default when it was made), then `fibreflow compare`.
 """
 from __future__ import annotations
 

@@ -6,6 +6,8 @@ scatter per variant. Prints a markdown table (and writes it with --report).
         [--out runs/out/simplifications] [--report FILE]
 
 Finished runs are kept and not rerun, so an interrupted study goes on where it stopped.
+The same study as a sweep: `fibreflow sweep runs/sweeps/simplifications.toml` (one [[case]] per
+variant below, the layered fill set explicitly), then `fibreflow compare`.
 """
 from __future__ import annotations
 

@@ -18,6 +18,19 @@ BASE = 'name = "b"\nscene = "pour"\nengine = "reference"\n[fibre]\naspect_ratio 
        'diameter = 0.08\nheight = 1.0\n[pour]\ncount = 6\nfill = "layers"\n[run]\nmax_time = 6.0\n'
 
 
+SHIPPED = sorted((__import__("pathlib").Path(__file__).parents[1] / "runs" / "sweeps").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=[p.stem for p in SHIPPED])
+def test_every_shipped_sweep_file_expands(path):
+    """Each sweep file in runs/sweeps/ loads, every run's scene resolves, and the run directories'
+    names are distinct: a study shipped is a study that runs."""
+    sw = load_sweep(path)
+    assert sw.runs and sw.name == path.stem
+    names = [r.dirname for r in sw.runs]
+    assert len(set(names)) == len(names)
+
+
 def sweep_file(tmp_path, body):
     (tmp_path / "base.toml").write_text(BASE)
     p = tmp_path / "s.toml"
