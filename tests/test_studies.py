@@ -221,6 +221,30 @@ def test_the_bench_takes_each_points_error_seed_by_seed_against_the_finest(tmp_p
     assert (out / "sw" / "bench.png").exists() and (out / "sw" / "bench.json").exists()
 
 
+def test_a_sweep_started_in_the_background_still_stops_its_runs_at_a_checkpoint(tmp_path):
+    """`fibreflow sweep ... &` starts with SIGINT ignored, and its runs would inherit that: told to
+    stop, they would run on until killed a minute later. fibreflow restores SIGINT's handling, so
+    the run stops at once and says how to resume."""
+    import signal
+    import time
+
+    p = sweep_file(tmp_path, 'seeds = [1]\n[set]\n"run.checkpoint_interval" = 0.02\n"run.max_time" = 60.0\n')
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "fibreflow.cli", "sweep", str(p), "--out", str(out)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    first = out / "sw" / "base_s1"
+    deadline = time.time() + 120
+    while time.time() < deadline and not (first / "checkpoint.json").exists():
+        time.sleep(0.05)
+    assert (first / "checkpoint.json").exists(), "the run wrote no checkpoint"
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    proc.wait(timeout=90)
+    assert time.monotonic() - t0 < 30, "the run was not stopped by its SIGINT (killed after the minute)"
+    assert "interrupted; resume with" in (first / "run.out").read_text()
+
+
 def test_a_killed_sweep_stops_its_runs_at_a_checkpoint_and_resumes(tmp_path):
     """kill (SIGTERM) of `fibreflow sweep`: no new run starts, the running one is stopped (its own
     session, so it must be told) and keeps its checkpoint, nothing is left running; the sweep run
