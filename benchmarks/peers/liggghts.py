@@ -30,7 +30,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/_study.py
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # _peer.py
 
+from _peer import beside  # noqa: E402
 from _study import emit  # noqa: E402
 from fibreflow import dumps, rundir as rd  # noqa: E402
 from fibreflow.scene import load_scene, resolve  # noqa: E402
@@ -147,28 +149,6 @@ def run(scene, out: Path, seed: int, count: int) -> dict:
     return to_fibreflow(out, scene, values, steps, wall, status)
 
 
-def beside(sweep_dir: Path, peer: list[dict], peer_wall: float) -> list[str]:
-    """fibreflow's engines on the same scene (a sweep directory) beside the peer: medians, means, ratios."""
-    from fibreflow.studies.compare import fmt, gather
-
-    out = ["| engine | settled | median wall (s) | LIGGGHTS wall / this | median steps | vf sensor | vf bed | S |",
-           "|---|---|---|---|---|---|---|---|"]
-    vals = {k: [s[k] for s in peer if s["status"] == "settled"] for k in ("vf_sensor", "vf_bed", "s2")}
-    out.append(f"| LIGGGHTS | {len(vals['vf_sensor'])}/{len(peer)} | {peer_wall:.1f} | 1 | "
-               f"{statistics.median(s['steps'] for s in peer):.0f} | {fmt(vals['vf_sensor'])} | {fmt(vals['vf_bed'])} | "
-               f"{fmt(vals['s2'], 2)} |")
-    for c in gather(sweep_dir):
-        sums = [rd.read_summary(d) for d in c["dirs"]]
-        done = [x for x in sums if x and x.get("status") in ("settled", "max_time")]
-        if not done:
-            continue
-        wall = statistics.median(x["wall_time_s"] for x in done)
-        out.append(f"| fibreflow {c['engine']} | {c['settled']}/{c['runs']} | {wall:.1f} | {peer_wall / wall:.2f} | "
-                   f"{statistics.median(x['steps'] for x in done):.0f} | {fmt(c['values']['vf_sensor'])} | "
-                   f"{fmt(c['values']['vf_bed'])} | {fmt(c['values']['s2'], 2)} |")
-    return out
-
-
 def main(argv=None) -> int:
     a = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     a.add_argument("scene")
@@ -200,7 +180,7 @@ def main(argv=None) -> int:
               f"{s['vf_bed']:.3f} | {s['s2']:+.3f} |" for sd, s in zip(args.seeds, res)]
     lines += ["", f"Median wall time {med:.1f} s."]
     if args.beside:
-        lines += ["", *beside(Path(args.beside), res, med)]
+        lines += ["", *beside(Path(args.beside), res, med, "LIGGGHTS")]
     lines += ["", "Differences from fibreflow's scene:",
               *[f"- {x}" for x in DIFFERENCES]]
     emit("\n".join(lines), args.report)

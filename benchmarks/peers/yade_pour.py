@@ -1,0 +1,144 @@
+# The Yade deck of the flexible-fibre peer (benchmarks/peers/yade.py writes params.json and runs
+# `yade -n -x yade_pour.py` in the run directory with FIBREFLOW_YADE_PARAMS naming it). Each fibre
+# is a chain of Yade grid nodes joined by grid connections (yade.gridpfacet): the nodes' cohesive
+# bonds are Euler-Bernoulli beams (k_r = E I / L_e, k_tw = G J / L_e: Appendix A's joints), the
+# connections are the fibre's cylinders, in contact with each other along their axes. Nodes touch the
+# floor (a wall) and the vessel (facets). The fibres enter as fibreflow's stream plans them (place,
+# axis, velocity, arrival time), drop_height above what is under them; the run stops by fibreflow's
+# rest rule. The last state goes to final_nodes.txt (one line per node: fibre, node, x y z, vx vy vz).
+import json
+import math
+import os
+import time
+
+from yade import *  # noqa: F401,F403 (Yade's own namespace: O, engines, materials)
+from yade import geom
+from yade.gridpfacet import gridConnection, gridNode
+
+P = json.load(open(os.environ["FIBREFLOW_YADE_PARAMS"]))
+NODE, CONN, WALL = 6, 1, 2  # masks: nodes touch walls (bit 2), connections touch connections (bit 1)
+O.avoidSelfInteractionMask = 4  # nodes do not touch nodes: two fibres meet along their connections
+
+O.engines = [
+    ForceResetter(),
+    InsertionSortCollider([Bo1_GridConnection_Aabb(), Bo1_Sphere_Aabb(), Bo1_Wall_Aabb(), Bo1_Facet_Aabb()],
+                          verletDist=P["skin"]),
+    InteractionLoop(
+        [Ig2_GridNode_GridNode_GridNodeGeom6D(), Ig2_GridConnection_GridConnection_GridCoGridCoGeom(),
+         Ig2_Wall_Sphere_ScGeom(), Ig2_Facet_Sphere_ScGeom()],
+        [Ip2_CohFrictMat_CohFrictMat_CohFrictPhys(setCohesionNow=True, setCohesionOnNewContacts=False),
+         Ip2_FrictMat_FrictMat_FrictPhys()],
+        [Law2_ScGeom6D_CohFrictPhys_CohesionMoment(), Law2_GridCoGridCoGeom_FrictPhys_CundallStrack(),
+         Law2_ScGeom_FrictPhys_CundallStrack()]),
+    NewtonIntegrator(gravity=(0, 0, -9.81), damping=P["local_damping"], label="newton"),
+    PyRunner(command="check()", iterPeriod=P["check_steps"], label="checker"),
+]
+O.dt = P["dt"]
+r = P["d"] / 2.0
+O.materials.append(CohFrictMat(young=P["young"], poisson=P["beam_poisson"], density=P["density"],
+                               frictionAngle=math.atan(P["friction"]), normalCohesion=1e30, shearCohesion=1e30,
+                               momentRotationLaw=True, label="node"))
+O.materials.append(FrictMat(young=P["contact_young"], poisson=1.0, density=P["density"],
+                            frictionAngle=math.atan(P["friction"]), label="conn"))
+O.materials.append(FrictMat(young=P["wall_young"], poisson=1.0, density=0.0,
+                            frictionAngle=math.atan(P["wall_friction"]), label="wall"))
+# a facet's contact takes twice the node's radius as its own (measured: Yade's kn), so half the modulus
+O.materials.append(FrictMat(young=P["wall_young"] / 2.0, poisson=1.0, density=0.0,
+                            frictionAngle=math.atan(P["wall_friction"]), label="side"))
+floor = O.bodies.append(wall((0, 0, 0), axis=2, sense=1, material="wall", mask=WALL))
+O.bodies.append(geom.facetCylinder((0, 0, P["height"] / 2), P["R"], P["height"], segmentsNumber=P["segments"],
+                                   wallMask=4, material="side", mask=WALL))
+
+fibres = []  # node ids of each fibre that is in
+entered = [False] * len(P["arrival"])
+state = {"quiet": 0, "steps": 0, "t0": time.time()}
+
+
+def node_top_near(x, y, reach):
+    """The highest node within ``reach`` of (x, y) in the plan view, or the floor."""
+    top = 0.0
+    for ids in fibres:
+        for i in ids:
+            p = O.bodies[i].state.pos
+            if (p[0] - x) ** 2 + (p[1] - y) ** 2 < reach * reach and p[2] > top:
+                top = p[2]
+    return top
+
+
+def enter(f):
+    u = P["axes"][f]
+    le, n = P["L_e"], P["n_elem"]
+    x, y = P["xy"][f]
+    start = [x - u[0] * le * n / 2, y - u[1] * le * n / 2]
+    zmin = min(0.0, u[2]) * le * n  # the lowest node's height above the first
+    base = node_top_near(x, y, P["axis_length"] / 2 + P["d"]) + P["d"] + P["drop"] - zmin
+    ids = []
+    for k in range(n + 1):
+        pos = (start[0] + u[0] * le * k, start[1] + u[1] * le * k, base + u[2] * le * k)
+        b = O.bodies[O.bodies.append(gridNode(pos, r, wire=False, fixed=False, material="node"))]
+        b.mask, b.bounded = NODE, True
+        ids.append(b.id)
+    for k in range(n):
+        c = O.bodies[O.bodies.append(gridConnection(ids[k], ids[k + 1], r, material="conn"))]
+        c.mask = CONN
+    # the real fibre's mass over the nodes as Yade shares a chain's (ends half), inertia alike
+    share = [0.5 if k in (0, n) else 1.0 for k in range(n + 1)]
+    for k, i in enumerate(ids):
+        st = O.bodies[i].state
+        m = P["mass"] * share[k] / n
+        st.inertia = st.inertia * (m / st.mass) if st.mass > 0 else st.inertia
+        st.mass = m
+        st.vel = tuple(P["v"][f])
+    fibres.append(ids)
+    entered[f] = True
+
+
+def kinetic():
+    ke, vmax = 0.0, 0.0
+    for ids in fibres:
+        for i in ids:
+            st = O.bodies[i].state
+            v2 = st.vel.squaredNorm()
+            ke += 0.5 * st.mass * v2 + 0.5 * sum(st.inertia[a] * st.angVel[a] ** 2 for a in range(3))
+            vmax = max(vmax, math.sqrt(v2))
+    return ke / max(len(fibres), 1), vmax
+
+
+def finish(status):
+    with open("final_nodes.txt", "w") as fh:
+        for f, ids in enumerate(fibres):
+            for k, i in enumerate(ids):
+                st = O.bodies[i].state
+                fh.write(f"{f} {k} {st.pos[0]!r} {st.pos[1]!r} {st.pos[2]!r} {st.vel[0]!r} {st.vel[1]!r} {st.vel[2]!r}\n")
+    kn = {}  # one normal stiffness of each kind of contact, as Yade made it (a check of the mapping)
+    for i in O.interactions:
+        if i.isReal:
+            kind = "-".join(sorted((type(O.bodies[i.id1].shape).__name__, type(O.bodies[i.id2].shape).__name__)))
+            kn.setdefault(kind, i.phys.kn)
+    ke, vmax = kinetic()
+    json.dump({"status": status, "steps": O.iter, "simulated_time": O.time, "fibres": len(fibres),
+               "wall_time_s": time.time() - state["t0"], "ke_per_fibre": ke, "vmax": vmax, "kn": kn},
+              open("yade_result.json", "w"))
+    print(f"FIBREFLOW_END {status} steps {O.iter} fibres {len(fibres)}", flush=True)
+    O.pause()
+
+
+def check():
+    t = O.time
+    for f, a in enumerate(P["arrival"]):
+        if not entered[f] and a <= t:
+            enter(f)
+    ke, vmax = kinetic()
+    if all(entered) and ke <= P["ke_per_fibre"] and vmax <= P["max_speed"]:
+        state["quiet"] += 1
+    else:
+        state["quiet"] = 0
+    if state["quiet"] >= P["hold_checks"]:
+        finish("settled")
+    elif t >= P["max_time"]:
+        finish("max_time")
+
+
+check()  # the first fibres before the first step
+O.run()
+O.wait()
