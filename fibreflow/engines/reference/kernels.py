@@ -509,6 +509,8 @@ def _forces(x, u, p, v, L, w, active, act, jact, mode, pairs, npairs, phist, whi
         _pair_loop_par(x, u, v, w, active, pairs, npairs, phist, prm, Fb, Tb, eb, ob)
     else:
         _pair_loop_ser(x, u, v, w, active, pairs, npairs, phist, prm, Fb, Tb, eb, ob)
+    # the sums written out here and for the joints: a helper taking four arrays per contact costs
+    # more than the sum (see _pair_loop_py)
     for k in range(npairs):
         if ob[k] >= 0.0:
             i, j = pairs[k, 0], pairs[k, 1]
