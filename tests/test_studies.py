@@ -188,6 +188,11 @@ def test_a_trend_is_held_only_beyond_the_scatter_of_the_seeds():
     assert "**within the scatter**" in aligned
     lines = trends([case(1, [0.40, 0.41, 0.39], [-0.4] * 3), case(3, [0.30, 0.31, 0.29], [-0.4] * 3)])
     assert "**not held**" in next(l for l in lines if "packs denser" in l)
+    # 5 elements against 3: the paper's "no clear trend" holds within the scatter, not beyond it
+    same = trends([case(3, [0.30, 0.31, 0.29], [-0.4] * 3), case(5, [0.31, 0.30, 0.30], [-0.4] * 3)])
+    assert "**held**" in next(l for l in same if "n_elem 5" in l)
+    apart = trends([case(3, [0.30, 0.31, 0.29], [-0.4] * 3), case(5, [0.40, 0.41, 0.39], [-0.4] * 3)])
+    assert "**not held**" in next(l for l in apart if "n_elem 5" in l)
 
 
 def test_the_bench_takes_each_points_error_seed_by_seed_against_the_finest(tmp_path):

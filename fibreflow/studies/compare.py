@@ -129,6 +129,13 @@ def trends(cases: list[dict]) -> list[str]:
                 paired(f"n_elem 3 packs denser than one element (lambda {lam:g}, {eng})", one, three, "vf_sensor", 3)
                 paired(f"flexible central elements less aligned to the horizontal than rigid fibres (lambda {lam:g}, "
                        f"{eng}; S higher)", one, three, "s2", 2, "S ")
+            five = by.get(("flexible", 5, lam, "none", None, eng))
+            if three and five:  # the paper: no clear trend from 3 to 5 elements
+                (a3, h3), (a5, h5) = m(three), m(five)
+                h = math.hypot(h3, h5)
+                ok = abs(a5 - a3) <= h if math.isfinite(h) else abs(a5 - a3) < 0.01
+                verdict(f"n_elem 5 shows no clear trend against 3 (lambda {lam:g}, {eng})", ok,
+                        f"{a5:.3f} against {a3:.3f}; difference {a5 - a3:+.3f} ± {h:.3f}")
         for (model, n, lam, varied), name, want in (
                 (("flexible", 3, 20.0, "friction"), "lower friction packs denser", "falls"),
                 (("rigid", 1, 30.0, "friction"), "lower friction packs denser (rigid lambda 30)", "falls"),
