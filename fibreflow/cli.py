@@ -174,8 +174,8 @@ def _cmd_sweep(a) -> int:
     try:
         counts = run_pool(sw, Path(a.out), jobs=a.jobs, ranks=a.np, retry_failed=a.retry_failed)
     except KeyboardInterrupt:  # Ctrl-C or kill: the runs have stopped at their checkpoints
-        print(f"\ninterrupted; the same command resumes the sweep: `fibreflow sweep {a.file}`"
-              + (f" --out {a.out}" if a.out != "runs/out" else ""), file=sys.stderr)
+        again = f"fibreflow sweep {a.file}" + (f" --out {a.out}" if a.out != "runs/out" else "")
+        print(f"\ninterrupted; the same command resumes the sweep: `{again}`", file=sys.stderr)
         return 130
     print("runs: " + ", ".join(f"{v} {k}" for k, v in sorted(counts.items())))
     return 0 if not counts.get("failed") else 1
