@@ -13,7 +13,6 @@ driver's parts (its steps, checkpoints) are printed beside it.
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
 import statistics
 from pathlib import Path

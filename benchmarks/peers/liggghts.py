@@ -15,11 +15,9 @@ log, and a fibreflow run directory (scene.toml, final.dump, summary.json, result
 """
 from __future__ import annotations
 
-import argparse
 import math
 import re
 import shutil
-import statistics
 import subprocess
 import sys
 import time
@@ -30,12 +28,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/_study.py
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # _peer.py
 
-from _peer import beside  # noqa: E402
-from _study import emit  # noqa: E402
-from fibreflow import dumps, rundir as rd  # noqa: E402
-from fibreflow.scene import load_scene, resolve  # noqa: E402
+from _peer import as_run_dir, main as peer_main  # noqa: E402 (beside this file: on sys.path as a script)
+from fibreflow import rundir as rd  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 DIFFERENCES = [
@@ -83,8 +78,6 @@ def render(scene, seed: int, count: int) -> tuple[str, dict]:
 
 def to_fibreflow(out: Path, scene, values: dict, steps: int, wall: float, status: str) -> dict:
     """The LIGGGHTS final state as a fibreflow run directory (one element row per fibre) and its analysis."""
-    from fibreflow.analysis.analyse import analyse
-
     cols = None
     rows = []
     for line in (out / "final.liggghts").read_text().splitlines():
@@ -107,17 +100,9 @@ def to_fibreflow(out: Path, scene, values: dict, steps: int, wall: float, status
         raise RuntimeError("a clump's first and last spheres are not its ends: cannot rebuild the fibres")
     nf = len(xyz)
     R, d = values["R"], scene["fibre"]["diameter"]
-    box = np.array([[-R - d, R + d], [-R - d, R + d], [-2 * d, values["top"]]])
-    text = dumps.frame_text(steps, box, np.arange(1, nf + 1), np.arange(1, nf + 1), np.ones(nf), xyz.mean(axis=1),
-                            ends_a, ends_b, vel.mean(axis=1), d / 2, np.ones(nf))
-    rd.atomic_write(out / rd.FINAL_DUMP, text)
-    rd.atomic_write(out / rd.SCENE, scene.to_toml())
-    summary = {"name": scene.data[""]["name"], "engine": "liggghts", "status": status, "steps": steps,
-               "timestep": values["dt"], "simulated_time": steps * values["dt"], "wall_time_s": wall,
-               "n_atoms": nf, "n_fibres": nf, "fibre_steps_per_s": nf * steps / wall}
-    rd.write_json(out / rd.SUMMARY, summary)
-    summary.update(analyse(out, every_frame=False))
-    return summary
+    box = [[-R - d, R + d], [-R - d, R + d], [-2 * d, values["top"]]]
+    return as_run_dir(out, scene, "liggghts", steps, box, np.arange(1, nf + 1), np.ones(nf), xyz.mean(axis=1),
+                      ends_a, ends_b, vel.mean(axis=1), values["dt"], steps * values["dt"], wall, status)
 
 
 def run(scene, out: Path, seed: int, count: int) -> dict:
@@ -150,41 +135,10 @@ def run(scene, out: Path, seed: int, count: int) -> dict:
 
 
 def main(argv=None) -> int:
-    a = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    a.add_argument("scene")
-    a.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
-    a.add_argument("--count", type=int, help="fibres (default: the scene's)")
-    a.add_argument("--out", default="runs/out/peer_liggghts")
-    a.add_argument("--report")
-    a.add_argument("--beside", help="a fibreflow sweep directory of the same scene (runs/sweeps/peer_rigid_l10.toml): "
-                                    "its engines' rows and the wall-time ratios beside LIGGGHTS's")
-    args = a.parse_args(argv)
-    base = load_scene(args.scene)
-    count = args.count or base["pour"]["count"]
-    res = []
-    for seed in args.seeds:
-        raw = base.to_dict()
-        raw["seed"] = seed
-        raw["pour"]["count"] = count
-        sc = resolve(raw)
-        s = run(sc, Path(args.out) / f"{Path(args.scene).stem}_n{count}_s{seed}", seed, count)
-        res.append(s)
-        print(f"seed {seed}: {s['status']}, {s['steps']} steps in {s['wall_time_s']:.1f} s; vf sensor "
-              f"{s['vf_sensor']:.3f}, bed {s['vf_bed']:.3f}, S {s['s2']:+.3f}", flush=True)
-    med = statistics.median(s["wall_time_s"] for s in res)
-    lines = [f"# LIGGGHTS peer: {Path(args.scene).name}, {count} fibres, seeds {' '.join(map(str, args.seeds))}",
-             "", f"`benchmarks/peers/liggghts.py {args.scene} --count {count} --seeds "
-             f"{' '.join(map(str, args.seeds))}`", "",
-             "| seed | status | steps | wall (s) | vf sensor | vf bed | S |", "|---|---|---|---|---|---|---|"]
-    lines += [f"| {sd} | {s['status']} | {s['steps']} | {s['wall_time_s']:.1f} | {s['vf_sensor']:.3f} | "
-              f"{s['vf_bed']:.3f} | {s['s2']:+.3f} |" for sd, s in zip(args.seeds, res)]
-    lines += ["", f"Median wall time {med:.1f} s."]
-    if args.beside:
-        lines += ["", *beside(Path(args.beside), res, med, "LIGGGHTS")]
-    lines += ["", "Differences from fibreflow's scene:",
-              *[f"- {x}" for x in DIFFERENCES]]
-    emit("\n".join(lines), args.report)
-    return 0
+    return peer_main(argv, name="LIGGGHTS", script="benchmarks/peers/liggghts.py", doc=__doc__,
+                     default_out="runs/out/peer_liggghts", run=run, differences=DIFFERENCES,
+                     beside_help="a fibreflow sweep directory of the same scene (runs/sweeps/peer_rigid_l10.toml): "
+                                 "its engines' rows and the wall-time ratios beside LIGGGHTS's")
 
 
 if __name__ == "__main__":

@@ -16,12 +16,10 @@ fibreflow run directory (scene.toml, final.dump, summary.json, results.h5).
 """
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
 import shutil
-import statistics
 import subprocess
 import sys
 from pathlib import Path
@@ -30,12 +28,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/_study.py
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # _peer.py
 
-from _peer import beside  # noqa: E402
-from _study import emit  # noqa: E402
-from fibreflow import dumps, rundir as rd  # noqa: E402
-from fibreflow.scene import load_scene, resolve  # noqa: E402
+from _peer import as_run_dir, main as peer_main  # noqa: E402 (beside this file: on sys.path as a script)
+from fibreflow import rundir as rd  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 DIFFERENCES = [
@@ -90,8 +85,6 @@ def params(scene, seed: int, count: int) -> dict:
 
 def to_fibreflow(out: Path, scene, p: dict, res: dict) -> dict:
     """Yade's last state as a fibreflow run directory (its element rows) and fibreflow's analysis of it."""
-    from fibreflow.analysis.analyse import analyse
-
     a = np.loadtxt(out / "final_nodes.txt", ndmin=2)
     n = p["n_elem"]
     nf = int(a[:, 0].max()) + 1
@@ -102,20 +95,11 @@ def to_fibreflow(out: Path, scene, p: dict, res: dict) -> dict:
     vel = a[:, 5:8].reshape(nf, n + 1, 3)
     ends_a, ends_b = xyz[:, :-1].reshape(-1, 3), xyz[:, 1:].reshape(-1, 3)
     v = 0.5 * (vel[:, :-1] + vel[:, 1:]).reshape(-1, 3)
-    ne = nf * n
     R, d = p["R"], p["d"]
-    box = np.array([[-R - d, R + d], [-R - d, R + d], [-2 * d, p["height"]]])
-    text = dumps.frame_text(res["steps"], box, np.arange(1, ne + 1), np.repeat(np.arange(1, nf + 1), n),
-                            np.tile(np.arange(1, n + 1), nf), 0.5 * (ends_a + ends_b), ends_a, ends_b, v, d / 2,
-                            np.ones(ne))
-    rd.atomic_write(out / rd.FINAL_DUMP, text)
-    rd.atomic_write(out / rd.SCENE, scene.to_toml())
-    summary = {"name": scene.name, "engine": "yade", "status": res["status"], "steps": res["steps"],
-               "timestep": p["dt"], "simulated_time": res["simulated_time"], "wall_time_s": res["wall_time_s"],
-               "n_atoms": ne, "n_fibres": nf, "fibre_steps_per_s": nf * res["steps"] / res["wall_time_s"]}
-    rd.write_json(out / rd.SUMMARY, summary)
-    summary.update(analyse(out, every_frame=False))
-    return summary
+    box = [[-R - d, R + d], [-R - d, R + d], [-2 * d, p["height"]]]
+    return as_run_dir(out, scene, "yade", res["steps"], box, np.repeat(np.arange(1, nf + 1), n),
+                      np.tile(np.arange(1, n + 1), nf), 0.5 * (ends_a + ends_b), ends_a, ends_b, v, p["dt"], res["simulated_time"],
+                      res["wall_time_s"], res["status"])
 
 
 def run(scene, out: Path, seed: int, count: int) -> dict:
@@ -138,43 +122,16 @@ def run(scene, out: Path, seed: int, count: int) -> dict:
     return to_fibreflow(out, scene, p, json.loads((out / "yade_result.json").read_text()))
 
 
+def _notes(scene, seed: int, count: int) -> list[str]:
+    p = params(scene, seed, count)
+    return [f"Yade step {p['dt']:.3g} s; local damping {p['local_damping']:.3f} (one contact's restitution "
+            f"{p['restitution']:.3f}); contact stiffness {p['contact_k']:.4g} N/m."]
+
+
 def main(argv=None) -> int:
-    a = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    a.add_argument("scene")
-    a.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
-    a.add_argument("--count", type=int, help="fibres (default: the scene's)")
-    a.add_argument("--out", default="runs/out/peer_yade")
-    a.add_argument("--report")
-    a.add_argument("--beside", help="a fibreflow sweep directory of the same scene (runs/sweeps/peer_flexible_l20.toml)")
-    args = a.parse_args(argv)
-    base = load_scene(args.scene)
-    count = args.count or base["pour"]["count"]
-    res, p = [], None
-    for seed in args.seeds:
-        raw = base.to_dict()
-        raw["seed"] = seed
-        raw["pour"]["count"] = count
-        sc = resolve(raw)
-        s = run(sc, Path(args.out) / f"{Path(args.scene).stem}_n{count}_s{seed}", seed, count)
-        p = p or params(sc, seed, count)
-        res.append(s)
-        print(f"seed {seed}: {s['status']}, {s['steps']} steps in {s['wall_time_s']:.1f} s; vf sensor "
-              f"{s['vf_sensor']:.3f}, bed {s['vf_bed']:.3f}, S {s['s2']:+.3f}", flush=True)
-    med = statistics.median(s["wall_time_s"] for s in res)
-    lines = [f"# Yade peer: {Path(args.scene).name}, {count} flexible fibres, seeds {' '.join(map(str, args.seeds))}",
-             "", f"`benchmarks/peers/yade.py {args.scene} --count {count} --seeds {' '.join(map(str, args.seeds))}`"
-             + (f" `--beside {args.beside}`" if args.beside else ""), "",
-             f"Yade step {p['dt']:.3g} s; local damping {p['local_damping']:.3f} (one contact's restitution "
-             f"{p['restitution']:.3f}); contact stiffness {p['contact_k']:.4g} N/m.", "",
-             "| seed | status | steps | wall (s) | vf sensor | vf bed | S |", "|---|---|---|---|---|---|---|"]
-    lines += [f"| {sd} | {s['status']} | {s['steps']} | {s['wall_time_s']:.1f} | {s['vf_sensor']:.3f} | "
-              f"{s['vf_bed']:.3f} | {s['s2']:+.3f} |" for sd, s in zip(args.seeds, res)]
-    lines += ["", f"Median wall time {med:.1f} s."]
-    if args.beside:
-        lines += ["", *beside(Path(args.beside), res, med, "Yade")]
-    lines += ["", "Differences from fibreflow's scene:", *[f"- {x}" for x in DIFFERENCES]]
-    emit("\n".join(lines), args.report)
-    return 0
+    return peer_main(argv, name="Yade", script="benchmarks/peers/yade.py", doc=__doc__, default_out="runs/out/peer_yade",
+                     run=run, differences=DIFFERENCES, notes=_notes,
+                     beside_help="a fibreflow sweep directory of the same scene (runs/sweeps/peer_flexible_l20.toml)")
 
 
 if __name__ == "__main__":
