@@ -314,3 +314,41 @@ def test_two_ranks_follow_the_one_rank_trajectory(tmp_path):
     hit, d_hit = both(0.08, "impacts")
     assert hit[:, 9].max() > 0.1, "the fibres have hit the floor and bounced"
     assert d_hit < 0.01 * 0.01
+
+
+def _ghosts_max(log) -> float:
+    """The largest per-rank ghost count LAMMPS reported in its run summaries (``Nghost: ave max min``)."""
+    rows = [line.split() for line in open(log) if line.startswith("Nghost:")]
+    return max(float(r[3]) for r in rows)
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("model", ["rigid", "joints", "beam"])
+def test_on_two_ranks_a_streams_waiting_fibres_are_not_ghosts(tmp_path, model):
+    """A stream's waiting fibres are parked on a grid that a rank boundary cuts through; they take no
+    part in anything, so on two ranks only released atoms may be ghosts. Entering fibres straddle the
+    boundary (their bonds must still be found), and the run follows the one-rank run."""
+    fibre = {"model": "rigid"} if model == "rigid" else {"flex_mode": model}
+    raw = pour_scene(count=40, **fibre).to_dict()
+    # profile: LAMMPS prints each chunk's summary, with its ghost counts
+    raw["run"].update({"max_time": 0.15, "check_interval": 0.01, "allow_partial_fill": True, "profile": True})
+    s = resolve(raw)
+    a = run_scene(s, tmp_path / "one")
+    b = run_scene(s, tmp_path / "two", ranks=2)
+    assert a["status"] == b["status"] == "max_time" and a["steps"] == b["steps"], (a["status"], b.get("reason"))
+    fa = read_dump_frame(tmp_path / "one" / "final.dump")[1]
+    fb = read_dump_frame(tmp_path / "two" / "final.dump")[1]
+    assert np.abs(fa[:, 4:7] - fb[:, 4:7]).max() < 0.01 * s["fibre"]["diameter"]
+    deck = (tmp_path / "two" / "in.lammps").read_text()
+    cut = float(deck.split("comm_modify     vel yes cutoff ")[1].split()[0])
+    ceiling = json.loads((tmp_path / "two" / "plan.json").read_text())["feed"]["ceiling"]
+    parked = fb[fb[:, 6] > ceiling, 4:7]  # the fibres still waiting, where they were parked
+    released = len(fb) - len(parked)
+    assert 0 < released and len(parked) > 0, (released, len(parked))
+    log = (tmp_path / "two" / "log.lammps").read_text()
+    grid = [int(g) for g in log.split(" MPI processor grid")[0].splitlines()[-1].split(" by ")]
+    axis = grid.index(2)  # the boundary is the plane x = 0 or y = 0 (the box is centred on the vessel)
+    # were parked atoms ghosts, the boundary's band would hold these
+    parked_near = int((np.abs(parked[:, axis]) < cut).sum())
+    assert parked_near > released, "the test needs more parked atoms by the boundary than released ones"
+    assert _ghosts_max(tmp_path / "two" / "log.lammps") <= released
