@@ -209,8 +209,6 @@ def main(argv: list[str]) -> int:
     lmp = new_lammps(["-log", log, "-screen", "none", "-nocite"])
     rank = lmp.extract_setting("world_rank")
     try:
-        # the deck keeps parked fibres out of the ghosts on more ranks than one (templates/pour.lmp.j2)
-        lmp.command(f"variable ff_ranks equal {lmp.extract_setting('world_size')}")
         lmp.file(deck)
         if plan is not None:
             res = drive(lmp, plan, rank)
