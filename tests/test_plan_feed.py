@@ -147,3 +147,71 @@ def test_stream_never_lets_a_fibre_go_above_one_in_free_flight(monkeypatch, tmp_
     # 40 fibres of lambda = 10 in a 0.21 m vessel make a bed a few cm deep; each is let go
     # 0.06 m above it: nothing may enter above 0.25 m
     assert max(entries) < 0.25, f"entries up to {max(entries):.2f} m: fibres let go above falling ones"
+
+
+def _stream_as_python(feeder, t, tops):
+    """The stream's attempts as plain Python and numpy, the way fibreflow ran them before they were
+    compiled (plan.feed._place): the oracle for the compiled loop, to the bit."""
+    from fibreflow.plan.feed import ATTEMPTS, _under
+
+    p, d = feeder.plan, feeder.d
+    reach = d + tops.cell
+    ground, fall = tops.dilated("ground", reach), tops.dilated("fall", reach)
+    out = []
+    for f in np.flatnonzero(feeder.waiting & (np.asarray(p["arrival"]) <= t + 1e-12)):
+        u = feeder.axes[f]
+        rng = None
+        for attempt in range(ATTEMPTS):
+            if attempt == 0:
+                xy = np.asarray(p["xy"][f], float)
+            else:
+                rng = rng or np.random.default_rng([int(p["seed"]), int(f), int(round(t * 1e6))])
+                room = p["R"] - 0.75 * d - 0.5 * feeder.axis_length * math.hypot(u[0], u[1])
+                r, ph = room * math.sqrt(rng.random()), 2 * math.pi * rng.random()
+                xy = np.array([r * math.cos(ph), r * math.sin(ph)])
+            start0 = np.array([*xy, 0.0]) - u * feeder.axis_length / 2
+            ci, cj, rise, g_max, f_max = _under(start0, u, feeder.axis_length, tops.cell, tops.x0, tops.y0, ground, fall)
+            low = max(float(g_max) + d, d / 2) + p["drop"]
+            if float(f_max) + d < low:
+                break
+        else:
+            continue
+        start = start0 + np.array([0.0, 0.0, low - start0[2]])
+        k = int(math.ceil(reach / tops.cell))
+        for i, j, z in zip(ci, cj, low + rise):
+            sl = (slice(max(i - k, 0), i + k + 1), slice(max(j - k, 0), j + k + 1))
+            np.maximum(fall[sl], z, out=fall[sl])
+        out.append((int(f), start))
+    return out
+
+
+def test_the_compiled_stream_places_every_fibre_where_the_python_loop_did():
+    """Over maps with a bed and fibres falling on it, many due fibres at once: the same fibres enter,
+    at the same places to the last bit, and the same wait (some of them blocked on every attempt)."""
+    from fibreflow.plan.feed import Feeder, TopMap
+    from fibreflow.plan.fibre import fibre_spec
+    from fibreflow.plan.pour import feed_plan
+
+    s = stream_scene(count=300, tilt_deg=60.0)
+    plan = feed_plan(s, fibre_spec(s))
+    rng = np.random.default_rng(7)
+    blocked = placed = 0
+    for trial in range(12):
+        t = plan["arrival"][60 + 20 * trial]
+        tops = TopMap.empty(plan["R"], plan["cell"])
+        n = tops.all_top.shape[0]
+        tops.ground_top[:] = rng.uniform(0.0, 0.03, (n, n))
+        # falling fibres over a share of the cross-section that grows with the trial
+        tops.fall_top[:] = np.where(rng.random((n, n)) < 0.0005 * trial, rng.uniform(0.05, 0.3, (n, n)), -1e30)
+        a, b = Feeder(plan, []), Feeder(plan, [])
+        a.waiting[rng.choice(len(a.waiting), 30, replace=False)] = False
+        b.waiting[:] = a.waiting
+        want = _stream_as_python(a, t, tops)
+        got = b._stream(t, tops)
+        assert [f for f, _ in want] == [f for f, *_ in got]
+        for (_, x), (_, y, *_) in zip(want, got):
+            assert x.tobytes() == y.tobytes(), (x, y)
+        due = int((a.waiting & (plan["arrival"] <= t + 1e-12)).sum())
+        placed += len(got)
+        blocked += due - len(got)
+    assert placed > 50 and blocked > 20, (placed, blocked)

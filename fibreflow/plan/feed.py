@@ -112,6 +112,48 @@ def _under(start, u, axis_length, cell, x0, y0, ground, fall):
     return ii, jj, rise, g_max, f_max
 
 
+@njit(cache=True)
+def _place(due, axes, xy, draws, room, d, axis_length, cell, x0, y0, ground, fall, drop, reach):
+    """The stream's attempts for its due fibres, in order (``Feeder._stream``): (placed, first
+    end-sphere centres). Attempt 0 is the fibre's planned place ``xy``; attempt a > 0 the place
+    drawn from ``draws[q, 2a - 2]`` (radius, out to ``room[q]``) and ``draws[q, 2a - 1]`` (angle). A fibre let go raises
+    ``fall`` (in place) over its footprint for the fibres after it. The arithmetic is written in the
+    order numpy and Python's math did it before it was compiled: the same places to the bit."""
+    n = ground.shape[0]
+    k = int(math.ceil(reach / cell))
+    placed = np.zeros(len(due), np.bool_)
+    starts = np.empty((len(due), 3))
+    start0 = np.empty(3)
+    for q in range(len(due)):
+        u = axes[due[q]]
+        half = np.empty(3)
+        for c in range(3):
+            half[c] = u[c] * axis_length / 2
+        for attempt in range(ATTEMPTS):
+            if attempt == 0:
+                x, y = xy[due[q], 0], xy[due[q], 1]
+            else:
+                r, ph = room[q] * math.sqrt(draws[q, 2 * attempt - 2]), 2 * math.pi * draws[q, 2 * attempt - 1]
+                x, y = r * math.cos(ph), r * math.sin(ph)
+            start0[0], start0[1], start0[2] = x - half[0], y - half[1], 0.0 - half[2]
+            ci, cj, rise, g_max, f_max = _under(start0, u, axis_length, cell, x0, y0, ground, fall)
+            low = max(g_max + d, d / 2) + drop
+            if f_max + d < low:
+                placed[q] = True
+                break
+        if not placed[q]:
+            continue  # no free place now: the next check
+        starts[q, 0], starts[q, 1], starts[q, 2] = start0[0] + 0.0, start0[1] + 0.0, start0[2] + (low - start0[2])
+        # the fibre just let go is falling: later fibres of this check keep off it
+        for m in range(len(ci)):
+            z = low + rise[m]
+            for i in range(max(ci[m] - k, 0), min(ci[m] + k + 1, n)):
+                for j in range(max(cj[m] - k, 0), min(cj[m] + k + 1, n)):
+                    if z > fall[i, j]:
+                        fall[i, j] = z
+    return placed, starts
+
+
 def axis_points(start: np.ndarray, axis: np.ndarray, axis_length: float, cell: float) -> tuple[np.ndarray, np.ndarray]:
     """(s, points) along a fibre's axis from its first end-sphere centre, no further apart than a
     cell seen from above."""
@@ -154,40 +196,23 @@ class Feeder:
         falling (the bed, and fibres toppling or bouncing on it), or, where a falling fibre (one let
         go just before, on its way down) is in the way, at another place of the cross-section drawn
         for it (reproducibly: from the seed, the fibre and the time); if none of ATTEMPTS is free, it
-        waits for the next check. A fibre is never let go above a falling one: no towers."""
+        waits for the next check. A fibre is never let go above a falling one: no towers. The
+        attempts are compiled (``_place``); a blocked fibre tries all of them at every check."""
         p, d = self.plan, self.d
         reach = d + tops.cell  # two axes a diameter apart touch; a cell's slack
         ground, fall = tops.dilated("ground", reach), tops.dilated("fall", reach)
-        out = []
-        for f in np.flatnonzero(self.waiting & (np.asarray(p["arrival"]) <= t + 1e-12)):
-            u = self.axes[f]
-            rng = None
-            for attempt in range(ATTEMPTS):
-                if attempt == 0:
-                    xy = np.asarray(p["xy"][f], float)
-                else:
-                    rng = rng or np.random.default_rng([int(p["seed"]), int(f), int(round(t * 1e6))])
-                    room = p["R"] - 0.75 * d - 0.5 * self.axis_length * math.hypot(u[0], u[1])
-                    r, ph = room * math.sqrt(rng.random()), 2 * math.pi * rng.random()
-                    xy = np.array([r * math.cos(ph), r * math.sin(ph)])
-                start0 = np.array([*xy, 0.0]) - u * self.axis_length / 2
-                # rise: each point's height above the fibre's lowest end-sphere centre
-                ci, cj, rise, g_max, f_max = _under(start0, u, self.axis_length, tops.cell, tops.x0, tops.y0,
-                                                    ground, fall)
-                # drop_height between the fibre and the bed under each of its points
-                low = max(float(g_max) + d, d / 2) + p["drop"]
-                if float(f_max) + d < low:
-                    break
-            else:
-                continue  # no free place now: the next check
-            start = start0 + np.array([0.0, 0.0, low - start0[2]])
-            # the fibre just let go is falling: later fibres of this check keep off it
-            k = int(math.ceil(reach / tops.cell))
-            for i, j, z in zip(ci, cj, low + rise):
-                sl = (slice(max(i - k, 0), i + k + 1), slice(max(j - k, 0), j + k + 1))
-                np.maximum(fall[sl], z, out=fall[sl])
-            out.append((int(f), start, u, self.v0[f].copy()))
-        return out
+        due = np.flatnonzero(self.waiting & (np.asarray(p["arrival"]) <= t + 1e-12))
+        if not len(due):
+            return []
+        # each fibre's other places, drawn for it at this check (numpy's generator, outside numba)
+        draws = np.array([np.random.default_rng([int(p["seed"]), int(f), int(round(t * 1e6))]).random(2 * (ATTEMPTS - 1))
+                          for f in due])
+        # how far out a place may be drawn (Python's math.hypot, as before it was compiled)
+        room = np.array([p["R"] - 0.75 * d - 0.5 * self.axis_length * math.hypot(self.axes[f][0], self.axes[f][1])
+                         for f in due])
+        placed, starts = _place(due, self.axes, np.asarray(p["xy"], float), draws, room, d,
+                                self.axis_length, tops.cell, tops.x0, tops.y0, ground, fall, float(p["drop"]), reach)
+        return [(int(f), starts[q], self.axes[f], self.v0[f].copy()) for q, f in enumerate(due) if placed[q]]
 
     def _column(self, t: float, dt: float, tops, vmax: float):
         """Enter each waiting fibre whose lowest point would come within the entry gap of anything
