@@ -195,6 +195,35 @@ def test_a_trend_is_held_only_beyond_the_scatter_of_the_seeds():
     assert "**not held**" in next(l for l in apart if "n_elem 5" in l)
 
 
+def test_the_vessel_width_and_larger_cell_trends_are_judged_from_the_seeds():
+    """Fig. 11's cases (one rigid fibre, vessels of D/L 1.5 and 4): a whole bed that rises beyond the
+    scatter while the sensor cell stays is held on both counts; the other way round, not. Table 5's
+    larger cell: held where its seeds scatter less than the sensor cell's in most cases."""
+    from fibreflow.studies.compare import trends
+
+    def case(dl, cell, bed, larger=None):
+        return {"ident": {"model": "rigid", "n_elem": 1, "aspect_ratio": 20.0, "varied": "none", "value": None, "dl": dl},
+                "engine": "reference", "case": f"dl{dl}",
+                "values": {"vf_sensor": cell, "vf_bed": bed, "vf_larger": larger or cell, "s2": [-0.4] * 3,
+                           "share_within_30_deg": [0.9] * 3}}
+
+    lines = trends([case(1.5, [0.22, 0.23, 0.24], [0.16, 0.17, 0.16]), case(4.0, [0.23, 0.22, 0.24], [0.20, 0.21, 0.20])])
+    bed = next(l for l in lines if "whole bed packs denser in a wider vessel" in l)
+    cell = next(l for l in lines if "sensor cell packs denser in a wider vessel" in l)
+    more = next(l for l in lines if "depends on D/L more than the sensor cell" in l)
+    assert "**held**" in bed and "difference +0.040" in bed and "D/L 1.50 to 4.00" in bed
+    assert "**within the scatter**" in cell
+    assert "**held**" in more and "whole bed +0.040, sensor cell +0.000" in more
+    lines = trends([case(1.5, [0.20, 0.21, 0.20], [0.17, 0.17, 0.16]), case(4.0, [0.26, 0.27, 0.26], [0.17, 0.16, 0.17])])
+    assert "**not held**" in next(l for l in lines if "depends on D/L more than" in l)
+    # one vessel only (Table 4's cases, each lambda in its own vessel): no D/L trend at all
+    assert not any("D/L" in l for l in trends([case(2.05, [0.22, 0.23, 0.24], [0.16, 0.17, 0.16])]))
+    steady = [case(2.05, [0.20, 0.26, 0.23], [0.17] * 3, [0.22, 0.24, 0.23])]
+    assert "**held**" in next(l for l in trends(steady) if "larger cell scatters less" in l)
+    wild = [case(2.05, [0.22, 0.24, 0.23], [0.17] * 3, [0.20, 0.26, 0.23])]
+    assert "**not held**" in next(l for l in trends(wild) if "larger cell scatters less" in l)
+
+
 def test_the_bench_takes_each_points_error_seed_by_seed_against_the_finest(tmp_path):
     """Known summaries in a bench directory: the paired error, its interval, the scatter rule and the
     cheapest point within it."""

@@ -43,7 +43,8 @@ def identity(scene) -> dict:
     elif c["stiffness_scale"] != BASE["stiffness_scale"]:
         varied, value = "stiffness", 4.7e4 * c["stiffness_scale"]
     return {"model": "rigid" if rigid else "flexible", "aspect_ratio": f["aspect_ratio"],
-            "n_elem": 1 if rigid else f["n_elem"], "varied": varied, "value": value}
+            "n_elem": 1 if rigid else f["n_elem"], "varied": varied, "value": value,
+            "dl": scene["vessel"]["diameter"] / (f["aspect_ratio"] * f["diameter"])}
 
 
 def _same(a: float | None, b: str) -> bool:
@@ -162,6 +163,36 @@ def trends(cases: list[dict]) -> list[str]:
             looser = [m(c, "vf_bed")[0] < m(c)[0] for c in bedl]
             verdict(f"the whole bed packs looser than the sensor cell ({eng})", all(looser),
                     f"{sum(looser)} of {len(bedl)} cases")
+        # Fig. 11: one fibre in vessels of several D/L (the base case's keys otherwise); the paper: some
+        # dependence on D/L, the packing at the bed's boundaries being lower than at its centre
+        wide = {}
+        for c in cases:
+            i = c["ident"]
+            if c["engine"] == eng and i["varied"] == "none" and i.get("dl") and c["values"]["vf_sensor"] \
+                    and c["values"]["vf_bed"]:
+                wide.setdefault((i["model"], i["n_elem"], i["aspect_ratio"]), []).append(c)
+        for (model, n, lam), cs in sorted(wide.items()):
+            cs = sorted(cs, key=lambda c: c["ident"]["dl"])
+            lo, hi = cs[0], cs[-1]
+            if hi["ident"]["dl"] < 1.05 * lo["ident"]["dl"]:
+                continue
+            label = f"{model} lambda {lam:g}, D/L {lo['ident']['dl']:.2f} to {hi['ident']['dl']:.2f}, {eng}"
+            paired(f"the whole bed packs denser in a wider vessel ({label})", lo, hi, "vf_bed", 3)
+            paired(f"the sensor cell packs denser in a wider vessel ({label})", lo, hi, "vf_sensor", 3)
+            d_bed, d_cell = m(hi, "vf_bed")[0] - m(lo, "vf_bed")[0], m(hi)[0] - m(lo)[0]
+            verdict(f"the whole bed depends on D/L more than the sensor cell ({label})", abs(d_bed) > abs(d_cell),
+                    f"from the narrowest to the widest vessel: whole bed {d_bed:+.3f}, sensor cell {d_cell:+.3f}; by D/L "
+                    + ", ".join(f"{c['ident']['dl']:.2f}: {m(c, 'vf_bed')[0]:.3f} / {m(c)[0]:.3f}" for c in cs))
+        # Table 5: the larger cell averages over more of the bed, so its seeds scatter less
+        both = [c for c in cases if c["engine"] == eng and len(c["values"].get("vf_larger", [])) > 1
+                and len(c["values"]["vf_sensor"]) > 1]
+        if both:
+            sd_l = [statistics.stdev(c["values"]["vf_larger"]) for c in both]
+            sd_s = [statistics.stdev(c["values"]["vf_sensor"]) for c in both]
+            less = sum(a < b for a, b in zip(sd_l, sd_s))
+            verdict(f"the larger cell scatters less than the sensor cell ({eng})", 2 * less > len(both),
+                    f"{less} of {len(both)} cases; standard deviation over seeds {statistics.mean(sd_l):.3f} against "
+                    f"{statistics.mean(sd_s):.3f} on average")
         rig = [c for c in cases if c["engine"] == eng and c["ident"]["model"] == "rigid" and c["ident"]["aspect_ratio"] >= 20
                and c["values"]["share_within_30_deg"]]
         for c in rig:
