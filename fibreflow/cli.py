@@ -143,6 +143,23 @@ def _cmd_plot(a) -> int:
     return 0
 
 
+def _sweep_command(a) -> str:
+    """The command line that runs this sweep again with the same runs, workers and cores (its
+    resume line): the engines and seeds chosen are part of it."""
+    words = ["fibreflow", "sweep", str(a.file)]
+    if a.out != "runs/out":
+        words += ["--out", str(a.out)]
+    for e in a.engine or []:
+        words += ["--engine", e]
+    if a.seeds:
+        words += ["--seeds", a.seeds]
+    if a.jobs != 1:
+        words += ["--jobs", str(a.jobs)]
+    if a.np != 1:
+        words += ["--np", str(a.np)]
+    return " ".join(words)
+
+
 def _cmd_sweep(a) -> int:
     from .studies.pool import estimate_s, run_pool
     from .studies.sweep import SweepError, load_sweep, subset
@@ -174,8 +191,7 @@ def _cmd_sweep(a) -> int:
     try:
         counts = run_pool(sw, Path(a.out), jobs=a.jobs, ranks=a.np, retry_failed=a.retry_failed)
     except KeyboardInterrupt:  # Ctrl-C or kill: the runs have stopped at their checkpoints
-        again = f"fibreflow sweep {a.file}" + (f" --out {a.out}" if a.out != "runs/out" else "")
-        print(f"\ninterrupted; the same command resumes the sweep: `{again}`", file=sys.stderr)
+        print(f"\ninterrupted; the same command resumes the sweep: `{_sweep_command(a)}`", file=sys.stderr)
         return 130
     print("runs: " + ", ".join(f"{v} {k}" for k, v in sorted(counts.items())))
     return 0 if not counts.get("failed") else 1

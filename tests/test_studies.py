@@ -279,6 +279,18 @@ def test_a_sweep_started_in_the_background_still_stops_its_runs_at_a_checkpoint(
     assert "interrupted; resume with" in (first / "run.out").read_text()
 
 
+def test_the_resume_line_repeats_the_runs_workers_and_cores_chosen():
+    """An interrupted sweep says how to go on: the same engines, seeds, workers and cores (a bare
+    `fibreflow sweep FILE` would run other runs, with other resources)."""
+    from fibreflow.cli import _sweep_command, build_parser
+
+    a = build_parser().parse_args(["sweep", "runs/sweeps/table4.toml", "--engine", "lammps", "--seeds", "1,2,3",
+                                   "--jobs", "2", "--out", "/tmp/x"])
+    assert _sweep_command(a) == "fibreflow sweep runs/sweeps/table4.toml --out /tmp/x --engine lammps --seeds 1,2,3 --jobs 2"
+    a = build_parser().parse_args(["sweep", "s.toml", "--np", "2"])
+    assert _sweep_command(a) == "fibreflow sweep s.toml --np 2"
+
+
 def test_a_killed_sweep_stops_its_runs_at_a_checkpoint_and_resumes(tmp_path):
     """kill (SIGTERM) of `fibreflow sweep`: no new run starts, the running one is stopped (its own
     session, so it must be told) and keeps its checkpoint, nothing is left running; the sweep run
