@@ -171,6 +171,21 @@ def _restart_ok(path: Path, engine: str) -> bool:
     return True
 
 
+def _beside_ok(path: Path, step: int) -> bool:
+    """A file written beside a restart file is there and, where it says its step (LAMMPS's rigid
+    bodies, FILE.rigid: "... on timestep N"), of the restart's step: fix rigid/small writes it only
+    once its bodies are set up, and an older file of the same name would put them back where they
+    were then (runs before 2026-12-17 could leave one, templates/pour_steps.lmp.j2)."""
+    if not path.is_file():
+        return False
+    if path.suffix == ".rigid":
+        with open(path, errors="replace") as f:
+            head = f.readline()
+        m = re.search(r"on timestep (\d+)", head)
+        return m is not None and int(m.group(1)) == step
+    return True
+
+
 def rotate_checkpoint(rundir: Path) -> None:
     """Before a new restart file is written over the older of the two: the newest checkpoint becomes
     the previous one (its restart file is the other, kept), so a kill at any moment, or a restart
@@ -197,7 +212,7 @@ def resumable_checkpoint(rundir: Path, scene_toml: str, engine: str, suffixes: t
     why = []
     for name in names:
         state = check_checkpoint(read_json(rundir / name), RESTART_FILES[engine], where=str(rundir / name))
-        if all(_restart_ok(rundir / (state["file"] + x), engine) if not x else (rundir / (state["file"] + x)).is_file()
+        if all(_restart_ok(rundir / (state["file"] + x), engine) if not x else _beside_ok(rundir / (state["file"] + x), state["step"])
                for x in suffixes):
             if why:  # the unusable newest is set aside, so that the next rotation keeps this good one
                 os.replace(rundir / CHECKPOINT, rundir / "checkpoint.bad.json")
@@ -206,7 +221,8 @@ def resumable_checkpoint(rundir: Path, scene_toml: str, engine: str, suffixes: t
                     log(f"{rundir}: {why[0]} (kept as checkpoint.bad.json); going on from the previous checkpoint "
                         f"({state['file']}, step {state['step']})")
             return state
-        why.append(f"{name} names {state['file']}, which is missing or unreadable")
+        why.append(f"{name} names {state['file']}, which is missing or unreadable, or whose companion files are not "
+                   f"of its step {state['step']}")
     raise RunFileError(f"{rundir}: " + "; ".join(why) + "; no checkpoint is usable: use --force to start over")
 
 

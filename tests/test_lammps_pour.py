@@ -352,3 +352,23 @@ def test_on_two_ranks_a_streams_waiting_fibres_are_not_ghosts(tmp_path, model):
     parked_near = int((np.abs(parked[:, axis]) < cut).sum())
     assert parked_near > released, "the test needs more parked atoms by the boundary than released ones"
     assert _ghosts_max(tmp_path / "two" / "log.lammps") <= released
+
+
+def test_a_rigid_streams_checkpoint_right_after_an_entry_keeps_its_own_bodies(tmp_path):
+    """fix rigid/small writes its bodies beside a restart (FILE.rigid) only once they are set up; at
+    a check where fibres enter, the bodies are made anew just before the checkpoint. Each kept
+    checkpoint's body file must be of its own step and hold every fibre in (before the fix, one
+    from an earlier checkpoint was left there and a resume put the bodies back where they were)."""
+    raw = pour_scene(count=60, model="rigid").to_dict()
+    raw["pour"].update({"fill": "stream", "arrival_rate": 8000.0})
+    raw["run"].update({"max_time": 0.3, "check_interval": 0.01, "checkpoint_interval": 0.01,
+                       "allow_partial_fill": True})
+    out = run_scene(resolve(raw), tmp_path)
+    assert out["status"] == "max_time"
+    after_entry = 0
+    for name in ("checkpoint.json", "checkpoint.prev.json"):
+        ck = json.loads((tmp_path / name).read_text())
+        head = (tmp_path / (ck["file"] + ".rigid")).read_text().splitlines()
+        assert head[0].endswith(f"{len(ck['entered'])} bodies on timestep {ck['step']}"), (name, head[0], ck["step"])
+        after_entry += ck["last_release_step"] == ck["step"]
+    assert after_entry, "neither kept checkpoint came right after an entry: the test would not see the fault"

@@ -242,3 +242,24 @@ def test_a_cut_or_foreign_dump_and_a_truncated_results_file_are_clear_errors(tmp
     (x / "results.h5").write_bytes(h5[:1000])
     r = subprocess.run(cli + ["plot", str(x)], capture_output=True, text=True)
     assert r.returncode == 2 and "results.h5" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_rigid_body_file_of_another_step_is_not_resumed_from(tmp_path):
+    """The newest checkpoint's restart.b.rigid is of an older step (a run before 2026-12-17 could
+    leave one): the previous checkpoint, whose files are of its own step, is taken, and said so."""
+    from fibreflow.rundir import resumable_checkpoint
+
+    s = pour_scene()
+    (tmp_path / "scene.toml").write_text(s.to_toml())
+    for letter, step, rigid_step in (("a", 100, 100), ("b", 200, 150)):
+        (tmp_path / f"restart.{letter}").write_bytes(b"LammpS RestartT" + b"\0" * 64)
+        (tmp_path / f"restart.{letter}.rigid").write_text(
+            f"# fix rigid mass, COM, inertia tensor info for 3 bodies on timestep {rigid_step}\n\n3\n")
+    newest = good_checkpoint("restart.b") | {"step": 200}
+    prev = good_checkpoint("restart.a") | {"step": 100}
+    (tmp_path / "checkpoint.json").write_text(json.dumps(newest))
+    (tmp_path / "checkpoint.prev.json").write_text(json.dumps(prev))
+    said = []
+    state = resumable_checkpoint(tmp_path, s.to_toml(), "lammps", ("", ".rigid"), log=said.append)
+    assert state["file"] == "restart.a" and state["step"] == 100
+    assert said and "not of its step 200" in said[0]
