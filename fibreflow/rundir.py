@@ -37,7 +37,7 @@ OURS = re.compile(r"(in\.lammps|data\.fibres|rigid_bodies\.txt|rigid_parked\.txt
                   r"scene\.toml|summary\.json|plan\.json|result\.json|checkpoint(\.prev|\.bad)?\.json|run\.json|"
                   r"dump\.lammpstrj|final\.dump|snapshot\.(png|jpg)|results\.h5(\.tmp)?|run\.out|peak_mb\.\d+|"
                   r"restart\.[ab](\.rigid|\.npz)?|release\.tmp(\.rigid)?|(log\.)?resume\d+\.lammps|pour_\w+\.lmp|"
-                  r"(bend|torsion)_\w+\.txt|(orientation|packing_vs_time|profiles|bed_side)\.png|"
+                  r"(bend|torsion)_\w+\.txt|(orientation|packing_vs_time|profiles|bed_side)\.png|orientation\.csv|"
                   r"\..+\.tmp|\.snapshot\.tmp\.png|\..*\.npz\.tmp)")
 
 

@@ -104,7 +104,15 @@ def test_a_small_sweep_runs_skips_what_is_done_records_a_failure_and_collects(tm
     assert subprocess.run(cli + ["collect", str(d), "--keep", str(kept)], capture_output=True, text=True).returncode == 0
     # what a reader needs, small: the sweep, the CSVs, each run's scene and summary, no dumps
     assert {p.name for p in kept.iterdir()} >= {"sweep.toml", "base_scene.toml", "runs.csv", "cases.csv", "ok_s1"}
-    assert {p.name for p in (kept / "ok_s1").iterdir()} == {"scene.toml", "summary.json"}
+    assert {p.name for p in (kept / "ok_s1").iterdir()} == {"scene.toml", "summary.json", "orientation.csv"}
+    # the kept histogram is the run's own, and it is what a later compare draws from
+    from fibreflow.studies.collect import read_histogram
+    import h5py
+    import numpy as np
+    with h5py.File(d / "ok_s1" / "results.h5") as h5:
+        edges, dens = h5["orientation/hist_edges_deg"][()], h5["orientation/hist_density"][()]
+    k_edges, k_dens = read_histogram(kept / "ok_s1")
+    assert np.allclose(k_edges, edges, rtol=1e-6) and np.allclose(k_dens, dens, rtol=1e-7) and dens.sum() > 0
     cases = {c["case"]: c for c in csv.DictReader(open(d / "cases.csv"))}
     runs = [x for x in csv.DictReader(open(d / "runs.csv")) if x["case"] == "ok"]
     vf = [float(x["vf_sensor"]) for x in runs]
@@ -117,6 +125,17 @@ def test_a_small_sweep_runs_skips_what_is_done_records_a_failure_and_collects(tm
     row = next(l for l in report.splitlines() if l.startswith("| ok |"))
     assert f"| {sum(vf) / 2:.3f} ± " in row and "| 0.525 | table4 |" in row and "| 0.461 |" in row
     assert (d / "packing_vs_aspect_ratio.png").exists() and "whole bed packs looser" in report
+    # on another machine (runs/out is not tracked): the kept runs copied back are done, not run again,
+    # and the sweep collects and compares to the same table from them
+    import shutil
+    shutil.copytree(kept, tmp_path / "elsewhere" / "sw")
+    again = subprocess.run(cli + ["sweep", str(p), "--out", str(tmp_path / "elsewhere")], capture_output=True,
+                           text=True, timeout=600)
+    assert "4 already finished or failed, 0 to run" in again.stdout, again.stdout + again.stderr
+    e = tmp_path / "elsewhere" / "sw"
+    assert subprocess.run(cli + ["compare", str(e)], capture_output=True, text=True).returncode == 0
+    assert next(l for l in (e / "report.md").read_text().splitlines() if l.startswith("| ok |")) == row
+    assert next(csv.DictReader(open(e / "cases.csv")))["vf_sensor"] == next(csv.DictReader(open(d / "cases.csv")))["vf_sensor"]
 
 
 def test_the_confidence_interval_of_known_values():
@@ -166,8 +185,8 @@ def test_a_sweep_runs_as_a_slurm_job_array(tmp_path):
     kept = tmp_path / "kept"
     assert subprocess.run(cli + ["collect", str(d), "--keep", str(kept)], capture_output=True, text=True).returncode == 0
     # what a reader needs, small: the sweep, the CSVs, each run's scene and summary, no dumps
-    assert {p.name for p in kept.iterdir()} >= {"sweep.toml", "base_scene.toml", "runs.csv", "cases.csv", "ok_s1"}
-    assert {p.name for p in (kept / "ok_s1").iterdir()} == {"scene.toml", "summary.json"}
+    assert {p.name for p in kept.iterdir()} >= {"sweep.toml", "base_scene.toml", "runs.csv", "cases.csv", "base_s1"}
+    assert {p.name for p in (kept / "base_s1").iterdir()} == {"scene.toml", "summary.json", "orientation.csv"}
     assert len(list(csv.DictReader(open(d / "runs.csv")))) == 2
 
 

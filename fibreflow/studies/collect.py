@@ -7,6 +7,8 @@ import math
 import statistics
 from pathlib import Path
 
+import numpy as np
+
 from .. import rundir as rd
 from .pool import SWEEP_FILE, run_dir, state_of
 from .sweep import ci95_half, load_sweep
@@ -58,6 +60,8 @@ def write_csv(path: Path, rows: list[dict]) -> None:
 #: what of a sweep directory is kept with its results (small text and pictures; no dumps, restarts)
 KEEP_TOP = ("sweep.toml", "base_scene.toml", "runs.csv", "cases.csv", "report.md")
 KEEP_RUN = ("scene.toml", "summary.json")
+#: a kept run's orientation histogram (from results.h5, which is not kept): what compare's plots need
+KEPT_HISTOGRAM = "orientation.csv"
 
 
 def keep(sweep_dir: Path, dest: Path) -> int:
@@ -82,4 +86,31 @@ def keep(sweep_dir: Path, dest: Path) -> int:
                 (dest / d.name).mkdir(exist_ok=True)
                 shutil.copyfile(d / name, dest / d.name / name)
                 n += 1
+        hist = read_histogram(d)
+        if hist is not None and (dest / d.name).is_dir():
+            edges, density = hist
+            rows = ["lower_deg,upper_deg,density_per_deg"] + [f"{a:.6g},{b:.6g},{h:.8g}" for a, b, h in
+                                                                zip(edges[:-1], edges[1:], density)]
+            rd.atomic_write(dest / d.name / KEPT_HISTOGRAM, "\n".join(rows) + "\n")
+            n += 1
     return n
+
+
+def read_histogram(run: Path):
+    """(edges in deg, density in 1/deg) of a run's central-element orientation: from its results.h5,
+    else from the KEPT_HISTOGRAM of a kept run; None if it has neither."""
+    import h5py
+
+    run = Path(run)
+    try:
+        with h5py.File(run / "results.h5", "r") as h5:
+            return h5["orientation/hist_edges_deg"][()], h5["orientation/hist_density"][()]
+    except (OSError, KeyError):
+        pass
+    try:
+        a = np.loadtxt(run / KEPT_HISTOGRAM, delimiter=",", skiprows=1, ndmin=2)
+    except (OSError, ValueError):
+        return None
+    if a.shape[0] == 0 or a.shape[1] != 3:
+        return None
+    return np.append(a[:, 0], a[-1, 1]), a[:, 2]

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import rundir as rd
+from .collect import read_histogram
 from .pool import SWEEP_FILE, run_dir
 from .sweep import ci95_half, load_sweep
 
@@ -258,7 +259,6 @@ def _save(fig, path: Path) -> Path:
 
 
 def _plots(sweep_dir: Path, cases: list[dict], rows: list[dict]) -> list[Path]:
-    import h5py
     import matplotlib
 
     matplotlib.use("Agg")
@@ -283,13 +283,7 @@ def _plots(sweep_dir: Path, cases: list[dict], rows: list[dict]) -> list[Path]:
     out.append(_save(fig, sweep_dir / "packing_vs_aspect_ratio.png"))
     fig, ax = plt.subplots(figsize=(6, 4))
     for c in cases:
-        hs = []
-        for d in c["dirs"]:
-            try:
-                with h5py.File(d / "results.h5") as h5:
-                    hs.append((h5["orientation/hist_edges_deg"][()], h5["orientation/hist_density"][()]))
-            except (OSError, KeyError):
-                pass
+        hs = [h for h in map(read_histogram, c["dirs"]) if h is not None]  # results.h5, or a kept run's csv
         if hs:
             ax.stairs(np.mean([h for _, h in hs], axis=0), hs[0][0], label=f"{c['case']} ({c['engine']})")
     x = np.linspace(0, 90, 91)
