@@ -68,6 +68,27 @@ def test_scene_decks_are_read_by_lammps(tmp_path, kind, mode, n_elem, lam):
 
 
 @pytest.mark.parametrize("kind", ["bend", "torsion", "pour"])
+def test_no_deck_keeps_a_compute_that_would_tally_the_virial_or_energies(tmp_path, kind):
+    """LAMMPS tallies the virial (and the energies) on every step on which a pressure (or potential
+    energy) compute is due, and fix halt marks its next check step on every compute that tracks
+    steps: with LAMMPS's default thermo_press and thermo_pe in place, each overlap check step
+    tallied the virial of every rigid body's atoms. Nothing in fibreflow reads either."""
+    s = make_scene(name="base_case", scene=kind, **({"pour": {"count": 5}, "vessel": {"height": 2.0}}
+                                                     if kind == "pour" else {}))
+    write_inputs(s, tmp_path)
+    lmp = new_lammps(["-log", "none", "-screen", "none", "-nocite", "-skiprun"])
+    cwd = os.getcwd()
+    try:
+        os.chdir(tmp_path)
+        lmp.file(rd.DECK)
+        ids = set(lmp.available_ids("compute"))
+    finally:
+        os.chdir(cwd)
+        lmp.close()
+    assert "ke" in ids and not ids & {"thermo_press", "thermo_pe"}, sorted(ids)
+
+
+@pytest.mark.parametrize("kind", ["bend", "torsion", "pour"])
 def test_base_case_deck_matches_reference(tmp_path, kind):
     s = make_scene(name="base_case", scene=kind)
     write_inputs(s, tmp_path)
