@@ -5,10 +5,12 @@ at --at seconds simulated; from it, the driven worker (feeding, checks, progress
 does) goes on for --span seconds under callgrind, one rank. The report splits the instructions of
 the whole worker into LAMMPS's parts (pair, neighbour lists, bonds, each fix and compute class,
 atom-style variables, dynamic groups) and the rest (the Python driver, the feeder, start-up),
-each with its share: what limits the run, from a count rather than a guess.
+each with its share: what limits the run, from a count rather than a guess. On several ranks
+(--np), each rank's file apart, and each rank's work without MPI's own calls (where a waiting rank
+polls): how evenly the ranks share the work, and the speed-up that allows.
 
     .venv/bin/python benchmarks/profile_fixes.py [--scene FILE] [--count N] [--at T] [--span S]
-        [--out DIR] [--report FILE]
+        [--np N] [--tag NAME] [--out DIR] [--report FILE]
 
 Needs valgrind (Debian's package; not a dependency of fibreflow). Callgrind runs some 50 times
 slower than the machine: a span of 0.02 s (350 automatic steps) of the 1000-fibre base case takes
@@ -39,6 +41,8 @@ PARTS = {
     "bonds (bpm/rotational)": [r"BondBPMRotational::compute\("],
 }
 STEP = r"Verlet::run\("
+# MPI's own functions (mpich): under a busy rank they are messages, under a waiting one polling
+MPI_RE = re.compile(r"^P?MPI_[A-Z]\w*$")  # the public entry points: inclusive, so counted once
 FIX_RE = re.compile(r"LAMMPS_NS::(Fix\w+)::(initial_integrate|post_integrate|pre_exchange|pre_neighbor|"
                     r"post_neighbor|pre_force|post_force|final_integrate|end_of_step|pre_reverse)\(")
 
@@ -98,6 +102,7 @@ def main() -> None:
     a.add_argument("--span", type=float, default=0.02, help="simulated seconds profiled (s)")
     a.add_argument("--out", default="runs/out/profile_fixes")
     a.add_argument("--tag", default="profiled", help="name of the profiled copy (two checkouts side by side)")
+    a.add_argument("--np", type=int, default=1, help="MPI ranks of the profiled segment")
     a.add_argument("--report")
     args = a.parse_args()
     if not shutil.which("valgrind"):
@@ -123,26 +128,43 @@ def main() -> None:
     (d / rd.SUMMARY).unlink(missing_ok=True)
     out = (d / "callgrind.out").resolve()
     plain = runner.worker_command
-    runner.worker_command = lambda *w, **kw: ["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}",
-                                              "--dump-instr=no"] + plain(*w, **kw)
+    vg = ["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}.%p", "--dump-instr=no"]
+
+    def under_valgrind(deck, log, ranks=1, plan=None):  # valgrind inside mpiexec: one file per rank
+        cmd = plain(deck, log, 1, plan)
+        return ([str(runner.bin_dir() / "mpiexec"), "-n", str(ranks)] if ranks > 1 else []) + vg + cmd
+
+    runner.worker_command = under_valgrind
     try:
-        r = driver._resume_pour(scene, d, 1, state)
+        r = driver._resume_pour(scene, d, args.np, state)
     finally:
         runner.worker_command = plain
     n = r["steps"] - state["step"]
-    total, step, rows = split(callgrind_functions(out))
-    lines = [f"# Where a LAMMPS pour's time goes ({Path(args.scene).name})", "",
-             f"{raw['pour']['count']} fibres, one rank, from the checkpoint at {state['step'] * plan_dt:.3g} s "
+    files = sorted(d.glob("callgrind.out.*"))
+    per_rank = [callgrind_functions(f) for f in files]
+    lines = [f"# Where a LAMMPS pour's time goes ({Path(args.scene).name}, {args.np} rank(s))", "",
+             f"{raw['pour']['count']} fibres, {args.np} rank(s), from the checkpoint at {state['step'] * plan_dt:.3g} s "
              f"simulated ({len(state['entered'])} fibres in): {n} steps ({args.span:g} s) driven by fibreflow under "
              f"valgrind's callgrind (instructions, not seconds: the same whatever else the machine does). "
-             f"`benchmarks/profile_fixes.py --at {args.at:g} --span {args.span:g}`.", "",
-             "| part | instructions (1e9) | share of the worker |", "|---|---|---|",
-             f"| the whole worker (start-up, restart read, Python driver, LAMMPS) | {total / 1e9:.2f} | 100% |",
-             f"| LAMMPS's steps (Verlet::run) | {step / 1e9:.2f} | {100 * step / total:.1f}% |"]
-    lines += [f"| {p} | {v / 1e9:.2f} | {100 * v / total:.1f}% |" for p, v in rows if v > 0.002 * total]
-    lines += ["", f"Per step: {step / max(n, 1) / 1e6:.1f} million instructions in LAMMPS's steps; "
-              f"outside them (start-up, the restart, the driver's Python and the feeder between chunks): "
-              f"{100 * (total - step) / total:.1f}% of the worker."]
+             f"`benchmarks/profile_fixes.py --at {args.at:g} --span {args.span:g} --np {args.np}`."]
+    for k, counts in enumerate(per_rank):
+        total, step, rows = split(counts)
+        mpi = sum(v for f, v in counts.items() if MPI_RE.search(f))
+        lines += ["", f"Rank {k}:" if len(per_rank) > 1 else "", "",
+                  "| part | instructions (1e9) | share of LAMMPS's steps |", "|---|---|---|",
+                  f"| the whole worker (start-up, restart read, Python driver, LAMMPS) | {total / 1e9:.2f} | |",
+                  f"| LAMMPS's steps (Verlet::run) | {step / 1e9:.2f} | 100% |"]
+        lines += [f"| {p} | {v / 1e9:.2f} | {100 * v / step:.1f}% |" for p, v in rows if v > 0.002 * step]
+        lines += [f"| MPI's own (its calls, waiting included: a rank that waits polls) | {mpi / 1e9:.2f} | "
+                  f"{100 * mpi / step:.1f}% |"]
+        lines += ["", f"Per step: {step / max(n, 1) / 1e6:.1f} million instructions in LAMMPS's steps, "
+                  f"{(step - mpi) / max(n, 1) / 1e6:.1f} million of them work (MPI's own left out)."]
+    if len(per_rank) > 1:
+        work = [split(c)[1] - sum(v for f, v in c.items() if MPI_RE.search(f)) for c in per_rank]
+        lines += ["", f"Work per rank (steps less MPI's own, 1e9): " + ", ".join(f"{w / 1e9:.2f}" for w in work)
+                  + f"; imbalance max/mean {max(work) / (sum(work) / len(work)):.3f}. Against one rank's work on the "
+                  "same steps (a run with --np 1), the speed-up these counts allow is (one rank's work) / "
+                  "(the busiest rank's work)."]
     emit("\n".join(lines), args.report)
 
 
