@@ -32,6 +32,7 @@ O.engines = [
          Law2_ScGeom_FrictPhys_CundallStrack()]),
     NewtonIntegrator(gravity=(0, 0, -9.81), damping=P["local_damping"], label="newton"),
     PyRunner(command="check()", iterPeriod=P["check_steps"], label="checker"),
+    PyRunner(command="audit()", iterPeriod=P["check_steps"] * 5, label="auditor"),
 ]
 O.dt = P["dt"]
 r = P["d"] / 2.0
@@ -39,7 +40,7 @@ O.materials.append(CohFrictMat(young=P["young"], poisson=P["beam_poisson"], dens
                                frictionAngle=math.atan(P["friction"]), normalCohesion=1e30, shearCohesion=1e30,
                                momentRotationLaw=True, label="node"))
 O.materials.append(FrictMat(young=P["contact_young"], poisson=1.0, density=P["density"],
-                            frictionAngle=math.atan(P["friction"]), label="conn"))
+                            frictionAngle=math.atan(P.get("conn_friction", P["friction"])), label="conn"))
 O.materials.append(FrictMat(young=P["wall_young"], poisson=1.0, density=0.0,
                             frictionAngle=math.atan(P["wall_friction"]), label="wall"))
 # a facet's contact takes twice the node's radius as its own (measured: Yade's kn), so half the modulus
@@ -121,6 +122,23 @@ def finish(status):
               open("yade_result.json", "w"))
     print(f"FIBREFLOW_END {status} steps {O.iter} fibres {len(fibres)}", flush=True)
     O.pause()
+
+
+def audit():
+    """A line of the nodes' kinetic energy: translation, spin about the fibre's axis, spin across it
+    (benchmarks/peers/yade_spin_audit.py reads these)."""
+    kt = axial = across = 0.0
+    for ids in fibres:
+        for k, i in enumerate(ids):
+            st = O.bodies[i].state
+            a = O.bodies[ids[min(k + 1, len(ids) - 1)]].state.pos - O.bodies[ids[max(k - 1, 0)]].state.pos
+            a = a / a.norm()
+            w, inertia = st.angVel, st.inertia[0]  # a node's inertia is a sphere's: isotropic
+            wa = w.dot(a)
+            kt += 0.5 * st.mass * st.vel.squaredNorm()
+            axial += 0.5 * inertia * wa * wa
+            across += 0.5 * inertia * (w.squaredNorm() - wa * wa)
+    print(f"AUDIT {O.time!r} {len(fibres)} {kt!r} {axial!r} {across!r}", flush=True)
 
 
 def check():

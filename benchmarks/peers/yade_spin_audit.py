@@ -1,0 +1,66 @@
+"""Where the Yade peer's beds keep their energy (docs/bench.md, "Status of the Yade peer"): a few
+fibres of a scene poured on Yade (the peer's own deck, yade_pour.py) three times, with friction
+everywhere, with none between connections, and with none at the walls, printing over time the
+nodes' kinetic energy of translation, of spin about the fibre's axis and of spin across it.
+
+    .venv/bin/python benchmarks/peers/yade_spin_audit.py [SCENE.toml] [--count 10] [--max-time 1.5]
+        [--out runs/out/yade_spin_audit]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import yade as peer  # noqa: E402  (benchmarks/peers/yade.py, beside this file)
+from fibreflow.scene import load_scene, resolve  # noqa: E402
+
+VARIANTS = {"friction everywhere": {}, "no friction between connections": {"conn_friction": 0.0},
+            "no friction at the walls": {"wall_friction": 0.0}}
+
+
+def main() -> None:
+    a = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    a.add_argument("scene", nargs="?", default=str(Path(__file__).parents[2] / "runs" / "table3_flexible_l20_fast.toml"))
+    a.add_argument("--count", type=int, default=10)
+    a.add_argument("--max-time", type=float, default=1.5)
+    a.add_argument("--out", default="runs/out/yade_spin_audit")
+    args = a.parse_args()
+    if shutil.which("yade") is None:
+        raise SystemExit("yade is not installed (apt-get install -y yade)")
+    raw = load_scene(args.scene).to_dict()
+    raw["pour"]["count"] = args.count
+    raw["run"]["max_time"] = args.max_time
+    p = peer.params(resolve(raw), 1, args.count)
+
+    def one(item):
+        label, over = item
+        d = Path(args.out) / label.replace(" ", "_")
+        d.mkdir(parents=True, exist_ok=True)
+        (d / "params.json").write_text(json.dumps({**p, **over}))
+        shutil.copyfile(Path(__file__).parent / "yade_pour.py", d / "yade_pour.py")
+        r = subprocess.run(["yade", "-n", "-x", "yade_pour.py"], cwd=d, capture_output=True, text=True,
+                           env={**os.environ, "FIBREFLOW_YADE_PARAMS": "params.json", "OMP_NUM_THREADS": "1"})
+        rows = [list(map(float, l.split()[1:])) for l in r.stdout.splitlines() if l.startswith("AUDIT")]
+        return label, rows
+
+    with ThreadPoolExecutor(max_workers=len(VARIANTS)) as ex:
+        results = list(ex.map(one, VARIANTS.items()))
+    print(f"# The Yade peer's node energies ({Path(args.scene).name}, {args.count} fibres)\n")
+    print("| variant | t (s) | fibres in | translation (J) | spin about the axis (J) | spin across the axis (J) |")
+    print("|---|---|---|---|---|---|")
+    for label, rows in results:
+        for t, nf, kt, ax, ac in rows[::max(1, len(rows) // 6)] + rows[-1:]:
+            print(f"| {label} | {t:.2f} | {nf:.0f} | {kt:.2e} | {ax:.2e} | {ac:.2e} |")
+
+
+if __name__ == "__main__":
+    main()
