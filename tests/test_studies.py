@@ -74,6 +74,18 @@ def test_a_subset_of_engines_and_seeds_keeps_the_directory_names(tmp_path):
         subset(sw, None, [4])
 
 
+def test_runs_go_seed_by_seed_and_the_costliest_first_within_a_seed(tmp_path):
+    """Every case's first seed before any second seed; within a seed the run of more fibres first (a
+    sweep spread over several sessions should start its long runs while the machine is there)."""
+    from fibreflow.studies.pool import run_cost_s, run_order
+
+    sw = load_sweep(sweep_file(tmp_path, 'seeds = [1, 2]\n[zip]\n"pour.count" = [5, 9]\n'))
+    order = [(r.seed, r.scene["pour"]["count"]) for r, _ in run_order(sw, [(r, None) for r in sw.runs])]
+    assert order == [(1, 9), (1, 5), (2, 9), (2, 5)]
+    costs = {r.scene["pour"]["count"]: run_cost_s(r) for r in sw.runs}
+    assert costs[9] == pytest.approx(costs[5] * 9 / 5)
+
+
 @pytest.mark.parametrize("body,fragment", [
     ('seeds = [1, 1]\n', "a seed is repeated"),
     ('[grid]\n"fibre.colour" = [1]\n', "'fibre.colour' is not a scene key"),

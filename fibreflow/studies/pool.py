@@ -38,19 +38,30 @@ def state_of(d: Path) -> str:
     return "started" if (d / rd.CHECKPOINT).exists() or (d / rd.PREV_CHECKPOINT).exists() else "new"
 
 
+def run_cost_s(run) -> float:
+    """Upper bound of one run's cost in core-seconds (to its max_time at the engine's measured speed)."""
+    from ..plan.fibre import fibre_spec
+
+    sc = run.scene
+    n = sc["pour"]["count"] if sc.kind == "pour" else 1
+    dt = sc["run"]["timestep"] if sc["run"]["timestep"] != "auto" else 5e-5
+    steps = sc["run"]["max_time"] / dt if sc.kind == "pour" else 2e5
+    return n * steps / FIBRE_STEPS_PER_S[run.engine] * (fibre_spec(sc).bodies_per_fibre / 3)
+
+
 def estimate_s(sweep: Sweep) -> float:
     """Upper bound of the sweep's cost in core-seconds (every run to its max_time)."""
     from ..engines import engine  # noqa: F401  (engines import only when run)
-    from ..plan.fibre import fibre_spec
 
-    total = 0.0
-    for r in sweep.runs:
-        sc = r.scene
-        n = sc["pour"]["count"] if sc.kind == "pour" else 1
-        dt = sc["run"]["timestep"] if sc["run"]["timestep"] != "auto" else 5e-5
-        steps = sc["run"]["max_time"] / dt if sc.kind == "pour" else 2e5
-        total += n * steps / FIBRE_STEPS_PER_S[r.engine] * (fibre_spec(sc).bodies_per_fibre / 3)
-    return total
+    return sum(run_cost_s(r) for r in sweep.runs)
+
+
+def run_order(sweep: Sweep, todo: list) -> list:
+    """Every case's first seed first, so that a sweep stopped half-way has seen every case; within a
+    seed the costliest runs first, so that the long ones start while the machine is there (a sweep
+    that goes on over several sessions loses the runs cut short at the end of each) and the pool's
+    last runs are short ones."""
+    return sorted(todo, key=lambda rd_: (sweep.seeds.index(rd_[0].seed), -run_cost_s(rd_[0])))
 
 
 def prepare(sweep: Sweep, out: Path) -> list[tuple[object, Path]]:
@@ -81,8 +92,7 @@ def run_pool(sweep: Sweep, out: Path, jobs: int = 1, ranks: int = 1, retry_faile
     """Run every run of the sweep that is not done; returns {state: count} at the end."""
     todo = [(r, d) for r, d in prepare(sweep, out)
             if state_of(d) in ("new", "started") or (retry_failed and state_of(d) == "failed")]
-    # every case's first seed first, so that a sweep stopped half-way has seen every case
-    todo.sort(key=lambda rd_: sweep.seeds.index(rd_[0].seed))
+    todo = run_order(sweep, todo)
     done0 = len(sweep.runs) - len(todo)
     log(f"sweep {sweep.name}: {len(sweep.runs)} runs, {done0} already finished or failed, {len(todo)} to run "
         f"on {jobs} worker(s) of {ranks} rank(s)")
