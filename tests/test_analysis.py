@@ -1,5 +1,6 @@
 """Analysis against exact geometry: volume shares, a lattice of cylinders, known orientations."""
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -164,3 +165,40 @@ def test_a_fibre_above_the_bed_does_not_raise_its_height():
     ff = frame(fibres)
     assert list(in_bed(ff)) == [True, True, True, False]
     assert bed_height(ff) == pytest.approx(1.5 * d)
+
+
+def test_the_analysis_reads_each_dump_frame_once(tmp_path, monkeypatch):
+    """Reading a frame is most of an analysis (MDAnalysis parses the text dump line by line): the
+    series takes each frame's step from the frame it measures, not from a second pass over the dump,
+    and the steps are the dump's own."""
+    from MDAnalysis.coordinates.LAMMPS import DumpReader
+
+    from fibreflow.analysis.analyse import analyse
+    from fibreflow.run import run_scene
+    from fibreflow.scene import resolve
+
+    from .conftest import pour_scene
+
+    raw = pour_scene(count=6).to_dict()
+    raw.update(engine="reference")
+    raw["run"].update(max_time=0.7, allow_partial_fill=True)
+    run_scene(resolve(raw), tmp_path)
+    text = (tmp_path / "dump.lammpstrj").read_text().splitlines()
+    steps = [int(text[i + 1]) for i, line in enumerate(text) if line == "ITEM: TIMESTEP"]
+    assert len(steps) >= 3
+    reads = []
+    plain = DumpReader._read_next_timestep
+
+    def counted(self, *a, **kw):
+        reads.append(Path(self.filename).name)
+        return plain(self, *a, **kw)
+
+    monkeypatch.setattr(DumpReader, "_read_next_timestep", counted)
+    analyse(tmp_path)
+    # the Universe reads its first frame when it opens and again when the analysis rewinds to it,
+    # then every frame once (a second pass for the steps read them all again: 10 reads of 3 frames)
+    assert reads.count("dump.lammpstrj") <= len(steps) + 2, reads
+    import h5py
+
+    with h5py.File(tmp_path / "results.h5") as h5:
+        assert h5["series/step"][()].tolist() == steps

@@ -72,7 +72,7 @@ def analyse(rundir: Path, every_frame: bool = True) -> dict:
     if every_frame and (rundir / rd.DUMP).exists() and (rundir / rd.DUMP).stat().st_size:
         su = universe(rundir / rd.DUMP, dt)
         series = PackingFraction(su, **opts).run()
-        steps = np.array([ts.data["step"] for ts in su.trajectory])
+        steps = series.results.steps
 
     import h5py
 

@@ -92,7 +92,7 @@ class PackingFraction(AnalysisBase):
     grid points (spacing ``spacing``, ``grids`` grids with offsets jittered from ``seed``) inside any
     fibre, with the scatter of the grids as its uncertainty (standard error of their mean).
 
-    results: bed_height, vf_bed, vf_sensor, vf_sensor_err, vf_sensor_grids (frames x grids),
+    results: bed_height, vf_bed, vf_sensor, vf_sensor_err, vf_sensor_grids (frames x grids), steps,
     n_points (per grid, last frame)."""
 
     def __init__(self, universe, *, d, n_elem, R, spacing, cell_radius_fraction=0.5, cell_z=(0.25, 0.75),
@@ -106,7 +106,7 @@ class PackingFraction(AnalysisBase):
 
     def _prepare(self):
         self.offsets = self.rng.uniform(0.0, self.h, (self.grids, 3))  # the same jitter for every frame
-        self._H, self._bed, self._cell = [], [], []
+        self._H, self._bed, self._cell, self._steps = [], [], [], []
         self.results.n_points = 0
 
     def _single_frame(self):
@@ -120,6 +120,7 @@ class PackingFraction(AnalysisBase):
             vals.append(v)
             counts.append(n)
         self._H.append(H)
+        self._steps.append(int(self._ts.data["step"]))  # the dump's own step: no second pass to read it
         self._bed.append(bed_fraction(ff, self.R, H))
         self._cell.append(vals)
         self.results.n_points = int(np.mean(counts))
@@ -132,6 +133,7 @@ class PackingFraction(AnalysisBase):
         self.results.vf_sensor = cell.mean(axis=1)
         self.results.vf_sensor_err = cell.std(axis=1, ddof=1) / math.sqrt(cell.shape[1])
         self.results.times = np.array(self.times)
+        self.results.steps = np.array(self._steps, dtype=np.int64)
 
 
 def profiles(ff: FibreFrame, R: float, H: float, spacing: float, bins: int, offset: np.ndarray) -> dict:
