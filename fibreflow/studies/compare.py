@@ -136,8 +136,9 @@ def trends(cases: list[dict]) -> list[str]:
                 (a3, h3), (a5, h5) = m(three), m(five)
                 h = math.hypot(h3, h5)
                 ok = abs(a5 - a3) <= h if math.isfinite(h) else abs(a5 - a3) < 0.01
+                spread = f"± {h:.3f}" if math.isfinite(h) else "(one seed each: no interval; within 0.01 counts as no trend)"
                 verdict(f"n_elem 5 shows no clear trend against 3 (lambda {lam:g}, {eng})", ok,
-                        f"{a5:.3f} against {a3:.3f}; difference {a5 - a3:+.3f} ± {h:.3f}")
+                        f"{a5:.3f} against {a3:.3f}; difference {a5 - a3:+.3f} {spread}")
         for (model, n, lam, varied), name, want in (
                 (("flexible", 3, 20.0, "friction"), "lower friction packs denser", "falls"),
                 (("rigid", 1, 30.0, "friction"), "lower friction packs denser (rigid lambda 30)", "falls"),
