@@ -147,9 +147,11 @@ def main() -> None:
              f"simulated ({len(state['entered'])} fibres in): {n} steps ({args.span:g} s) driven by fibreflow under "
              f"valgrind's callgrind (instructions, not seconds: the same whatever else the machine does). "
              f"`benchmarks/profile_fixes.py --at {args.at:g} --span {args.span:g} --np {args.np}`."]
+    work = []  # per rank: LAMMPS's steps less MPI's own calls
     for k, counts in enumerate(per_rank):
         total, step, rows = split(counts)
         mpi = sum(v for f, v in counts.items() if MPI_RE.search(f))
+        work.append(step - mpi)
         lines += ["", f"Rank {k}:" if len(per_rank) > 1 else "", "",
                   "| part | instructions (1e9) | share of LAMMPS's steps |", "|---|---|---|",
                   f"| the whole worker (start-up, restart read, Python driver, LAMMPS) | {total / 1e9:.2f} | |",
@@ -160,7 +162,6 @@ def main() -> None:
         lines += ["", f"Per step: {step / max(n, 1) / 1e6:.1f} million instructions in LAMMPS's steps, "
                   f"{(step - mpi) / max(n, 1) / 1e6:.1f} million of them work (MPI's own left out)."]
     if len(per_rank) > 1:
-        work = [split(c)[1] - sum(v for f, v in c.items() if MPI_RE.search(f)) for c in per_rank]
         lines += ["", f"Work per rank (steps less MPI's own, 1e9): " + ", ".join(f"{w / 1e9:.2f}" for w in work)
                   + f"; imbalance max/mean {max(work) / (sum(work) / len(work)):.3f}. Against one rank's work on the "
                   "same steps (a run with --np 1), the speed-up these counts allow is (one rank's work) / "

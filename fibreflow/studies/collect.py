@@ -81,7 +81,7 @@ def keep(sweep_dir: Path, dest: Path) -> int:
         shutil.copyfile(png, dest / png.name)
         n += 1
     # the runs that ended (a summary: done or failed); one not run or cut short has nothing to read
-    for d in sorted(p for p in sweep_dir.iterdir() if p.is_dir() and (p / "summary.json").is_file()):
+    for d in sorted(p for p in sweep_dir.iterdir() if p.is_dir() and (p / rd.SUMMARY).is_file()):
         for name in KEEP_RUN:
             if (d / name).is_file():
                 (dest / d.name).mkdir(exist_ok=True)

@@ -177,8 +177,7 @@ def emit_slurm(sweep: Sweep, out: Path, ranks: int = 1, mem_mb: int = 2048, hour
     dirs = prepare(sweep, out)
     base = (Path(out) / sweep.name).resolve()
     rd.atomic_write(base / "runs.list", "".join(f"{d.resolve()}\n" for _, d in dirs))
-    worst = max(estimate_s(Sweep(sweep.name, sweep.path, sweep.base, sweep.seeds, sweep.engines, "", [r]))
-                for r in sweep.runs) / ranks
+    worst = max(run_cost_s(r) for r in sweep.runs) / ranks
     limit = hours * 3600 if hours else max(600.0, 1.5 * worst)
     h, rem = divmod(int(limit), 3600)
     text = environment().get_template("slurm_array.sh.j2").render(
