@@ -117,9 +117,11 @@ def _print_packing(s: dict) -> None:
 def _cmd_analyse(a) -> int:
     from .analysis.analyse import analyse
 
+    if a.jobs < 1:
+        raise SceneError(f"--jobs = {a.jobs}: allowed: integers >= 1")
     for d in a.dirs:
         try:
-            s = analyse(Path(d), every_frame=not a.last)
+            s = analyse(Path(d), every_frame=not a.last, workers=a.jobs)
         except (OSError, ValueError) as e:
             raise SceneError(str(e)) from None
         print(f"{d}:")
@@ -260,6 +262,8 @@ def build_parser() -> argparse.ArgumentParser:
     q = sub.add_parser("analyse", help="packing fraction, profiles and orientation of run directories")
     q.add_argument("dirs", nargs="+")
     q.add_argument("--last", action="store_true", help="the final state only, not every dump frame")
+    q.add_argument("--jobs", type=int, default=len(os.sched_getaffinity(0)),
+                   help="processes the dump's frames are split over (default: this machine's usable cores)")
     q.set_defaults(func=_cmd_analyse)
     q = sub.add_parser("sweep", help="run a sweep file: one run directory per case, engine and seed")
     q.add_argument("file")

@@ -4,6 +4,8 @@ reference engine's are elements with the end points of their axes. Everything th
 cuts or names these columns asks this module."""
 from __future__ import annotations
 
+import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -79,36 +81,88 @@ def truncate(path: Path, before_step: int) -> int:
     return frames
 
 
-def verify(path: Path, n_atoms: int | None = None) -> int:
-    """The number of frames of a dump file, each whole and (if given) of ``n_atoms`` rows; a frame cut
-    short or of another size is a RunFileError naming the file and the step."""
+@dataclass(frozen=True)
+class Frame:
+    """Where one frame of a dump file lies: its step, row count, box bounds (3 x 2), column names,
+    and the byte range [start, end) of its rows (whole lines)."""
+    step: int
+    n: int
+    box: np.ndarray
+    columns: list
+    start: int
+    end: int
+
+
+def index(path: Path, n_atoms: int | None = None) -> list[Frame]:
+    """Every frame of a dump file, each checked whole: its header complete, exactly n rows of as many
+    fields as it has columns, and (if given) of ``n_atoms`` rows. A frame cut short or of another size
+    is a RunFileError naming the file and the step. One pass of C-level byte searches (no Python
+    loop over rows): what the analysis and ``verify`` read the dump through."""
     from .errors import RunFileError
 
     path = Path(path)
     try:
-        lines = path.read_text().splitlines()
-    except (OSError, UnicodeDecodeError) as e:
+        buf = path.read_bytes()
+    except OSError as e:
         raise RunFileError(f"{path}: cannot be read as a dump: {e}") from None
-    i, frames = 0, 0
-    while i < len(lines):
-        if lines[i] != "ITEM: TIMESTEP":
-            raise RunFileError(f"{path}: line {i + 1} is not the start of a frame: not a dump fibreflow wrote")
+    frames, pos, line = [], 0, 1
+    while pos < len(buf):
+        if not buf.startswith(b"ITEM: TIMESTEP\n", pos):
+            raise RunFileError(f"{path}: line {line} is not the start of a frame: not a dump fibreflow wrote")
+        head, rows_at = [], pos
+        for _ in range(9):
+            nl = buf.find(b"\n", rows_at)
+            if nl < 0:
+                break
+            head.append(buf[rows_at:nl])
+            rows_at = nl + 1
         try:
-            step, n = int(lines[i + 1]), int(lines[i + 3])
-            cols = lines[i + 8]
-        except (IndexError, ValueError):
-            raise RunFileError(f"{path}: the frame at line {i + 1} is cut short (its header is incomplete); "
+            step, n = int(head[1]), int(head[3])
+            box = np.array([[float(v) for v in h.split()[:2]] for h in head[5:8]])
+            cols = head[8].decode().split()[2:]
+            if box.shape != (3, 2) or not head[8].startswith(b"ITEM: ATOMS"):
+                raise ValueError
+        except (IndexError, ValueError, UnicodeDecodeError):
+            raise RunFileError(f"{path}: the frame at line {line} is cut short (its header is incomplete); "
                                "a run killed while writing it resumes with `fibreflow run DIR`") from None
-        rows = lines[i + 9:i + 9 + n]
-        width = len(cols.split()) - 2
-        if len(rows) < n or any(len(r.split()) != width for r in rows):
-            raise RunFileError(f"{path}: the frame of step {step} is cut short ({sum(len(r.split()) == width for r in rows)}"
-                               f" of {n} whole rows); a run killed while writing it resumes with `fibreflow run DIR`")
+        nxt = buf.find(b"ITEM: TIMESTEP\n", rows_at)
+        end = len(buf) if nxt < 0 else nxt
+        block = buf[rows_at:end]
+        whole = block.count(b"\n")
+        # fields per row: single spaces between them is what both engines write (a C count); anything
+        # else (a peer's dump) is split to be sure
+        spaced = block.count(b" ") == n * (len(cols) - 1)
+        if whole != n or (n and not block.endswith(b"\n")) or not (spaced or len(block.split()) == n * len(cols)):
+            good = sum(len(r.split()) == len(cols) for r in block.split(b"\n")[:n])
+            raise RunFileError(f"{path}: the frame of step {step} is cut short ({good} of {n} whole rows); "
+                               "a run killed while writing it resumes with `fibreflow run DIR`")
         if n_atoms is not None and n != n_atoms:
             raise RunFileError(f"{path}: the frame of step {step} holds {n} of the run's {n_atoms} atoms (or "
                                "elements): not this run's dump")
-        i += 9 + n
-        frames += 1
+        frames.append(Frame(step, n, box, cols, rows_at, end))
+        pos, line = end, line + 9 + n
     if not frames:
         raise RunFileError(f"{path}: no frame")
     return frames
+
+
+def rows(buf, frame: Frame) -> np.ndarray:
+    """The rows of one indexed frame as an (n, columns) float array, parsed in C. ``buf``: the file's
+    bytes (or an mmap of it)."""
+    from .errors import RunFileError
+
+    try:
+        with warnings.catch_warnings():  # older numpy warns where newer raises
+            warnings.simplefilter("error", DeprecationWarning)
+            data = np.fromstring(bytes(buf[frame.start:frame.end]).decode("ascii", "replace"), sep=" ")
+    except (ValueError, DeprecationWarning):  # a field that is not a number
+        data = np.zeros(0)
+    if data.size != frame.n * len(frame.columns):
+        raise RunFileError(f"the dump frame of step {frame.step} does not read as {frame.n} rows of "
+                           f"{len(frame.columns)} numbers")
+    return data.reshape(frame.n, len(frame.columns))
+
+
+def verify(path: Path, n_atoms: int | None = None) -> int:
+    """The number of frames of a dump file, each whole and (if given) of ``n_atoms`` rows (``index``)."""
+    return len(index(path, n_atoms))

@@ -50,5 +50,5 @@ def run_scene(scene: Scene, out: Path, ranks: int = 1, force: bool = False, log=
             summary["snapshot"] = snapshot(out, summary["status"], summary.get("simulated_time", 0.0)).name
             rd.write_json(out / rd.SUMMARY, summary)
         if summary["status"] != "failed":
-            summary.update(analyse(out))
+            summary.update(analyse(out, workers=ranks))  # the cores the run was given
     return summary

@@ -167,38 +167,130 @@ def test_a_fibre_above_the_bed_does_not_raise_its_height():
     assert bed_height(ff) == pytest.approx(1.5 * d)
 
 
-def test_the_analysis_reads_each_dump_frame_once(tmp_path, monkeypatch):
-    """Reading a frame is most of an analysis (MDAnalysis parses the text dump line by line): the
-    series takes each frame's step from the frame it measures, not from a second pass over the dump,
-    and the steps are the dump's own."""
-    from MDAnalysis.coordinates.LAMMPS import DumpReader
-
-    from fibreflow.analysis.analyse import analyse
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory):
+    """A reference-engine pour of 6 fibres cut at 0.7 s: a dump of a few frames."""
     from fibreflow.run import run_scene
     from fibreflow.scene import resolve
 
     from .conftest import pour_scene
 
+    out = tmp_path_factory.mktemp("small_run")
     raw = pour_scene(count=6).to_dict()
     raw.update(engine="reference")
     raw["run"].update(max_time=0.7, allow_partial_fill=True)
-    run_scene(resolve(raw), tmp_path)
-    text = (tmp_path / "dump.lammpstrj").read_text().splitlines()
+    run_scene(resolve(raw), out)
+    return out
+
+
+def _copy_run(src, dst):
+    """The files an analysis reads, copied to dst (each test writes its own results)."""
+    import shutil
+
+    for f in ("scene.toml", "summary.json", "final.dump", "dump.lammpstrj"):
+        shutil.copy(src / f, dst / f)
+    return dst
+
+
+def test_the_analysis_reads_each_dump_frame_once(small_run, tmp_path, monkeypatch):
+    """Reading a frame is most of an analysis: the series takes each frame's step from the frame it
+    measures, not from a second pass over the dump, and the steps are the dump's own."""
+    from fibreflow.analysis.analyse import analyse
+    from fibreflow.analysis.reader import FibreDumpReader
+
+    run = _copy_run(small_run, tmp_path)
+    text = (run / "dump.lammpstrj").read_text().splitlines()
     steps = [int(text[i + 1]) for i, line in enumerate(text) if line == "ITEM: TIMESTEP"]
     assert len(steps) >= 3
     reads = []
-    plain = DumpReader._read_next_timestep
+    plain = FibreDumpReader._read_next_timestep
 
     def counted(self, *a, **kw):
         reads.append(Path(self.filename).name)
         return plain(self, *a, **kw)
 
-    monkeypatch.setattr(DumpReader, "_read_next_timestep", counted)
-    analyse(tmp_path)
+    monkeypatch.setattr(FibreDumpReader, "_read_next_timestep", counted)
+    analyse(run)
     # the Universe reads its first frame when it opens and again when the analysis rewinds to it,
     # then every frame once (a second pass for the steps read them all again: 10 reads of 3 frames)
-    assert reads.count("dump.lammpstrj") <= len(steps) + 2, reads
+    assert len(steps) <= reads.count("dump.lammpstrj") <= len(steps) + 2, reads
     import h5py
 
-    with h5py.File(tmp_path / "results.h5") as h5:
+    with h5py.File(run / "results.h5") as h5:
         assert h5["series/step"][()].tolist() == steps
+
+
+def _shuffled_dump(path, frames=3, n=40, seed=0):
+    """A sphere dump of fibreflow's columns with its rows out of id order, as LAMMPS writes them
+    from several ranks."""
+    rng = np.random.default_rng(seed)
+    with open(path, "w") as fh:
+        for k in range(frames):
+            fh.write(f"ITEM: TIMESTEP\n{100 * k}\nITEM: NUMBER OF ATOMS\n{n}\nITEM: BOX BOUNDS ff ff ff\n"
+                     f"-0.215 0.215\n-0.215 0.215\n-0.02 {1.5 + 0.1 * k!r}\n"
+                     "ITEM: ATOMS id mol type elem x y z vx vy vz radius released\n")
+            for i in rng.permutation(n) + 1:
+                x = rng.uniform(-0.2, 0.2, 3)
+                v = rng.normal(0.0, 1e-3, 3)
+                fh.write(f"{i} {(i - 1) // 8 + 1} 1 {(i - 1) % 8 // 3 + 1} {x[0]:g} {x[1]:g} {x[2]:g} "
+                         f"{v[0]:g} {v[1]:g} {v[2]:g} 0.005 {int(rng.uniform() < 0.7)}\n")
+
+
+def test_fibreflow_s_dump_reader_gives_mdanalysis_s_own_timesteps(tmp_path):
+    """The C-parsed reader against MDAnalysis's line-by-line LAMMPSDUMP reader, frame by frame and
+    bit for bit: positions (moved to the box origin), velocities, box, step, the extra columns, all
+    in id order."""
+    import MDAnalysis as mda
+
+    from fibreflow.analysis.reader import FibreDumpReader
+
+    p = tmp_path / "d.lammpstrj"
+    _shuffled_dump(p)
+    cols = ["elem", "released"]
+    ours = mda.Universe(str(p), topology_format="LAMMPSDUMP", format=FibreDumpReader, additional_columns=cols, dt=1e-5)
+    theirs = mda.Universe(str(p), format="LAMMPSDUMP", additional_columns=cols, dt=1e-5)
+    assert ours.trajectory.n_frames == theirs.trajectory.n_frames == 3
+    for a, b in zip(ours.trajectory, theirs.trajectory):
+        assert a.frame == b.frame and a.data["step"] == b.data["step"] and a.data["time"] == b.data["time"]
+        assert np.array_equal(a.positions, b.positions) and a.positions.dtype == b.positions.dtype
+        assert np.array_equal(a.velocities, b.velocities)
+        assert np.array_equal(a.dimensions, b.dimensions)
+        for c in cols:
+            assert np.array_equal(a.data[c], b.data[c])
+    assert np.array_equal(ours.atoms.ids, theirs.atoms.ids)
+    ours.trajectory[1]  # random access
+    theirs.trajectory[1]
+    assert np.array_equal(ours.atoms.positions, theirs.atoms.positions)
+
+
+def test_the_series_split_over_two_processes_gives_the_same_results(small_run, tmp_path):
+    """Frames are independent: the multiprocessing backend's series equals the serial one exactly,
+    and so does every dataset of results.h5."""
+    import h5py
+
+    from fibreflow.analysis.analyse import analyse, universe
+    from fibreflow.analysis.packing import PackingFraction
+
+    opts = dict(d=D, n_elem=1, R=0.105, spacing=0.1 * 0.1, grids=5, seed=3)
+    serial = PackingFraction(universe(small_run / "dump.lammpstrj", 1e-5), **opts).run()
+    split = PackingFraction(universe(small_run / "dump.lammpstrj", 1e-5), **opts).run(
+        backend="multiprocessing", n_workers=2)
+    assert len(serial.results.steps) >= 3
+    for k in ("steps", "bed_height", "vf_bed", "vf_sensor", "vf_sensor_err", "vf_sensor_grids"):
+        assert np.array_equal(serial.results[k], split.results[k], equal_nan=k != "steps"), k
+    assert serial.results.n_points == split.results.n_points > 0
+    (tmp_path / "one").mkdir()
+    (tmp_path / "two").mkdir()
+    one, two = _copy_run(small_run, tmp_path / "one"), _copy_run(small_run, tmp_path / "two")
+    assert analyse(one, workers=1) == analyse(two, workers=2)
+
+    def datasets(path):
+        out = {}
+        with h5py.File(path) as h5:
+            h5.visititems(lambda name, obj: out.__setitem__(name, obj[()]) if isinstance(obj, h5py.Dataset) else None)
+        return out
+
+    a, b = datasets(one / "results.h5"), datasets(two / "results.h5")
+    assert a.keys() == b.keys() and "series/vf_sensor" in a
+    for k in a:
+        assert np.array_equal(a[k], b[k], equal_nan=a[k].dtype.kind == "f"), k

@@ -24,10 +24,13 @@ def universe(path: Path, dt: float):
     columns. Its units are not MDAnalysis's: positions are metres, time steps of ``dt`` seconds."""
     import MDAnalysis as mda
 
+    from .reader import FibreDumpReader
+
     extra = ["elem", "released"] + [c for c in dumps.ENDS if c in dumps.columns(path)]
     with warnings.catch_warnings():  # masses are guessed as 1: fibreflow never uses them
         warnings.simplefilter("ignore")
-        return mda.Universe(str(path), format="LAMMPSDUMP", additional_columns=extra, dt=dt)
+        return mda.Universe(str(path), topology_format="LAMMPSDUMP", format=FibreDumpReader,
+                            additional_columns=extra, dt=dt)
 
 
 def final_bed_height(rundir: Path) -> float:
@@ -35,7 +38,9 @@ def final_bed_height(rundir: Path) -> float:
     return bed_height(FibreFrame.from_table(*dumps.read_frame(Path(rundir) / rd.FINAL_DUMP)))
 
 
-def analyse(rundir: Path, every_frame: bool = True) -> dict:
+def analyse(rundir: Path, every_frame: bool = True, workers: int = 1) -> dict:
+    """Every analysis of a run directory (docs/results.md); the frames of the series split over
+    ``workers`` processes (the same results: frames are independent)."""
     rundir = Path(rundir)
     scene = load_scene(rundir / rd.SCENE)
     if scene.kind != "pour":
@@ -71,7 +76,9 @@ def analyse(rundir: Path, every_frame: bool = True) -> dict:
     series = None
     if every_frame and (rundir / rd.DUMP).exists() and (rundir / rd.DUMP).stat().st_size:
         su = universe(rundir / rd.DUMP, dt)
-        series = PackingFraction(su, **opts).run()
+        n_workers = max(1, min(int(workers), su.trajectory.n_frames))
+        series = PackingFraction(su, **opts).run(
+            **({"backend": "multiprocessing", "n_workers": n_workers} if n_workers > 1 else {}))
         steps = series.results.steps
 
     import h5py

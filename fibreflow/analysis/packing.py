@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 from MDAnalysis.analysis.base import AnalysisBase
+from MDAnalysis.analysis.results import ResultsGroup
 
 from .fibres import FibreFrame
 from .sampling import cylinder_grid, fraction_inside, occupancy
@@ -93,7 +94,14 @@ class PackingFraction(AnalysisBase):
     fibre, with the scatter of the grids as its uncertainty (standard error of their mean).
 
     results: bed_height, vf_bed, vf_sensor, vf_sensor_err, vf_sensor_grids (frames x grids), steps,
-    n_points (per grid, last frame)."""
+    n_points (per grid, last frame). Frames are independent: ``run(backend="multiprocessing",
+    n_workers=N)`` splits them over N processes and gives the same results."""
+
+    _analysis_algorithm_is_parallelizable = True
+
+    @classmethod
+    def get_supported_backends(cls):
+        return ("serial", "multiprocessing")
 
     def __init__(self, universe, *, d, n_elem, R, spacing, cell_radius_fraction=0.5, cell_z=(0.25, 0.75),
                  grids=5, seed=1, lower=np.zeros(3), **kwargs):
@@ -102,12 +110,17 @@ class PackingFraction(AnalysisBase):
         self.atoms = universe.atoms
         self.d, self.n_elem, self.R, self.h = d, n_elem, R, spacing
         self.fr, self.cell_z, self.grids = cell_radius_fraction, cell_z, grids
-        self.rng = np.random.default_rng(seed)
+        # the same jitter for every frame, drawn here so that every worker of a parallel run has it
+        self.offsets = np.random.default_rng(seed).uniform(0.0, self.h, (self.grids, 3))
+
+    _PER_FRAME = ("bed_height", "vf_bed", "vf_sensor_grids", "steps", "n_points")
 
     def _prepare(self):
-        self.offsets = self.rng.uniform(0.0, self.h, (self.grids, 3))  # the same jitter for every frame
-        self._H, self._bed, self._cell, self._steps = [], [], [], []
-        self.results.n_points = 0
+        for k in self._PER_FRAME:
+            self.results[k] = []
+
+    def _get_aggregator(self):
+        return ResultsGroup(lookup={k: ResultsGroup.flatten_sequence for k in self._PER_FRAME})
 
     def _single_frame(self):
         ff = frame_fibres(self.atoms, self._ts, self.d, self.n_elem, self.lower)
@@ -119,21 +132,24 @@ class PackingFraction(AnalysisBase):
                                    self.h, off)
             vals.append(v)
             counts.append(n)
-        self._H.append(H)
-        self._steps.append(int(self._ts.data["step"]))  # the dump's own step: no second pass to read it
-        self._bed.append(bed_fraction(ff, self.R, H))
-        self._cell.append(vals)
-        self.results.n_points = int(np.mean(counts))
+        r = self.results
+        r.bed_height.append(H)
+        r.steps.append(int(self._ts.data["step"]))  # the dump's own step: no second pass to read it
+        r.vf_bed.append(bed_fraction(ff, self.R, H))
+        r.vf_sensor_grids.append(vals)
+        r.n_points.append(int(np.mean(counts)))
 
     def _conclude(self):
-        cell = np.array(self._cell)
-        self.results.bed_height = np.array(self._H)
-        self.results.vf_bed = np.array(self._bed)
-        self.results.vf_sensor_grids = cell
-        self.results.vf_sensor = cell.mean(axis=1)
-        self.results.vf_sensor_err = cell.std(axis=1, ddof=1) / math.sqrt(cell.shape[1])
-        self.results.times = np.array(self.times)
-        self.results.steps = np.array(self._steps, dtype=np.int64)
+        r = self.results
+        cell = np.array(r.vf_sensor_grids, float).reshape(-1, self.grids)
+        r.bed_height = np.array(r.bed_height, float)
+        r.vf_bed = np.array(r.vf_bed, float)
+        r.vf_sensor_grids = cell
+        r.vf_sensor = cell.mean(axis=1)
+        r.vf_sensor_err = cell.std(axis=1, ddof=1) / math.sqrt(cell.shape[1])
+        r.times = np.array(self.times)
+        r.steps = np.array(r.steps, dtype=np.int64)
+        r.n_points = int(r.n_points[-1]) if len(r.n_points) else 0
 
 
 def profiles(ff: FibreFrame, R: float, H: float, spacing: float, bins: int, offset: np.ndarray) -> dict:

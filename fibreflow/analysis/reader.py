@@ -1,0 +1,97 @@
+"""An MDAnalysis reader of fibreflow dumps (docs/files.md, "Dump columns").
+
+MDAnalysis's LAMMPSDUMP reader splits every row in a Python loop, about 0.5 s for a 40,000-sphere
+frame: most of a 1000-fibre analysis. This one is that reader with the rows of a frame parsed in C
+through ``fibreflow.dumps.index`` and ``dumps.rows``, and gives the same Timestep: positions (float32,
+moved to the box origin as MDAnalysis does), velocities, the extra columns in ``ts.data``, rows in id
+order, ``ts.data["step"]`` and ``["time"]``."""
+from __future__ import annotations
+
+import mmap
+
+import numpy as np
+from MDAnalysis.coordinates.LAMMPS import DumpReader
+from MDAnalysis.lib.util import store_init_arguments
+
+from .. import dumps
+
+
+class FibreDumpReader(DumpReader):
+    format = "FIBREDUMP"
+
+    @store_init_arguments
+    def __init__(self, filename, additional_columns=None, **kwargs):
+        self._frames = dumps.index(filename)  # every frame checked whole before any is read
+        super().__init__(filename, additional_columns=additional_columns, **kwargs)
+
+    @property
+    def n_atoms(self):
+        return self._frames[0].n
+
+    @property
+    def n_frames(self):
+        return len(self._frames)
+
+    def _map(self):
+        self._file = open(self.filename, "rb")
+        self._buf = mmap.mmap(self._file.fileno(), 0, access=mmap.ACCESS_READ)
+
+    def _reopen(self):
+        self.close()
+        self._map()
+        self.ts = self._Timestep(self.n_atoms, **self._ts_kwargs)
+        self.ts.frame = -1
+
+    # a parallel analysis sends the reader to its workers: everything but the open file, mapped
+    # again there
+    def __getstate__(self):
+        return {k: v for k, v in self.__dict__.items() if k not in ("_file", "_buf")}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._map()
+
+    def close(self):
+        if getattr(self, "_buf", None) is not None:
+            self._buf.close()
+            self._buf = None
+        super().close()
+
+    def _read_frame(self, frame):
+        self.ts.frame = frame - 1  # _read_next_timestep adds the one
+        return self._read_next_timestep()
+
+    def _read_next_timestep(self):
+        ts = self.ts
+        ts.frame += 1
+        if ts.frame >= len(self):
+            raise EOFError
+        fr = self._frames[ts.frame]
+        if fr.n != self.n_atoms:
+            raise ValueError(f"{self.filename}: the frame of step {fr.step} holds {fr.n} rows, the first "
+                             f"{self.n_atoms}: MDAnalysis needs the same atoms in every frame")
+        col = {c: i for i, c in enumerate(fr.columns)}
+        if not all(c in col for c in "xyz"):
+            raise ValueError(f"{self.filename}: no x y z columns (a fibreflow dump has them unscaled)")
+        ts.data["step"] = fr.step
+        ts.data["time"] = fr.step * ts.dt
+        lo, hi = fr.box[:, 0], fr.box[:, 1]
+        ts.dimensions = (*(hi - lo), 90.0, 90.0, 90.0)
+        data = dumps.rows(self._buf, fr)
+        if "id" in col:
+            data = data[np.argsort(data[:, col["id"]])]
+        ts.positions = data[:, [col[c] for c in "xyz"]]
+        if all(c in col for c in ("vx", "vy", "vz")):
+            ts.has_velocities = True
+            ts.velocities = data[:, [col[c] for c in ("vx", "vy", "vz")]]
+        if all(c in col for c in ("fx", "fy", "fz")):
+            ts.has_forces = True
+            ts.forces = data[:, [col[c] for c in ("fx", "fy", "fz")]]
+        extra = self._additional_columns
+        if extra is True:
+            extra = [c for c in fr.columns if c not in self._parsable_columns]
+        for key in extra or ():
+            if key in col:
+                ts.data[key] = data[:, col[key]].copy()
+        ts.positions -= lo[None, :]  # MDAnalysis's convention: the box from the origin
+        return ts
