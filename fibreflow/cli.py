@@ -208,7 +208,11 @@ def _cmd_bench(a) -> int:
                          "repository's top, where runs/sweeps/bench.toml and bench_quick.toml are")
     if a.jobs < 1 or a.np < 1:
         raise SceneError(f"--jobs = {a.jobs}, --np = {a.np}: allowed: integers >= 1")
-    path = bench(file, Path(a.out), jobs=a.jobs, ranks=a.np)
+    try:
+        seeds = [int(v) for v in a.seeds.split(",")] if a.seeds else None
+    except ValueError:
+        raise SceneError(f"--seeds = {a.seeds!r}: allowed: seeds of the bench file separated by commas, e.g. 1,2") from None
+    path = bench(file, Path(a.out), jobs=a.jobs, ranks=a.np, seeds=seeds)
     print(path.read_text())
     print(f"wrote {path}, {path.with_suffix('.json')}, {path.with_suffix('.png')}")
     return 0
@@ -286,6 +290,8 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--out", default="runs/out", help="the bench's directory goes under this (default runs/out)")
     q.add_argument("--jobs", type=int, default=1, help="runs at a time (times are then measured side by side)")
     q.add_argument("--np", type=int, default=1, help="cores per run: MPI ranks on LAMMPS, threads on the reference engine")
+    q.add_argument("--seeds", help="only these of the bench's seeds now, e.g. 1 (the rest later into the same "
+                                   "directory; the report covers every finished run)")
     q.set_defaults(func=_cmd_bench)
     q = sub.add_parser("collect", help="statistics over seeds of each case of sweep directories (CSV)")
     q.add_argument("dirs", nargs="+")

@@ -286,6 +286,23 @@ def test_the_bench_takes_each_points_error_seed_by_seed_against_the_finest(tmp_p
     assert (out / "sw" / "bench.png").exists() and (out / "sw" / "bench.json").exists()
 
 
+def test_a_bench_runs_some_seeds_now_and_reports_on_what_has_finished(tmp_path, monkeypatch):
+    """`bench --seeds 1`: only seed 1's runs of every point are run (the rest later, into the same
+    directory); a seed the bench file lacks is refused before anything runs."""
+    from fibreflow.studies import bench as B
+    from fibreflow.studies.sweep import SweepError
+
+    f = sweep_file(tmp_path, 'seeds = [1, 2, 3]\n[[case]]\nlabel = "finest"\n[[case]]\nlabel = "coarse"\n')
+    ran = []
+    monkeypatch.setattr(B, "calibrate", lambda: 1.0)
+    monkeypatch.setattr(B, "run_pool", lambda sw, out, **kw: ran.extend((r.case, r.seed) for r in sw.runs))
+    monkeypatch.setattr(B, "report", lambda d, calib, file: d)
+    B.bench(f, tmp_path / "out", seeds=[1], log=lambda *a: None)
+    assert sorted(ran) == [("coarse", 1), ("finest", 1)]
+    with pytest.raises(SweepError, match="--seeds 4: allowed"):
+        B.bench(f, tmp_path / "out", seeds=[4], log=lambda *a: None)
+
+
 def test_a_sweep_started_in_the_background_still_stops_its_runs_at_a_checkpoint(tmp_path):
     """`fibreflow sweep ... &` starts with SIGINT ignored, and its runs would inherit that: told to
     stop, they would run on until killed a minute later. fibreflow restores SIGINT's handling, so

@@ -174,16 +174,19 @@ def _plot(bench_dir: Path, rows: list[dict]) -> Path:
     return path
 
 
-def bench(file: Path, out: Path, jobs: int = 1, ranks: int = 1, log=print) -> Path:
-    """Calibrate, run every point (resumable: finished runs are kept), calibrate again, report."""
+def bench(file: Path, out: Path, jobs: int = 1, ranks: int = 1, log=print, seeds: list[int] | None = None) -> Path:
+    """Calibrate, run every point (resumable: finished runs are kept), calibrate again, report.
+    ``seeds``: only these of the bench's seeds now (the others later, into the same directory); the
+    report covers every run that has finished."""
+    from .sweep import SweepError, subset
+
     sw = load_sweep(file)
     if not any(c.startswith(FINEST) for c in sw.cases):
-        from .sweep import SweepError
-
         raise SweepError(f"{file}: a bench file needs a case labelled {FINEST!r} (the reference of the error)")
+    todo = subset(sw, None, seeds) if seeds else sw
     before = calibrate()
     log(f"calibration scene: {before:.2f} s")
-    run_pool(sw, out, jobs=jobs, ranks=ranks, log=log)
+    run_pool(todo, out, jobs=jobs, ranks=ranks, log=log)
     after = calibrate()
     bench_dir = run_dir(out, sw, sw.runs[0]).parent
     return report(bench_dir, (before, after), str(file))
