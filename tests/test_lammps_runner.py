@@ -35,3 +35,17 @@ def test_a_good_deck_runs(tmp_path):
     (tmp_path / "in.ok").write_text(LJ + "run 10\n")
     res = run_deck(tmp_path, "in.ok", "log.ok", timeout=60)
     assert res.returncode == 0 and (tmp_path / "log.ok").read_text().count("Loop time") == 1
+
+
+def test_a_worker_that_dies_leaves_what_it_said_in_the_run_directory(tmp_path):
+    """A worker that fails outside LAMMPS (here its plan is not JSON; a rank's segfault under mpiexec
+    is the case met) says why on standard error: that text is kept in worker.stderr."""
+    from fibreflow.engines.lammps.runner import WORKER_STDERR
+
+    (tmp_path / "in.ok").write_text(LJ + "run 10\n")
+    (tmp_path / "plan.json").write_text("{")
+    with pytest.raises(EngineError) as e:
+        run_deck(tmp_path, "in.ok", "log.ok", timeout=60, plan="plan.json")
+    kept = (tmp_path / WORKER_STDERR).read_text()
+    assert "JSONDecodeError" in kept and "JSONDecodeError" in str(e.value)
+    run_deck(tmp_path, "in.ok", "log.ok", timeout=60)  # a good run leaves no new one

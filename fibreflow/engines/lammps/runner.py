@@ -25,6 +25,9 @@ class DeckResult:
     peak_memory_mb: float = 0.0  # the ranks' peak resident memory, summed
 
 
+WORKER_STDERR = "worker.stderr"  # a failed worker's standard error (docs/files.md)
+
+
 def worker_command(deck: str, log: str, ranks: int = 1, plan: str | None = None) -> list[str]:
     cmd = [sys.executable, "-m", "fibreflow.engines.lammps.worker", deck, log] + ([plan] if plan else [])
     if ranks > 1:
@@ -132,6 +135,8 @@ def run_deck(rundir: Path, deck: str, log: str, ranks: int = 1, timeout: float =
         f.unlink()
     if killed.is_set():
         raise EngineError(f"LAMMPS did not finish within {timeout:.0f} s (killed)")
+    if rc != 0 and stderr.strip():  # what the worker (or MPI) said as it died, kept for a post-mortem
+        (Path(rundir) / WORKER_STDERR).write_text(stderr)
     if rc < 0:
         raise EngineError(f"the LAMMPS worker was killed by signal {-rc}; the last checkpoint, if any, is kept")
     if rc != 0:
