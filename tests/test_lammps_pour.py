@@ -316,6 +316,69 @@ def test_two_ranks_follow_the_one_rank_trajectory(tmp_path):
     assert d_hit < 0.01 * 0.01
 
 
+# a sheared granular bed on two ranks split at x = 0, sliding across the split: between list
+# builds (a skin of 2 d) spheres change rank, and their contacts carry tangential history
+SHEARED_BED = """units si
+atom_style sphere
+boundary f f f
+processors 2 1 1
+comm_modify vel yes
+region box block -0.1 0.1 -0.03 0.03 0.0 0.1 units box
+create_box 1 box
+lattice sc 0.0101
+region bed block -0.09 0.09 -0.02 0.02 0.005 0.04 units box
+create_atoms 1 region bed
+set type 1 diameter 0.01
+set type 1 density 2500
+velocity all set 0.6 0.0 0.0
+velocity all create 1e-3 7 loop geom
+velocity all ramp vx 0.0 1.2 z 0.005 0.04 sum yes units box
+pair_style granular
+pair_coeff * * hooke 1.0e4 0.5 tangential linear_history 7.0e3 1.0 0.5 damping coeff_restitution
+neighbor 0.02 bin
+neigh_modify delay 0 every 1 check yes
+fix floor all wall/gran granular hooke 1.0e4 0.5 tangential linear_history 7.0e3 1.0 0.5 damping coeff_restitution zplane 0.0 NULL
+fix ends all wall/gran granular hooke 1.0e4 0.5 tangential linear_history 7.0e3 1.0 0.5 damping coeff_restitution xplane -0.1 0.1
+fix sides all wall/gran granular hooke 1.0e4 0.5 tangential linear_history 7.0e3 1.0 0.5 damping coeff_restitution yplane -0.03 0.03
+fix g all gravity 9.81 vector 0 0 -1
+fix move all nve/sphere
+timestep 2.0e-5
+run 1100 post no
+"""
+
+
+@pytest.mark.mpi
+def test_a_checkpoint_on_two_ranks_leaves_every_contact_history_where_it_was(tmp_path):
+    """write_restart moves atoms to the ranks that own them now and rebuilds the ghosts, and only
+    then does fix neigh/history copy the contact histories out of the pair's neighbour list, built
+    before the move: on two ranks they land on the wrong atoms (a 2-rank base case died of it, past
+    the end of the arrays). fibreflow's checkpoint step rebuilds the list first on several ranks: a
+    sheared bed checkpointed with it runs on exactly as if no restart had been written."""
+    from fibreflow.engines.lammps.decks import STEPS_TEMPLATE, pour_context
+    from fibreflow.engines.lammps.runner import run_deck
+    from fibreflow.render import render_blocks
+
+    ctx, _, _ = pour_context(pour_scene(count=4, flex_mode="joints"))
+    (tmp_path / "checkpoint.lmp").write_text(render_blocks(STEPS_TEMPLATE, ctx)["checkpoint"])
+    (tmp_path / "bed.lmp").write_text(SHEARED_BED)
+
+    def final(name, middle):
+        (tmp_path / f"in.{name}").write_text(
+            f"include bed.lmp\n{middle}run 1000 pre yes post no\n"
+            f"write_dump all custom {name}.dump id x y z vx vy vz modify sort id format float %.17g\n")
+        run_deck(tmp_path, f"in.{name}", f"log.{name}", ranks=2, timeout=300)
+        return np.loadtxt((tmp_path / f"{name}.dump").read_text().splitlines()[9:])
+
+    ours = final("ours", "variable ff_restart string restart.x\nvariable ff_ranks equal 2\ninclude checkpoint.lmp\n")
+    unwritten = final("unwritten", "run 0 post no\n")  # the same list rebuild, no restart
+    assert np.array_equal(ours, unwritten)
+    # the hazard is real in this build: the bare write_restart changes the run beyond round-off (if
+    # a LAMMPS release no longer does, the checkpoint's run 0 can go)
+    bare = final("bare", "write_restart restart.y\n")
+    plain = final("plain", "")
+    assert np.abs(bare[:, 1:4] - plain[:, 1:4]).max() > 1e-9, "write_restart left this bed alone"
+
+
 def _ghosts_max(log) -> float:
     """The largest per-rank ghost count LAMMPS reported in its run summaries (``Nghost: ave max min``)."""
     rows = [line.split() for line in open(log) if line.startswith("Nghost:")]

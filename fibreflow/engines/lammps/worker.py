@@ -116,6 +116,7 @@ def drive(lmp, plan: dict, rank: int) -> dict:
     mon = PourMonitor.resume(plan, plan.get("resume"))
     parts = WallParts()
     lmp.command(f"variable ff_post string {'yes' if plan.get('profile') else 'no'}")
+    lmp.command(f"variable ff_ranks equal {lmp.extract_setting('world_size')}")  # the checkpoint step asks
     shown = len(mon.warnings)
     step = int(lmp.extract_global("ntimestep"))
     lmp.command(f"variable nreleased equal {mon.n_released}")
