@@ -33,7 +33,10 @@ SCENES = {
 }
 POUR = {"vessel": {"diameter": 0.21, "height": 2.0}, "pour": {"count": 30}, "seed": 3,
         "run": {"max_time": 3.0, "dump_interval": 0.2}}
-VOLATILE = {"wall_time_s", "atom_steps_per_s", "fibre_steps_per_s", "versions", "_skipped"}
+# what the machine and the moment decide: times, speeds, memory (a first numba compile alone adds
+# 200 MB), versions
+VOLATILE = {"wall_time_s", "atom_steps_per_s", "fibre_steps_per_s", "versions", "_skipped", "wall_parts_s",
+            "peak_memory_mb", "worker_peak_memory_mb", "lammps_sections_s", "threaded_share"}
 FILES = ("in.lammps", "final.dump", "dump.lammpstrj", "bend_dynamic.txt", "bend_static.txt",
          "torsion_static.txt", "torsion_free.txt", "data.fibres", "rigid_bodies.txt")
 
