@@ -84,6 +84,15 @@ def test_runs_go_seed_by_seed_and_the_costliest_first_within_a_seed(tmp_path):
     assert order == [(1, 9), (1, 5), (2, 9), (2, 5)]
     costs = {r.scene["pour"]["count"]: run_cost_s(r) for r in sw.runs}
     assert costs[9] == pytest.approx(costs[5] * 9 / 5)
+    # a run under way (its checkpoint there) goes before all of them: it holds work done
+    from fibreflow import rundir as rd
+    from fibreflow.studies.pool import prepare
+
+    todo = prepare(sw, tmp_path / "out")
+    started = next(d for r, d in todo if r.seed == 2 and r.scene["pour"]["count"] == 5)
+    (started / rd.CHECKPOINT).write_text("{}")
+    order = [(r.seed, r.scene["pour"]["count"]) for r, _ in run_order(sw, todo)]
+    assert order == [(2, 5), (1, 9), (1, 5), (2, 9)]
 
 
 @pytest.mark.parametrize("body,fragment", [

@@ -57,11 +57,16 @@ def estimate_s(sweep: Sweep) -> float:
 
 
 def run_order(sweep: Sweep, todo: list) -> list:
-    """Every case's first seed first, so that a sweep stopped half-way has seen every case; within a
-    seed the costliest runs first, so that the long ones start while the machine is there (a sweep
-    that goes on over several sessions loses the runs cut short at the end of each) and the pool's
-    last runs are short ones."""
-    return sorted(todo, key=lambda rd_: (sweep.seeds.index(rd_[0].seed), -run_cost_s(rd_[0])))
+    """Runs already under way (a checkpoint in their directory) first: they finish soonest and hold
+    work done. Then every case's first seed first, so that a sweep stopped half-way has seen every
+    case; within a seed the costliest runs first, so that the long ones start while the machine is
+    there (a sweep that goes on over several sessions loses the runs cut short at the end of each)
+    and the pool's last runs are short ones."""
+    def key(rd_):
+        r, d = rd_
+        return (d is None or state_of(d) != "started", sweep.seeds.index(r.seed), -run_cost_s(r))
+
+    return sorted(todo, key=key)
 
 
 def prepare(sweep: Sweep, out: Path) -> list[tuple[object, Path]]:
