@@ -34,6 +34,12 @@ O.engines = [
     PyRunner(command="check()", iterPeriod=P["check_steps"], label="checker"),
     PyRunner(command="audit()", iterPeriod=P["check_steps"] * 5, label="auditor"),
 ]
+# an experiment (yade_spin_audit.py): a viscous drag, time constant spin_drag_time, on each node's
+# spin across its fibre's axis, the motion the connections' friction torque drives and their contact
+# does not see
+SPIN_DRAG_STEPS = 10
+if P.get("spin_drag_time"):
+    O.engines = O.engines + [PyRunner(command="spin_drag()", iterPeriod=SPIN_DRAG_STEPS, label="drag")]
 O.dt = P["dt"]
 r = P["d"] / 2.0
 O.materials.append(CohFrictMat(young=P["young"], poisson=P["beam_poisson"], density=P["density"],
@@ -139,6 +145,18 @@ def audit():
             axial += 0.5 * inertia * wa * wa
             across += 0.5 * inertia * (w.squaredNorm() - wa * wa)
     print(f"AUDIT {O.time!r} {len(fibres)} {kt!r} {axial!r} {across!r}", flush=True)
+
+
+def spin_drag():
+    keep = math.exp(-SPIN_DRAG_STEPS * O.dt / P["spin_drag_time"])
+    for ids in fibres:
+        for k, i in enumerate(ids):
+            st = O.bodies[i].state
+            a = O.bodies[ids[min(k + 1, len(ids) - 1)]].state.pos - O.bodies[ids[max(k - 1, 0)]].state.pos
+            a = a / a.norm()
+            w = st.angVel
+            along = a * w.dot(a)
+            st.angVel = along + (w - along) * keep
 
 
 def check():

@@ -24,7 +24,9 @@ import yade as peer  # noqa: E402  (benchmarks/peers/yade.py, beside this file)
 from fibreflow.scene import load_scene, resolve  # noqa: E402
 
 VARIANTS = {"friction everywhere": {}, "no friction between connections": {"conn_friction": 0.0},
-            "no friction at the walls": {"wall_friction": 0.0}}
+            "no friction at the walls": {"wall_friction": 0.0},
+            "a drag on spins across the axis (0.05 s)": {"spin_drag_time": 0.05},
+            "a drag on spins across the axis (0.01 s)": {"spin_drag_time": 0.01}}
 
 
 def main() -> None:
@@ -33,7 +35,11 @@ def main() -> None:
     a.add_argument("--count", type=int, default=10)
     a.add_argument("--max-time", type=float, default=1.5)
     a.add_argument("--out", default="runs/out/yade_spin_audit")
+    a.add_argument("--only", action="append", help="run this variant only (repeatable): " + "; ".join(VARIANTS))
     args = a.parse_args()
+    variants = {k: v for k, v in VARIANTS.items() if not args.only or k in args.only}
+    if not variants:
+        raise SystemExit(f"--only {args.only}: allowed: {'; '.join(VARIANTS)}")
     if shutil.which("yade") is None:
         raise SystemExit("yade is not installed (apt-get install -y yade)")
     raw = load_scene(args.scene).to_dict()
@@ -43,7 +49,7 @@ def main() -> None:
 
     def one(item):
         label, over = item
-        d = Path(args.out) / label.replace(" ", "_")
+        d = Path(args.out) / "".join(c if c.isalnum() else "_" for c in label)
         d.mkdir(parents=True, exist_ok=True)
         (d / "params.json").write_text(json.dumps({**p, **over}))
         shutil.copyfile(Path(__file__).parent / "yade_pour.py", d / "yade_pour.py")
@@ -52,8 +58,8 @@ def main() -> None:
         rows = [list(map(float, l.split()[1:])) for l in r.stdout.splitlines() if l.startswith("AUDIT")]
         return label, rows
 
-    with ThreadPoolExecutor(max_workers=len(VARIANTS)) as ex:
-        results = list(ex.map(one, VARIANTS.items()))
+    with ThreadPoolExecutor(max_workers=len(variants)) as ex:
+        results = list(ex.map(one, variants.items()))
     print(f"# The Yade peer's node energies ({Path(args.scene).name}, {args.count} fibres)\n")
     print("| variant | t (s) | fibres in | translation (J) | spin about the axis (J) | spin across the axis (J) |")
     print("|---|---|---|---|---|---|")
