@@ -19,18 +19,20 @@ RESULTS = "results.h5"
 LARGER_CELL = (0.125, 0.875)
 
 
-def universe(path: Path, dt: float):
+def universe(path: Path, dt: float, n_atoms: int | None = None):
     """A Universe over a fibreflow dump: mol is the residue (fibre), elem and released extra
-    columns. Its units are not MDAnalysis's: positions are metres, time steps of ``dt`` seconds."""
+    columns. Its units are not MDAnalysis's: positions are metres, time steps of ``dt`` seconds.
+    Every frame is checked whole (and, if given, of ``n_atoms`` rows) as it opens: a RunFileError."""
     import MDAnalysis as mda
 
     from .reader import FibreDumpReader
 
-    extra = ["elem", "released"] + [c for c in dumps.ENDS if c in dumps.columns(path)]
+    frames = dumps.index(path, n_atoms)  # read once: checked here, then the reader's map of the file
+    extra = ["elem", "released"] + [c for c in dumps.ENDS if c in frames[0].columns]
     with warnings.catch_warnings():  # masses are guessed as 1: fibreflow never uses them
         warnings.simplefilter("ignore")
         return mda.Universe(str(path), topology_format="LAMMPSDUMP", format=FibreDumpReader,
-                            additional_columns=extra, dt=dt)
+                            additional_columns=extra, dt=dt, frames=frames)
 
 
 def final_bed_height(rundir: Path) -> float:
@@ -57,12 +59,13 @@ def analyse(rundir: Path, every_frame: bool = True, workers: int = 1) -> dict:
     summary = rd.read_summary(rundir) or {}
     dt = summary.get("timestep", 1.0)
     n = summary.get("n_atoms")
-    dumps.verify(rundir / rd.FINAL_DUMP, n)
+    # both dumps opened (so checked whole, every frame of n rows) before anything is measured
+    last_u = universe(rundir / rd.FINAL_DUMP, dt, n)
+    su = None
     if every_frame and (rundir / rd.DUMP).exists() and (rundir / rd.DUMP).stat().st_size:
-        dumps.verify(rundir / rd.DUMP, n)
+        su = universe(rundir / rd.DUMP, dt, n)
 
     opts["lower"] = box_lower(rundir / rd.FINAL_DUMP)
-    last_u = universe(rundir / rd.FINAL_DUMP, dt)
     last = PackingFraction(last_u, **opts).run()
     # the paper's "larger cell" (Table 5): as tall as fits a quarter of its height clear of floor
     # and top, 1.5 times the sensor cell
@@ -74,8 +77,7 @@ def analyse(rundir: Path, every_frame: bool = True, workers: int = 1) -> dict:
     cpf = contacts_per_fibre(ff, an["contact_gap"])
 
     series = None
-    if every_frame and (rundir / rd.DUMP).exists() and (rundir / rd.DUMP).stat().st_size:
-        su = universe(rundir / rd.DUMP, dt)
+    if su is not None:
         n_workers = max(1, min(int(workers), su.trajectory.n_frames))
         series = PackingFraction(su, **opts).run(
             **({"backend": "multiprocessing", "n_workers": n_workers} if n_workers > 1 else {}))

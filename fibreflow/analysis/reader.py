@@ -20,8 +20,10 @@ class FibreDumpReader(DumpReader):
     format = "FIBREDUMP"
 
     @store_init_arguments
-    def __init__(self, filename, additional_columns=None, **kwargs):
-        self._frames = dumps.index(filename)  # every frame checked whole before any is read
+    def __init__(self, filename, additional_columns=None, frames=None, **kwargs):
+        # every frame checked whole before any is read; ``frames``: the file's dumps.index, if the
+        # caller has it already
+        self._frames = dumps.index(filename) if frames is None else frames
         super().__init__(filename, additional_columns=additional_columns, **kwargs)
 
     @property
