@@ -114,6 +114,11 @@ def _print_packing(s: dict) -> None:
           f"{s['mean_angle_deg']:.1f} deg, {s['contacts_per_fibre']:.2f} contacts per fibre")
 
 
+def _usable_cores() -> int:
+    """The cores this process may run on (its affinity where the OS tells it, else all of them)."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
 def _cmd_analyse(a) -> int:
     from .analysis.analyse import analyse
 
@@ -266,7 +271,7 @@ def build_parser() -> argparse.ArgumentParser:
     q = sub.add_parser("analyse", help="packing fraction, profiles and orientation of run directories")
     q.add_argument("dirs", nargs="+")
     q.add_argument("--last", action="store_true", help="the final state only, not every dump frame")
-    q.add_argument("--jobs", type=int, default=len(os.sched_getaffinity(0)),
+    q.add_argument("--jobs", type=int, default=_usable_cores(),
                    help="processes the dump's frames are split over (default: this machine's usable cores)")
     q.set_defaults(func=_cmd_analyse)
     q = sub.add_parser("sweep", help="run a sweep file: one run directory per case, engine and seed")
