@@ -285,6 +285,19 @@ def test_a_killed_worker_leaves_a_failed_summary_and_the_run_resumes(tmp_path):
     assert again["status"] == "settled" and again["resumed_from_step"] > 0
 
 
+def test_a_worker_that_ends_without_its_result_leaves_a_failed_summary(tmp_path, monkeypatch):
+    """Should a worker end with exit code 0 and no result.json (mpiexec once said 0 for a failed
+    rank), the run is failed with that reason and the worker's standard error is kept; it is never a
+    traceback, and the next run of the directory starts it again."""
+    from fibreflow.engines.lammps import driver
+    from fibreflow.engines.lammps.runner import WORKER_STDERR, DeckResult
+
+    monkeypatch.setattr(driver, "run_deck", lambda *a, **k: DeckResult(0.1, 0, "what rank 0 said\n"))
+    out = run_scene(pour_scene(count=30), tmp_path)
+    assert out["status"] == "failed" and "without writing result.json" in out["reason"]
+    assert (tmp_path / WORKER_STDERR).read_text() == "what rank 0 said\n"
+
+
 @pytest.mark.mpi
 def test_two_ranks_follow_the_one_rank_trajectory(tmp_path):
     """Domain decomposition changes only the order of floating-point sums. In free flight (the first
@@ -299,7 +312,8 @@ def test_two_ranks_follow_the_one_rank_trajectory(tmp_path):
         s = resolve(raw)
         a = run_scene(s, tmp_path / f"{name}_one")
         b = run_scene(s, tmp_path / f"{name}_two", ranks=2)
-        assert a["status"] == b["status"] == "max_time" and a["steps"] == b["steps"], (a["status"], b["status"])
+        assert a["status"] == b["status"] == "max_time" and a["steps"] == b["steps"], \
+            (a["status"], a.get("reason"), b["status"], b.get("reason"))
         fa = read_dump_frame(tmp_path / f"{name}_one" / "final.dump")[1]
         fb = read_dump_frame(tmp_path / f"{name}_two" / "final.dump")[1]
         diff = np.abs(fa[:, 4:7] - fb[:, 4:7])

@@ -49,3 +49,39 @@ def test_a_worker_that_dies_leaves_what_it_said_in_the_run_directory(tmp_path):
     kept = (tmp_path / WORKER_STDERR).read_text()
     assert "JSONDecodeError" in kept and "JSONDecodeError" in str(e.value)
     run_deck(tmp_path, "in.ok", "log.ok", timeout=60)  # a good run leaves no new one
+
+
+@pytest.mark.mpi
+def test_a_rank_that_fails_alone_fails_the_run_though_mpiexec_says_0(tmp_path, monkeypatch):
+    """The mpich wheel's mpiexec passes on a lone failed rank's exit code only now and then (measured:
+    rank 1 of 2 exiting 3 gave mpiexec's 0 in about half of tries; a CI run lost a result.json so).
+    The worker's own failure line decides: every one of several tries must fail."""
+    from fibreflow.engines.lammps import runner
+    from fibreflow.engines.lammps.lib import bin_dir
+
+    script = ("import sys\nfrom fibreflow.engines.lammps.lib import new_lammps\n"
+              "lmp = new_lammps(['-screen', 'none', '-log', 'none'])\nrank = lmp.extract_setting('world_rank')\n"
+              "lmp.close()\nif rank == 1:\n    print('LAMMPS error: rank 1 alone failed', file=sys.stderr, flush=True)\n"
+              "sys.exit(3 if rank == 1 else 0)\n")
+    monkeypatch.setattr(runner, "worker_command",
+                        lambda deck, log, ranks, plan=None: [str(bin_dir() / "mpiexec"), "-n", str(ranks),
+                                                             runner.sys.executable, "-c", script])
+    for _ in range(6):
+        with pytest.raises(EngineError) as e:
+            run_deck(tmp_path, "in.none", "log.none", ranks=2, timeout=120)
+        assert "rank 1 alone failed" in str(e.value)
+
+
+def test_a_worker_that_lammps_sees_on_fewer_ranks_than_it_was_started_on_fails(tmp_path, monkeypatch):
+    """Processes mpiexec started that never joined one MPI world would each run the whole deck as
+    rank 0 in the same directory. The worker compares the ranks it was started on with LAMMPS's world
+    size and stops before the deck: here a single process told it is one of 2."""
+    from fibreflow.engines.lammps import runner
+
+    one_rank = runner.worker_command
+    monkeypatch.setattr(runner, "worker_command", lambda deck, log, ranks, plan=None: one_rank(deck, log, 1, plan))
+    (tmp_path / "in.ok").write_text(LJ + "run 10\n")
+    with pytest.raises(EngineError) as e:
+        run_deck(tmp_path, "in.ok", "log.ok", ranks=2, timeout=60)
+    assert "started on 2 ranks but LAMMPS sees 1" in str(e.value)
+    assert "Loop time" not in (tmp_path / "log.ok").read_text()  # stopped before the deck ran

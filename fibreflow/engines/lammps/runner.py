@@ -2,6 +2,7 @@
 always in a subprocess with a timeout (an error on one rank must never hang the run)."""
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import threading
@@ -26,6 +27,8 @@ class DeckResult:
 
 
 WORKER_STDERR = "worker.stderr"  # a failed worker's standard error (docs/files.md)
+WORKER_FAILED = "LAMMPS error:"  # how the worker (any rank) begins the line that says why it failed
+RANKS_ENV = "FIBREFLOW_RANKS"  # the ranks the worker was started on, which it checks LAMMPS sees
 
 
 def worker_command(deck: str, log: str, ranks: int = 1, plan: str | None = None) -> list[str]:
@@ -102,7 +105,7 @@ def run_deck(rundir: Path, deck: str, log: str, ranks: int = 1, timeout: float =
     """
     t0 = time.perf_counter()
     p = subprocess.Popen(worker_command(deck, log, ranks, plan), cwd=rundir, stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
+                         stderr=subprocess.PIPE, text=True, env=dict(os.environ, **{RANKS_ENV: str(ranks)}))
     killed = threading.Event()
 
     def kill():
@@ -135,11 +138,17 @@ def run_deck(rundir: Path, deck: str, log: str, ranks: int = 1, timeout: float =
         f.unlink()
     if killed.is_set():
         raise EngineError(f"LAMMPS did not finish within {timeout:.0f} s (killed)")
+    if rc == 0 and ranks > 1 and WORKER_FAILED in stderr:
+        # mpiexec (the mpich wheel's hydra) does not always pass on the exit code of a rank that
+        # failed after the others finished: measured, a rank exiting 3 gave mpiexec's 0 in about half
+        # of tries. Every rank's failure is also printed, so that line decides.
+        rc = 3
     if rc != 0 and stderr.strip():  # what the worker (or MPI) said as it died, kept for a post-mortem
         (Path(rundir) / WORKER_STDERR).write_text(stderr)
     if rc < 0:
         raise EngineError(f"the LAMMPS worker was killed by signal {-rc}; the last checkpoint, if any, is kept")
     if rc != 0:
-        msg = last_error(Path(rundir) / log) or (stderr.strip().splitlines() or [f"exit code {rc}"])[-1]
+        said = [l for l in stderr.splitlines() if l.startswith(WORKER_FAILED)]
+        msg = last_error(Path(rundir) / log) or (said or stderr.strip().splitlines() or [f"exit code {rc}"])[-1]
         raise EngineError(msg)
     return DeckResult(wall, rc, stderr, warnings, peak)

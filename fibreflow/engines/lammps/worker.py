@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -206,10 +207,17 @@ def main(argv: list[str]) -> int:
     log = argv[1] if len(argv) > 1 else "log.lammps"
     plan = json.loads(open(argv[2]).read()) if len(argv) > 2 else None
     from fibreflow.engines.lammps.lib import new_lammps
+    from fibreflow.engines.lammps.runner import RANKS_ENV, WORKER_FAILED
 
     lmp = new_lammps(["-log", log, "-screen", "none", "-nocite"])
     rank = lmp.extract_setting("world_rank")
     try:
+        started, sees = int(os.environ.get(RANKS_ENV, "1")), lmp.extract_setting("world_size")
+        if sees != started:
+            # processes mpiexec started that never joined one MPI world would each run the whole
+            # deck in this directory, each as rank 0, over each other's files
+            raise RuntimeError(f"the worker was started on {started} ranks but LAMMPS sees {sees}: this mpiexec "
+                               "and the MPI library the lammps module loaded do not work together")
         lmp.file(deck)
         if plan is not None:
             res = drive(lmp, plan, rank)
@@ -219,7 +227,7 @@ def main(argv: list[str]) -> int:
             if rank == 0:
                 write_json(Path(RESULT), res)
     except Exception as e:  # the lammps module raises a plain Exception carrying LAMMPS's message
-        print(f"LAMMPS error: {e}", file=sys.stderr, flush=True)
+        print(f"{WORKER_FAILED} {e}", file=sys.stderr, flush=True)
         return 3
     finally:
         lmp.close()
