@@ -104,8 +104,11 @@ def run_deck(rundir: Path, deck: str, log: str, ranks: int = 1, timeout: float =
     ``progress(step, time, ke_per_fibre, vmax, overlap)`` is called for every progress line.
     """
     t0 = time.perf_counter()
-    p = subprocess.Popen(worker_command(deck, log, ranks, plan), cwd=rundir, stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True, env=dict(os.environ, **{RANKS_ENV: str(ranks)}))
+    # stdin from /dev/null: the worker reads none, and mpiexec would otherwise forward the caller's
+    # (a terminal, a pipe, pytest's) to rank 0
+    p = subprocess.Popen(worker_command(deck, log, ranks, plan), cwd=rundir, stdin=subprocess.DEVNULL,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         env=dict(os.environ, **{RANKS_ENV: str(ranks)}))
     killed = threading.Event()
 
     def kill():
