@@ -204,6 +204,20 @@ def _cmd_sweep(a) -> int:
     return 0 if not counts.get("failed") else 1
 
 
+def _bench_command(a) -> str:
+    """The command line that goes on with this bench (its resume line), seeds, workers and cores as chosen."""
+    words = ["fibreflow", "bench"] + ([str(a.file)] if a.file else []) + (["--quick"] if a.quick else [])
+    if a.out != "runs/out":
+        words += ["--out", str(a.out)]
+    if a.seeds:
+        words += ["--seeds", a.seeds]
+    if a.jobs != 1:
+        words += ["--jobs", str(a.jobs)]
+    if a.np != 1:
+        words += ["--np", str(a.np)]
+    return " ".join(words)
+
+
 def _cmd_bench(a) -> int:
     from .studies.bench import bench
 
@@ -217,7 +231,11 @@ def _cmd_bench(a) -> int:
         seeds = [int(v) for v in a.seeds.split(",")] if a.seeds else None
     except ValueError:
         raise SceneError(f"--seeds = {a.seeds!r}: allowed: seeds of the bench file separated by commas, e.g. 1,2") from None
-    path = bench(file, Path(a.out), jobs=a.jobs, ranks=a.np, seeds=seeds)
+    try:
+        path = bench(file, Path(a.out), jobs=a.jobs, ranks=a.np, seeds=seeds)
+    except KeyboardInterrupt:  # Ctrl-C or kill: as a sweep, its runs have stopped at their checkpoints
+        print(f"\ninterrupted; the same command resumes the bench: `{_bench_command(a)}`", file=sys.stderr)
+        return 130
     print(path.read_text())
     print(f"wrote {path}, {path.with_suffix('.json')}, {path.with_suffix('.png')}")
     return 0

@@ -348,6 +348,23 @@ def test_the_resume_line_repeats_the_runs_workers_and_cores_chosen():
     assert _sweep_command(a) == "fibreflow sweep s.toml --np 2"
 
 
+def test_an_interrupted_bench_says_how_to_go_on_not_a_traceback(monkeypatch, capsys):
+    """Ctrl-C (or kill, which the pool turns into one) during `fibreflow bench`: exit code 130 and the
+    command that resumes it, with the seeds, workers and cores chosen."""
+    from fibreflow import cli
+    from fibreflow.studies import bench as bench_mod
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(bench_mod, "bench", interrupted)
+    a = cli.build_parser().parse_args(["bench", "--seeds", "2", "--jobs", "2", "--out", "/tmp/x"])
+    assert cli._cmd_bench(a) == 130
+    assert "the same command resumes the bench: `fibreflow bench --out /tmp/x --seeds 2 --jobs 2`" in capsys.readouterr().err
+    a = cli.build_parser().parse_args(["bench", "--quick"])
+    assert cli._bench_command(a) == "fibreflow bench --quick"
+
+
 def test_a_killed_sweep_stops_its_runs_at_a_checkpoint_and_resumes(tmp_path):
     """kill (SIGTERM) of `fibreflow sweep`: no new run starts, the running one is stopped (its own
     session, so it must be told) and keeps its checkpoint, nothing is left running; the sweep run
