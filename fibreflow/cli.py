@@ -232,7 +232,7 @@ def _cmd_bench(a) -> int:
     except ValueError:
         raise SceneError(f"--seeds = {a.seeds!r}: allowed: seeds of the bench file separated by commas, e.g. 1,2") from None
     try:
-        path = bench(file, Path(a.out), jobs=a.jobs, ranks=a.np, seeds=seeds)
+        path = bench(file, Path(a.out), jobs=a.jobs, ranks=a.np, seeds=seeds, run=not a.report_only)
     except KeyboardInterrupt:  # Ctrl-C or kill: as a sweep, its runs have stopped at their checkpoints
         print(f"\ninterrupted; the same command resumes the bench: `{_bench_command(a)}`", file=sys.stderr)
         return 130
@@ -315,6 +315,8 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--np", type=int, default=1, help="cores per run: MPI ranks on LAMMPS, threads on the reference engine")
     q.add_argument("--seeds", help="only these of the bench's seeds now, e.g. 1 (the rest later into the same "
                                    "directory; the report covers every finished run)")
+    q.add_argument("--report-only", action="store_true", help="run nothing: calibrate and write the report over the "
+                   "runs that have finished (a bench built over several sittings)")
     q.set_defaults(func=_cmd_bench)
     q = sub.add_parser("collect", help="statistics over seeds of each case of sweep directories (CSV)")
     q.add_argument("dirs", nargs="+")

@@ -312,6 +312,26 @@ def test_a_bench_runs_some_seeds_now_and_reports_on_what_has_finished(tmp_path, 
         B.bench(f, tmp_path / "out", seeds=[4], log=lambda *a: None)
 
 
+def test_a_bench_report_only_runs_nothing_and_says_its_calibration_is_of_now(tmp_path, monkeypatch):
+    """`bench --report-only`: no run starts, the report is written over what has finished, and its
+    calibration is said to be timed when the report was written (the runs are from earlier sittings);
+    with no bench directory yet it says to run the bench first."""
+    from fibreflow.studies import bench as B
+    from fibreflow.studies.sweep import SweepError
+
+    f = sweep_file(tmp_path, 'seeds = [1, 2]\n[[case]]\nlabel = "finest"\n[[case]]\nlabel = "coarse"\n')
+    monkeypatch.setattr(B, "calibrate", lambda: 0.8)
+    monkeypatch.setattr(B, "run_pool", lambda *a, **k: pytest.fail("--report-only ran something"))
+    with pytest.raises(SweepError, match="no bench directory to report on"):
+        B.bench(f, tmp_path / "out", run=False, log=lambda *a: None)
+    (tmp_path / "out" / "sw").mkdir(parents=True)
+    (tmp_path / "out" / "sw" / "sweep.toml").write_text(f.read_text())  # as a sitting leaves it
+    got = []
+    monkeypatch.setattr(B, "report", lambda d, calib, file: got.append(calib) or d)
+    B.bench(f, tmp_path / "out", run=False, log=lambda *a: None)
+    assert got[0][0] == 0.8 and math.isnan(got[0][1])
+
+
 def test_a_sweep_started_in_the_background_still_stops_its_runs_at_a_checkpoint(tmp_path):
     """`fibreflow sweep ... &` starts with SIGINT ignored, and its runs would inherit that: told to
     stop, they would run on until killed a minute later. fibreflow restores SIGINT's handling, so

@@ -118,7 +118,9 @@ def report(bench_dir: Path, calib: tuple[float, float] | None, file: str) -> Pat
              f"`fibreflow bench {file}`; each point's runs on the same seeds; error = the seed-by-seed "
              "difference from the finest point of the same fibre model (mean ± 95%); times are medians over "
              "the point's runs, also in units of the calibration scene (a fixed 40-fibre reference pour, timed "
-             f"in this run: {_f(before, 2)} s before the points, {_f(after, 2)} s after).", "",
+             + (f"in this run: {_f(before, 2)} s before the points, {_f(after, 2)} s after)." if math.isfinite(after) else
+                f"when this report was written, its runs being from earlier sittings (`--report-only`): {_f(before, 2)} s).")
+             , "",
              "| point | engine | settled | step (s) | wall (s) | wall / calibration | steps | atom-steps/s | "
              "peak MB | vf sensor | vf bed | S | error vf sensor | error S | within scatter |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -174,10 +176,12 @@ def _plot(bench_dir: Path, rows: list[dict]) -> Path:
     return path
 
 
-def bench(file: Path, out: Path, jobs: int = 1, ranks: int = 1, log=print, seeds: list[int] | None = None) -> Path:
+def bench(file: Path, out: Path, jobs: int = 1, ranks: int = 1, log=print, seeds: list[int] | None = None,
+          run: bool = True) -> Path:
     """Calibrate, run every point (resumable: finished runs are kept), calibrate again, report.
     ``seeds``: only these of the bench's seeds now (the others later, into the same directory); the
-    report covers every run that has finished."""
+    report covers every run that has finished. ``run=False``: run nothing, only calibrate and write
+    the report over the runs that have finished (a bench built over several sittings)."""
     from .sweep import SweepError, subset
 
     sw = load_sweep(file)
@@ -186,7 +190,11 @@ def bench(file: Path, out: Path, jobs: int = 1, ranks: int = 1, log=print, seeds
     todo = subset(sw, None, seeds) if seeds else sw
     before = calibrate()
     log(f"calibration scene: {before:.2f} s")
+    bench_dir = run_dir(out, sw, sw.runs[0]).parent
+    if not run:
+        if not (bench_dir / "sweep.toml").exists():  # the copy the first sitting's runs left
+            raise SweepError(f"{bench_dir}: no bench directory to report on; run `fibreflow bench {file}` first")
+        return report(bench_dir, (before, math.nan), str(file))
     run_pool(todo, out, jobs=jobs, ranks=ranks, log=log)
     after = calibrate()
-    bench_dir = run_dir(out, sw, sw.runs[0]).parent
     return report(bench_dir, (before, after), str(file))
