@@ -211,6 +211,20 @@ def test_a_sweep_runs_as_a_slurm_job_array(tmp_path):
     assert len(list(csv.DictReader(open(d / "runs.csv")))) == 2
 
 
+def test_keeping_a_bench_directory_keeps_its_report(tmp_path):
+    """collect --keep of a bench directory keeps bench.md and bench.json beside the figure, as a
+    sweep's report.md (they were left behind: a kept bench had its chart and no table)."""
+    from fibreflow.studies.collect import keep
+
+    d = tmp_path / "bench"
+    d.mkdir()
+    for name in ("sweep.toml", "bench.md", "bench.json", "bench.png", "runs.csv"):
+        (d / name).write_text(name)
+    keep(d, tmp_path / "kept")
+    assert {p.name for p in (tmp_path / "kept").iterdir()} == {"sweep.toml", "bench.md", "bench.json", "bench.png",
+                                                              "runs.csv"}
+
+
 def test_a_trend_is_held_only_beyond_the_scatter_of_the_seeds():
     """n_elem 3 against 1 at one lambda: clearly denser is held, S the same within the seeds' scatter
     is said to be within it (not held nor held), and clearly the other way is not held."""
