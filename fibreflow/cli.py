@@ -153,18 +153,16 @@ def _cmd_plot(a) -> int:
 def _sweep_command(a) -> str:
     """The command line that runs this sweep again with the same runs, workers and cores (its
     resume line): the engines and seeds chosen are part of it."""
-    words = ["fibreflow", "sweep", str(a.file)]
-    if a.out != "runs/out":
-        words += ["--out", str(a.out)]
+    words = ["fibreflow", "sweep", str(a.file)] + (["--out", str(a.out)] if a.out != "runs/out" else [])
     for e in a.engine or []:
         words += ["--engine", e]
-    if a.seeds:
-        words += ["--seeds", a.seeds]
-    if a.jobs != 1:
-        words += ["--jobs", str(a.jobs)]
-    if a.np != 1:
-        words += ["--np", str(a.np)]
-    return " ".join(words)
+    return " ".join(words + _pool_words(a))
+
+
+def _pool_words(a) -> list[str]:
+    """The seeds, workers and cores chosen, as a sweep's or a bench's command line gives them."""
+    return ((["--seeds", a.seeds] if a.seeds else []) + (["--jobs", str(a.jobs)] if a.jobs != 1 else [])
+            + (["--np", str(a.np)] if a.np != 1 else []))
 
 
 def _cmd_sweep(a) -> int:
@@ -207,15 +205,8 @@ def _cmd_sweep(a) -> int:
 def _bench_command(a) -> str:
     """The command line that goes on with this bench (its resume line), seeds, workers and cores as chosen."""
     words = ["fibreflow", "bench"] + ([str(a.file)] if a.file else []) + (["--quick"] if a.quick else [])
-    if a.out != "runs/out":
-        words += ["--out", str(a.out)]
-    if a.seeds:
-        words += ["--seeds", a.seeds]
-    if a.jobs != 1:
-        words += ["--jobs", str(a.jobs)]
-    if a.np != 1:
-        words += ["--np", str(a.np)]
-    return " ".join(words)
+    words += ["--out", str(a.out)] if a.out != "runs/out" else []
+    return " ".join(words + _pool_words(a))
 
 
 def _cmd_bench(a) -> int:
