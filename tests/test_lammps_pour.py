@@ -288,11 +288,15 @@ def test_a_killed_worker_leaves_a_failed_summary_and_the_run_resumes(tmp_path):
 def test_a_worker_that_ends_without_its_result_leaves_a_failed_summary(tmp_path, monkeypatch):
     """Should a worker end with exit code 0 and no result.json (mpiexec once said 0 for a failed
     rank), the run is failed with that reason and the worker's standard error is kept; it is never a
-    traceback, and the next run of the directory starts it again."""
-    from fibreflow.engines.lammps import driver
-    from fibreflow.engines.lammps.runner import WORKER_STDERR, DeckResult
+    traceback, and the next run of the directory starts it again. Here the worker is a process that
+    says something and exits 0."""
+    import sys
 
-    monkeypatch.setattr(driver, "run_deck", lambda *a, **k: DeckResult(0.1, 0, "what rank 0 said\n"))
+    from fibreflow.engines.lammps import runner
+    from fibreflow.engines.lammps.runner import WORKER_STDERR
+
+    said = [sys.executable, "-c", "import sys; print('what rank 0 said', file=sys.stderr)"]
+    monkeypatch.setattr(runner, "worker_command", lambda *a, **k: said)
     out = run_scene(pour_scene(count=30), tmp_path)
     assert out["status"] == "failed" and "without writing result.json" in out["reason"]
     assert (tmp_path / WORKER_STDERR).read_text() == "what rank 0 said\n"

@@ -16,7 +16,7 @@ from ...scene import Scene, SceneError
 from .chain import chain_layout
 from .lib import lammps_version
 from .entries import id_ranges
-from .runner import WORKER_STDERR, EngineError, log_sections, log_warnings, run_deck
+from .runner import EngineError, log_sections, log_warnings, run_deck
 from .system import data_file_text, rigid_infile_text
 
 
@@ -178,11 +178,6 @@ def _run_pour(scene, out: Path, ranks: int, ctx: dict, system, meta: dict, summa
         return _failed(out, summary, e, t0)
     finally:
         bar.close()
-    if not (out / rd.RESULT).exists():  # never expected, but then the run failed and must say so
-        if res.stderr.strip():
-            (out / WORKER_STDERR).write_text(res.stderr)
-        return _failed(out, summary, EngineError(f"the LAMMPS worker ended (exit code {res.returncode}) without "
-                                                 f"writing {rd.RESULT}; its standard error is in {WORKER_STDERR}"), t0)
     result = json.loads((out / rd.RESULT).read_text())
     summary.update(result)
     summary["wall_time_s"] = res.wall_time_s

@@ -10,6 +10,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ...rundir import RESULT
 from .lib import bin_dir
 
 
@@ -141,12 +142,13 @@ def run_deck(rundir: Path, deck: str, log: str, ranks: int = 1, timeout: float =
         f.unlink()
     if killed.is_set():
         raise EngineError(f"LAMMPS did not finish within {timeout:.0f} s (killed)")
-    if rc == 0 and ranks > 1 and WORKER_FAILED in stderr:
+    if rc == 0 and WORKER_FAILED in stderr:
         # mpiexec (the mpich wheel's hydra) does not always pass on the exit code of a rank that
         # failed after the others finished: measured, a rank exiting 3 gave mpiexec's 0 in about half
         # of tries. Every rank's failure is also printed, so that line decides.
         rc = 3
-    if rc != 0 and stderr.strip():  # what the worker (or MPI) said as it died, kept for a post-mortem
+    missing = rc == 0 and plan is not None and not (Path(rundir) / RESULT).exists()  # a driven pour writes it last
+    if (rc != 0 or missing) and stderr.strip():  # what the worker (or MPI) said as it died, kept for a post-mortem
         (Path(rundir) / WORKER_STDERR).write_text(stderr)
     if rc < 0:
         raise EngineError(f"the LAMMPS worker was killed by signal {-rc}; the last checkpoint, if any, is kept")
@@ -154,4 +156,7 @@ def run_deck(rundir: Path, deck: str, log: str, ranks: int = 1, timeout: float =
         said = [l for l in stderr.splitlines() if l.startswith(WORKER_FAILED)]
         msg = last_error(Path(rundir) / log) or (said or stderr.strip().splitlines() or [f"exit code {rc}"])[-1]
         raise EngineError(msg)
+    if missing:  # never expected, but then the run failed and must say so
+        raise EngineError(f"the LAMMPS worker ended with exit code 0 without writing {RESULT}; its standard "
+                          f"error is in {WORKER_STDERR}")
     return DeckResult(wall, rc, stderr, warnings, peak)
