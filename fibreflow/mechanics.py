@@ -146,6 +146,14 @@ def bond_damping(zeta: float, stiff: dict, length: float, m_red: float, i_bend_r
     return {"gamma_n": c_n, "gamma_s": c_s, "gamma_r": 2.0 * c_b / length, "gamma_t": 2.0 * c_t}
 
 
+def stiffness_proportional_damping(c_over_k: float, period: float) -> float:
+    """Damping ratio of a mode of period ``period`` when every spring of that mode has a dashpot
+    c = (c/k) k beside it: zeta = (c/k) omega / 2. Per-bond damping set at a fraction of each bond's
+    own critical value is of this kind, so a fibre's slow bending modes get less of it than the
+    bond's own fast one (docs/model.md, "Modal damping")."""
+    return math.pi * c_over_k / period
+
+
 # ---------------------------------------------------------------- time step
 def time_step_limits(bodies: list[dict]) -> dict:
     """Stable-step scale sqrt(m / sum k) and sqrt(I / sum k_rot) of each kind of body.

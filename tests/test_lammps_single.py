@@ -42,6 +42,38 @@ def test_joint_chain_matches_link_statics(tmp_path, n_elem):
     assert abs(out["period_relative_error"]) < 0.02, out
 
 
+@pytest.mark.parametrize("mode, over, tol", [
+    # measured: joints -0.5%, beam 0.0% (the bonds at their most damped and a short fibre, so that
+    # 20 periods show a clear decay; at the base case's own damping the amplitude falls by only 1.6%
+    # over 20 periods and the measure reads 12% high)
+    ("joints", {}, 0.03),
+    ("beam", {"aspect_ratio": 10, "joint_damping": 1.0}, 0.03),
+])
+def test_first_bending_mode_is_damped_as_the_bond_dashpots_say(tmp_path, mode, over, tol):
+    """A fibre's slow modes ring: per-bond damping at a fraction of each bond's own critical value
+    damps a mode of period T at pi (c_b / Kb) / T, far below the bond's own fraction for a beam."""
+    s = make_scene(scene="bend", fibre={"flex_mode": mode, **over}, bend={"periods": 20, "settle_periods": 2})
+    out = run_scene(s, tmp_path / "run")
+    assert out["damping_cycles"] >= 18
+    assert out["damping_ratio_measured"] == pytest.approx(out["damping_ratio_theory"], rel=tol), out
+    assert out["damping_ratio_measured"] < 0.5 * s["fibre"]["joint_damping"]
+
+
+def test_damping_from_decay_recovers_a_damped_oscillator():
+    from fibreflow.plan.single import damping_from_decay
+
+    zeta, w_n = 0.03, 2 * np.pi * 5.0
+    w_d = w_n * np.sqrt(1 - zeta**2)
+    t = np.linspace(0.0, 3.0, 30001)
+    # an offset rest value and a phase do not bias the measure
+    y = 0.7 + np.exp(-zeta * w_n * t) * np.cos(w_d * t + 0.4)
+    v = np.gradient(y, t)
+    got, cycles = damping_from_decay(t, y, v)
+    assert cycles == 14
+    assert got == pytest.approx(zeta, rel=0.01)
+    assert np.isnan(damping_from_decay(t[:3000], y[:3000], v[:3000])[0])
+
+
 @pytest.mark.parametrize("mode", ["joints", "beam"])
 def test_static_twist_matches_formula(tmp_path, mode):
     out = run(tmp_path, scene="torsion", fibre={"flex_mode": mode})
@@ -60,7 +92,7 @@ def test_beam_torsion_period_shows_sphere_inertia_deviation(tmp_path):
 def test_summary_has_the_contract_keys(tmp_path):
     out = run(tmp_path, scene="bend", bend={"gravity_scale": 0.05})
     for k in ("measured", "theory", "relative_error", "theory_name", "period_measured", "period_theory",
-              "wall_time_s", "steps", "status", "n_atoms", "timestep", "timestep_governs", "versions"):
+              "damping_ratio_measured", "damping_ratio_theory", "damping_cycles", "wall_time_s", "steps", "status", "n_atoms", "timestep", "timestep_governs", "versions"):
         assert k in out
     again = run_scene(make_scene(scene="bend", bend={"gravity_scale": 0.05}), tmp_path / "run")
     assert again.get("_skipped"), "a finished run is not rerun"

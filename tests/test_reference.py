@@ -476,6 +476,9 @@ def test_reference_and_lammps_single_fibre_tests_agree(single_runs):
     assert rb["measured"] == pytest.approx(lb["measured"], rel=0.02)
     assert rb["theory"] == pytest.approx(lb["theory"], rel=1e-9)
     assert rb["period_measured"] == pytest.approx(lb["period_measured"], rel=0.02)
+    # the same joint dashpots: the first mode rings down alike, as the dashpot law says
+    assert rb["damping_ratio_measured"] == pytest.approx(lb["damping_ratio_measured"], rel=0.03)
+    assert rb["damping_ratio_measured"] == pytest.approx(rb["damping_ratio_theory"], rel=0.03)
     # torsion: the same reaction torque at the same twist (both have G J / L_e per joint)
     assert rt["torque_clamp"] == pytest.approx(lt["torque_clamp"], rel=0.02)
     # its period differs as the elements' axial inertia does: exact here, 0.4 M r^2 in LAMMPS

@@ -27,6 +27,41 @@ def period_from_crossings(t: np.ndarray, y: np.ndarray) -> float:
     return float(np.mean(np.diff(tc)))
 
 
+def damping_from_decay(t: np.ndarray, y: np.ndarray, v: np.ndarray) -> tuple[float, int]:
+    """Damping ratio of the dominant mode of a free oscillation, and the full cycles it is read from.
+
+    Each cycle runs between two upward zero crossings of the velocity v; its amplitude is half the
+    range of y within it, which no offset of y's rest value biases. A straight line through
+    ln(amplitude) against the cycle's mid time gives the decay rate s = zeta w_n, and with the
+    damped angular frequency w_d = 2 pi / (mean cycle): zeta = s / sqrt(s^2 + w_d^2), exact for a
+    linear viscous oscillator. Fewer than 2 cycles: nan.
+    """
+    idx = np.flatnonzero((v[:-1] < 0) & (v[1:] >= 0))
+    if len(idx) < 3:
+        return float("nan"), max(0, len(idx) - 1)
+    amp = np.array([0.5 * np.ptp(y[a:b + 1]) for a, b in zip(idx[:-1], idx[1:])])
+    mid = 0.5 * (t[idx[:-1]] + t[idx[1:]])
+    if np.any(amp <= 0):
+        return float("nan"), len(amp)
+    s = -np.polyfit(mid, np.log(amp), 1)[0]
+    w_d = 2.0 * math.pi / float(np.mean(np.diff(t[idx])))
+    return float(s / math.hypot(s, w_d)), len(amp)
+
+
+def _damping_fields(out: dict, th: dict, t, y, v) -> dict:
+    """The dominant mode's measured damping ratio against the bonds' own law (docs/summary.md)."""
+    zeta, cycles = damping_from_decay(t, y, v)
+    out.update(damping_ratio_measured=zeta if math.isfinite(zeta) else None, damping_cycles=cycles)
+    if not math.isfinite(zeta):
+        out["damping_ratio_note"] = "fewer than two full cycles recorded; record more periods (bend.periods >= 3)"
+    if "damping_ratio_theory" in th:
+        out["damping_ratio_theory"] = th["damping_ratio_theory"]
+        out["damping_ratio_theory_name"] = th["damping_ratio_theory_name"]
+        out["damping_ratio_relative_error"] = (zeta / th["damping_ratio_theory"] - 1.0
+                                               if math.isfinite(zeta) and th["damping_ratio_theory"] else None)
+    return out
+
+
 def _period_note(out: dict, section: str) -> dict:
     """A period that could not be measured is null, with the reason (summary.json is strict JSON)."""
     if not math.isfinite(out["period_measured"]):
@@ -60,6 +95,7 @@ def measure_bend(rundir, meta) -> dict:
     if "theory_euler_bernoulli" in th:
         out["theory_euler_bernoulli"] = th["theory_euler_bernoulli"]
         out["relative_error_euler_bernoulli"] = delta / th["theory_euler_bernoulli"] - 1.0
+    _damping_fields(out, th, dyn[:, 1], dyn[:, 2], dyn[:, 3])
     return _period_note(out, "bend")
 
 

@@ -28,8 +28,11 @@ def bend_theory(scene: Scene, m: RefModel) -> dict:
     masses = np.full(n, m.element.mass)
     delta = mech.link_chain_tip_deflection(joint_x, com_x, masses, m.joint["kb"], n * m.L_e, g, k_shear=m.joint["k"])
     _, M, K = mech.link_chain_matrices(joint_x, com_x, masses, np.full(n, m.element.i_transverse), m.joint["kb"])
+    T = mech.lowest_period(M, K)
     return {"theory": delta, "theory_name": "rigid links with rotational springs, small deflection (Appendix A)",
-            "period_theory": mech.lowest_period(M, K), "period_theory_name": "linearised link chain, lowest mode"}
+            "period_theory": T, "period_theory_name": "linearised link chain, lowest mode",
+            "damping_ratio_theory": mech.stiffness_proportional_damping(m.joint["cb"] / m.joint["kb"], T),
+            "damping_ratio_theory_name": "bending dashpots beside their springs: zeta = pi (c_b / Kb) / period"}
 
 
 def torsion_theory(m: RefModel) -> dict:
