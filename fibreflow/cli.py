@@ -95,9 +95,12 @@ def _cmd_run(a) -> int:
             print(f"period: measured {s['period_measured']:.6g} s, theory {s['period_theory']:.6g} s "
                   f"({s['period_theory_name']}), relative error {s['period_relative_error']:+.2%}")
         if s.get("damping_ratio_measured") is not None and s.get("damping_ratio_theory"):
-            print(f"first mode damped at {s['damping_ratio_measured']:.3g} of critical over "
+            se = f" ± {s['damping_ratio_se']:.2g}" if s.get("damping_ratio_se") is not None else ""
+            print(f"first mode damped at {s['damping_ratio_measured']:.3g}{se} of critical over "
                   f"{s['damping_cycles']} cycles, theory {s['damping_ratio_theory']:.3g} "
                   f"({s['damping_ratio_theory_name']}), relative error {s['damping_ratio_relative_error']:+.1%}")
+        elif s.get("damping_ratio_note"):
+            print(f"first mode damping: not measured: {s['damping_ratio_note']}")
     if "bed_height" in s:
         n = s.get("fibres_released", s["n_fibres"])
         print(f"pour: {n} of {s['n_fibres']} fibres in, bed height {s['bed_height']:.4g} m after "

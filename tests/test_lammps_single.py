@@ -56,6 +56,7 @@ def test_first_bending_mode_is_damped_as_the_bond_dashpots_say(tmp_path, mode, o
     out = run_scene(s, tmp_path / "run")
     assert out["damping_cycles"] >= 18
     assert out["damping_ratio_measured"] == pytest.approx(out["damping_ratio_theory"], rel=tol), out
+    assert out["damping_ratio_se"] < 0.1 * out["damping_ratio_measured"]
     assert out["damping_ratio_measured"] < 0.5 * s["fibre"]["joint_damping"]
 
 
@@ -68,10 +69,22 @@ def test_damping_from_decay_recovers_a_damped_oscillator():
     # an offset rest value and a phase do not bias the measure
     y = 0.7 + np.exp(-zeta * w_n * t) * np.cos(w_d * t + 0.4)
     v = np.gradient(y, t)
-    got, cycles = damping_from_decay(t, y, v)
+    got, cycles, se = damping_from_decay(t, y, v)
     assert cycles == 14
-    assert got == pytest.approx(zeta, rel=0.01)
+    assert got == pytest.approx(zeta, rel=0.01) and se < 0.01 * zeta
     assert np.isnan(damping_from_decay(t[:3000], y[:3000], v[:3000])[0])
+
+
+def test_an_unresolved_decay_is_null_with_the_reason():
+    """No damping and a second mode beating with the first: the amplitude does not fall; the fit's
+    value is noise, and summary.json says so instead of giving a number."""
+    from fibreflow.plan.single import _damping_fields
+
+    t = np.linspace(0.0, 2.0, 40001)
+    y = np.cos(2 * np.pi * 5.0 * t) + 0.05 * np.cos(2 * np.pi * 31.3 * t)
+    out = _damping_fields({}, {"damping_ratio_theory": 1e-4, "damping_ratio_theory_name": "x"}, t, y, np.gradient(y, t))
+    assert out["damping_ratio_measured"] is None and out["damping_ratio_relative_error"] is None
+    assert "no decay resolved" in out["damping_ratio_note"] and out["damping_cycles"] >= 9
 
 
 @pytest.mark.parametrize("mode", ["joints", "beam"])

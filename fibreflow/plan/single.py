@@ -27,8 +27,9 @@ def period_from_crossings(t: np.ndarray, y: np.ndarray) -> float:
     return float(np.mean(np.diff(tc)))
 
 
-def damping_from_decay(t: np.ndarray, y: np.ndarray, v: np.ndarray) -> tuple[float, int]:
-    """Damping ratio of the dominant mode of a free oscillation, and the full cycles it is read from.
+def damping_from_decay(t: np.ndarray, y: np.ndarray, v: np.ndarray) -> tuple[float, int, float]:
+    """Damping ratio of the dominant mode of a free oscillation, the full cycles it is read from,
+    and its standard error (nan from 2 cycles).
 
     Each cycle runs between two upward zero crossings of the velocity v; its amplitude is half the
     range of y within it, which no offset of y's rest value biases. A straight line through
@@ -38,27 +39,39 @@ def damping_from_decay(t: np.ndarray, y: np.ndarray, v: np.ndarray) -> tuple[flo
     """
     idx = np.flatnonzero((v[:-1] < 0) & (v[1:] >= 0))
     if len(idx) < 3:
-        return float("nan"), max(0, len(idx) - 1)
+        return float("nan"), max(0, len(idx) - 1), float("nan")
     amp = np.array([0.5 * np.ptp(y[a:b + 1]) for a, b in zip(idx[:-1], idx[1:])])
     mid = 0.5 * (t[idx[:-1]] + t[idx[1:]])
     if np.any(amp <= 0):
-        return float("nan"), len(amp)
-    s = -np.polyfit(mid, np.log(amp), 1)[0]
+        return float("nan"), len(amp), float("nan")
     w_d = 2.0 * math.pi / float(np.mean(np.diff(t[idx])))
-    return float(s / math.hypot(s, w_d)), len(amp)
+    if len(amp) >= 3:
+        coef, cov = np.polyfit(mid, np.log(amp), 1, cov=True)
+        s_se = float(math.sqrt(cov[0, 0]))
+    else:
+        coef, s_se = np.polyfit(mid, np.log(amp), 1), float("nan")
+    s = -float(coef[0])
+    return float(s / math.hypot(s, w_d)), len(amp), s_se / w_d  # d zeta / d s = 1 / w_d for small zeta
 
 
 def _damping_fields(out: dict, th: dict, t, y, v) -> dict:
-    """The dominant mode's measured damping ratio against the bonds' own law (docs/summary.md)."""
-    zeta, cycles = damping_from_decay(t, y, v)
-    out.update(damping_ratio_measured=zeta if math.isfinite(zeta) else None, damping_cycles=cycles)
+    """The dominant mode's measured damping ratio against the bonds' own law (docs/summary.md).
+    A decay the record does not resolve (none, or a standard error over half of it) is null, with why."""
+    zeta, cycles, se = damping_from_decay(t, y, v)
+    resolved = math.isfinite(zeta) and zeta > 0 and not (math.isfinite(se) and se > 0.5 * zeta)
+    out.update(damping_ratio_measured=zeta if resolved else None,
+               damping_ratio_se=se if resolved and math.isfinite(se) else None, damping_cycles=cycles)
     if not math.isfinite(zeta):
         out["damping_ratio_note"] = "fewer than two full cycles recorded; record more periods (bend.periods >= 3)"
+    elif not resolved:
+        out["damping_ratio_note"] = (f"no decay resolved over {cycles} cycles (fit {zeta:.3g}"
+                                     + (f" ± {se:.2g}" if math.isfinite(se) else "")
+                                     + "): the mode loses less than the cycle-to-cycle scatter; record more periods")
     if "damping_ratio_theory" in th:
         out["damping_ratio_theory"] = th["damping_ratio_theory"]
         out["damping_ratio_theory_name"] = th["damping_ratio_theory_name"]
         out["damping_ratio_relative_error"] = (zeta / th["damping_ratio_theory"] - 1.0
-                                               if math.isfinite(zeta) and th["damping_ratio_theory"] else None)
+                                               if resolved and th["damping_ratio_theory"] else None)
     return out
 
 
