@@ -286,15 +286,18 @@ def test_the_bench_takes_each_points_error_seed_by_seed_against_the_finest(tmp_p
     from fibreflow.studies.pool import prepare, run_dir
 
     sw = load_sweep(sweep_file(tmp_path, 'seeds = [1, 2, 3]\n[[case]]\nlabel = "finest"\n'
-                                         '[[case]]\nlabel = "coarse"\n[[case]]\nlabel = "wrong"\n'))
+                                         '[[case]]\nlabel = "coarse"\n[[case]]\nlabel = "wrong"\n'
+                                         '[[case]]\nlabel = "loose bed"\n'))
     out = tmp_path / "out"
     prepare(sw, out)
-    vf = {"finest": [0.50, 0.52, 0.54], "coarse": [0.51, 0.53, 0.55], "wrong": [0.60, 0.62, 0.64]}
-    wall = {"finest": 10.0, "coarse": 2.0, "wrong": 1.0}
+    vf = {"finest": [0.50, 0.52, 0.54], "coarse": [0.51, 0.53, 0.55], "wrong": [0.60, 0.62, 0.64],
+          "loose bed": [0.50, 0.52, 0.54]}
+    wall = {"finest": 10.0, "coarse": 2.0, "wrong": 1.0, "loose bed": 0.5}
+    bed_off = {"loose bed": -0.05}  # the sensor cell right, the whole bed 2.5 sd looser
     for r in sw.runs:
         v = vf[r.case][r.seed - 1]
         rd.write_json(run_dir(out, sw, r) / rd.SUMMARY, {
-            "status": "settled", "resolved_scene": r.scene.to_dict(), "vf_sensor": v, "vf_bed": v - 0.1,
+            "status": "settled", "resolved_scene": r.scene.to_dict(), "vf_sensor": v, "vf_bed": v - 0.1 + bed_off.get(r.case, 0.0),
             "s2": -0.4, "wall_time_s": wall[r.case] + r.seed, "steps": 100, "timestep": 1e-5,
             "atom_steps_per_s": 1e6, "fibre_steps_per_s": 3e5, "peak_memory_mb": 200.0})
     rows = {r["point"]: r for r in points(out / "sw")}
@@ -302,6 +305,10 @@ def test_the_bench_takes_each_points_error_seed_by_seed_against_the_finest(tmp_p
     assert rows["wrong"]["err_vf_sensor"] == pytest.approx(0.10)
     # the finest's run-to-run sd is 0.02: 0.01 is within it, 0.10 is not
     assert rows["coarse"]["within_scatter"] and not rows["wrong"]["within_scatter"]
+    assert rows["wrong"]["err_vf_bed"] == pytest.approx(0.10)
+    assert rows["loose bed"]["err_vf_sensor"] == 0.0 and not rows["loose bed"]["within_scatter"]
+    # every seed alike: the intervals are zero, so each nonzero error is resolved
+    assert rows["loose bed"]["differs"] == ["vf_bed"] and rows["finest"]["differs"] == []
     assert rows["coarse"]["wall_time_s"] == 4.0  # the median of 3, 4, 5
     assert cheapest(list(rows.values()), "reference")["point"] == "coarse"
     text = report(out / "sw", (1.0, 1.1), "b.toml").read_text()

@@ -19,6 +19,7 @@ from .pool import run_dir, run_pool
 from .sweep import ci95_half, load_sweep
 
 MEASURES = ("vf_sensor", "vf_bed", "s2")
+NAMES = {"vf_sensor": "vf sensor", "vf_bed": "vf bed", "s2": "S"}
 FINEST = "finest"
 
 
@@ -71,7 +72,7 @@ def points(bench_dir: Path) -> list[dict]:
         done = [s for s in sums if s and s.get("status") in ("settled", "max_time")]
         scene = next(r.scene for r in sw.runs if r.case == c["case"] and r.engine == c["engine"])
         row = {"point": c["case"], "engine": c["engine"], "model": c["ident"]["model"], "runs": c["runs"],
-               "settled": c["settled"], "timestep_s": _median([s.get("timestep") for s in done]),
+               "settled": c["settled"], "finished": len(done), "timestep_s": _median([s.get("timestep") for s in done]),
                "wall_time_s": _median([s.get("wall_time_s") for s in done]),
                "steps": _median([s.get("steps") for s in done]),
                "atom_steps_per_s": _median([s.get("atom_steps_per_s") for s in done]),
@@ -91,9 +92,14 @@ def points(bench_dir: Path) -> list[dict]:
         rows.append(row)
     for row in rows:
         ref = next((r for r in rows if r["point"] == row["finest"]), None)
-        # within the scatter: the error no larger than the finest point's run-to-run spread
+        # within the scatter: every measure's error no larger than the finest point's run-to-run spread
         row["within_scatter"] = bool(ref and all(
-            math.isfinite(row[f"err_{k}"]) and abs(row[f"err_{k}"]) <= ref[k + "_sd"] for k in ("vf_sensor", "s2")))
+            math.isfinite(row[f"err_{k}"]) and abs(row[f"err_{k}"]) <= ref[k + "_sd"] for k in MEASURES))
+        # which errors the seeds resolve: the paired 95% interval excludes zero (five seeds resolve an
+        # error of about the run-to-run sd; a point free of error still fails the rule above now and
+        # then, its mean error being a mean of a few seeds)
+        row["differs"] = [k for k in MEASURES if row is not ref and math.isfinite(row[f"err_{k}"])
+                          and math.isfinite(row[f"err_{k}_ci95"]) and abs(row[f"err_{k}"]) > row[f"err_{k}_ci95"]]
     return rows
 
 
@@ -122,8 +128,9 @@ def report(bench_dir: Path, calib: tuple[float, float] | None, file: str) -> Pat
                 f"when this report was written, its runs being from earlier sittings (`--report-only`): {_f(before, 2)} s).")
              , "",
              "| point | engine | settled | step (s) | wall (s) | wall / calibration | steps | atom-steps/s | "
-             "peak MB | vf sensor | vf bed | S | error vf sensor | error S | within scatter |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "peak MB | vf sensor | vf bed | S | error vf sensor | error vf bed | error S | within scatter | "
+             "error resolved (95%) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(
             f"| {r['point']} | {r['engine']} | {r['settled']}/{r['runs']} | {r['timestep_s']:.3g} | "
@@ -131,9 +138,12 @@ def report(bench_dir: Path, calib: tuple[float, float] | None, file: str) -> Pat
             f"{r['atom_steps_per_s']:.3g} | {_f(r['peak_memory_mb'], 0)} | "
             f"{_f(r['vf_sensor'])} ± {_f(r['vf_sensor_ci95'])} | {_f(r['vf_bed'])} ± {_f(r['vf_bed_ci95'])} | "
             f"{_f(r['s2'], 2)} ± {_f(r['s2_ci95'], 2)} | {_f(r['err_vf_sensor'])} ± {_f(r['err_vf_sensor_ci95'])} | "
-            f"{_f(r['err_s2'], 2)} ± {_f(r['err_s2_ci95'], 2)} | {'yes' if r['within_scatter'] else 'no'} |")
-    lines += ["", "Within scatter: the mean error of the sensor-cell packing and of S no larger than the finest "
-              "point's run-to-run standard deviation over its seeds.", ""]
+            f"{_f(r['err_vf_bed'])} ± {_f(r['err_vf_bed_ci95'])} | "
+            f"{_f(r['err_s2'], 2)} ± {_f(r['err_s2_ci95'], 2)} | {'yes' if r['within_scatter'] else 'no'} | "
+            f"{', '.join(NAMES[k] for k in r['differs']) or '-'} |")
+    lines += ["", "Within scatter: the mean errors of the sensor-cell packing, the whole bed's packing and S "
+              "each no larger than the finest point's run-to-run standard deviation of that measure over its seeds. "
+              "Error resolved: the measures whose seed-by-seed error has a 95% interval that excludes zero.", ""]
     for model in sorted({r["model"] for r in rows}):
         for eng in sorted({r["engine"] for r in rows if r["model"] == model}):
             best = cheapest(rows, eng, model)
@@ -148,28 +158,50 @@ def report(bench_dir: Path, calib: tuple[float, float] | None, file: str) -> Pat
 
 
 def _plot(bench_dir: Path, rows: list[dict]) -> Path:
+    """Wall time against the signed sensor-cell packing error (mean ± 95%), one panel per fibre
+    model, the finest point's run-to-run standard deviation shaded (inside it: within the scatter);
+    points numbered, their names listed beside, so that no label hides another."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import LogLocator, ScalarFormatter
 
-    fig, ax = plt.subplots(figsize=(6.5, 4.2))
-    for eng, marker in (("lammps", "o"), ("reference", "s")):
-        rs = [r for r in rows if r["engine"] == eng and math.isfinite(r["wall_time_s"])]
-        if not rs:
-            continue
-        x = [r["wall_time_s"] for r in rs]
-        y = [abs(r["err_vf_sensor"]) if math.isfinite(r["err_vf_sensor"]) else 0.0 for r in rs]
-        h = [r["err_vf_sensor_ci95"] if math.isfinite(r["err_vf_sensor_ci95"]) else 0.0 for r in rs]
-        ax.errorbar(x, y, yerr=h, fmt=marker, capsize=3, label=eng)
-        for r, xi, yi in zip(rs, x, y):
-            ax.annotate(r["point"], (xi, yi), fontsize=7, xytext=(3, 3), textcoords="offset points")
-    ax.set_xscale("log")
-    ax.set_xlabel("wall time to rest, median (s)")
-    ax.set_ylabel("|sensor-cell packing error| against the finest")
-    ax.axhline(0.0, color="k", lw=0.5)
-    ax.legend()
-    fig.tight_layout()
+    shown = [r for r in rows if math.isfinite(r["wall_time_s"])]
+    models = sorted({r["model"] for r in shown}) or ["flexible"]
+    fig, axes = plt.subplots(1, len(models), figsize=(5.2 * len(models) + 2.6, 4.4), squeeze=False)
+    names = []
+    for ax, model in zip(axes[0], models):
+        rs = [r for r in shown if r["model"] == model]
+        ref = next((r for r in rows if r["model"] == model and r["point"] == r["finest"]), None)
+        if ref and math.isfinite(ref["vf_sensor_sd"]):
+            ax.axhspan(-ref["vf_sensor_sd"], ref["vf_sensor_sd"], color="0.88", lw=0,
+                       label="finest: run-to-run s.d.")
+        for eng, marker, colour in (("lammps", "o", "tab:blue"), ("reference", "s", "tab:orange")):
+            er = [r for r in rs if r["engine"] == eng]
+            if not er:
+                continue
+            x = [r["wall_time_s"] for r in er]
+            y = [r["err_vf_sensor"] if math.isfinite(r["err_vf_sensor"]) else 0.0 for r in er]
+            h = [r["err_vf_sensor_ci95"] if math.isfinite(r["err_vf_sensor_ci95"]) else 0.0 for r in er]
+            ax.errorbar(x, y, yerr=h, fmt=marker, color=colour, capsize=3, label=eng)
+            for r, xi, yi in zip(er, x, y):
+                late = r["finished"] - r["settled"]  # stopped at max_time: not yet at rest
+                names.append(r["point"] + (f" ({late} of {r['finished']} not at rest)" if late else ""))
+                ax.annotate(str(len(names)), (xi, yi), fontsize=8, xytext=(4, 4), textcoords="offset points")
+        ax.axhline(0.0, color="k", lw=0.5)
+        ax.set_xscale("log")
+        ax.xaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+        ax.xaxis.set_major_formatter(ScalarFormatter())
+        ax.xaxis.set_minor_formatter(plt.NullFormatter())
+        ax.set_title(f"{model} fibres")
+        ax.set_xlabel("wall time to rest, median (s)")
+        ax.set_ylabel("sensor-cell packing error against the finest")
+        ax.legend(fontsize=8, loc="best")
+    right = 1.0 - 2.6 / fig.get_figwidth()
+    fig.text(right + 0.005, 0.5, "\n".join(f"{i:2d}  {n}" for i, n in enumerate(names, 1)), fontsize=7.5,
+             va="center", ha="left", family="monospace")
+    fig.tight_layout(rect=(0.0, 0.0, right, 1.0))
     path = bench_dir / "bench.png"
     fig.savefig(path, dpi=120)
     plt.close(fig)
