@@ -216,6 +216,32 @@ def link_chain_matrices(joint_x, com_x, masses, inertias, K) -> tuple[np.ndarray
     return B, M, Kmat
 
 
+def free_link_chain_bending_omegas(n: int, L_e: float, mass: float, inertia: float, K: float) -> np.ndarray:
+    """Angular frequencies of the bending modes of a free chain of n equal rigid links (length L_e,
+    mass, inertia about the centre across the axis) pinned end to end by rotational springs K:
+    a poured joints fibre between contacts. Coordinates: the first link's centre height and every
+    link's small rotation; each next centre follows through the pins. The two rigid-body modes
+    (translation, rotation) are left out, so n - 1 values, lowest first."""
+    Y = np.zeros((n, n + 1))
+    Y[:, 0] = 1.0
+    for e in range(1, n):
+        Y[e] = Y[e - 1]
+        Y[e, e] += L_e / 2.0  # the previous link's half to the pin
+        Y[e, e + 1] += L_e / 2.0  # this link's half from the pin
+    Th = np.eye(n + 1)[1:]
+    M = mass * Y.T @ Y + inertia * Th.T @ Th
+    D = np.zeros((n - 1, n + 1))
+    for j in range(n - 1):
+        D[j, j + 1], D[j, j + 2] = -1.0, 1.0
+    w2 = np.sort(np.real(np.linalg.eigvals(np.linalg.solve(M, K * D.T @ D))))
+    return np.sqrt(np.clip(w2[2:], 0.0, None))
+
+
+def free_beam_first_bending_omega(EI: float, rho_a: float, length: float) -> float:
+    """Euler-Bernoulli free-free beam, first bending mode: (4.730 / L)^2 sqrt(EI / (rho A))."""
+    return (4.730040745 / length) ** 2 * math.sqrt(EI / rho_a)
+
+
 def link_chain_tip_deflection(joint_x, com_x, masses, K, tip_x, g: float, k_shear: float | None = None) -> float:
     """Small-deflection static tip deflection of the clamped link chain under gravity g.
 

@@ -84,6 +84,26 @@ def test_link_chain_single_link_is_a_pendulum_spring():
     assert mech.lowest_period(M, K) == pytest.approx(2 * math.pi / math.sqrt(4.0 / 0.7))
 
 
+def test_free_link_chain_modes():
+    # two links: a V about the fixed centre of mass, each link turning about its own centre, w^2 = 2K/I
+    m, a, K = 2.0, 0.3, 5.0
+    inertia = m * a * a / 12.0
+    w = mech.free_link_chain_bending_omegas(2, a, m, inertia, K)
+    assert len(w) == 1 and w[0] == pytest.approx(math.sqrt(2.0 * K / inertia))
+    # many short links approach the free-free Euler-Bernoulli beam (links of length l: K = EI / l)
+    n, L, EI, rho_a = 60, 1.0, 2.0, 3.0
+    l = L / n
+    w = mech.free_link_chain_bending_omegas(n, l, rho_a * l, rho_a * l**3 / 12.0, EI / l)
+    assert w[0] == pytest.approx(mech.free_beam_first_bending_omega(EI, rho_a, L), rel=2e-3)
+
+
+def test_stiffness_proportional_damping():
+    # zeta = (c/k) w / 2 on one spring-dashpot: its own critical damping 2 sqrt(k m) gives zeta 1
+    k, m = 4.0, 0.25
+    w = math.sqrt(k / m)
+    assert mech.stiffness_proportional_damping(2 * math.sqrt(k * m) / k, 2 * math.pi / w) == pytest.approx(1.0)
+
+
 def test_torsion_formulas():
     J = mech.polar_moment(D)
     assert mech.shaft_twist(1e-3, 0.19, 1e7, D) == pytest.approx(1e-3 * 0.19 / (1e7 * math.pi * D**4 / 32))
