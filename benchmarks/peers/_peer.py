@@ -7,8 +7,9 @@ from pathlib import Path
 from fibreflow import rundir as rd
 
 
-def beside(sweep_dir: Path, peer: list[dict], peer_wall: float, name: str) -> list[str]:
-    """fibreflow's engines on the same scene (a sweep directory) beside the peer: medians, means, ratios."""
+def beside(sweep_dir: Path, peer: list[dict], peer_wall: float, name: str, model: str | None = None) -> list[str]:
+    """fibreflow's engines on the same scene (a sweep or bench directory) beside the peer: medians,
+    means, ratios; only the cases of the peer's fibre model, each named when there are several."""
     from fibreflow.studies.compare import fmt, gather
 
     out = [f"| engine | settled | median wall (s) | {name} wall / this | median steps | vf sensor | vf bed | S |",
@@ -17,13 +18,15 @@ def beside(sweep_dir: Path, peer: list[dict], peer_wall: float, name: str) -> li
     out.append(f"| {name} | {len(vals['vf_sensor'])}/{len(peer)} | {peer_wall:.1f} | 1 | "
                f"{statistics.median(s['steps'] for s in peer):.0f} | {fmt(vals['vf_sensor'])} | {fmt(vals['vf_bed'])} | "
                f"{fmt(vals['s2'], 2)} |")
-    for c in gather(sweep_dir):
+    cases = [c for c in gather(sweep_dir) if model is None or c["ident"]["model"] == model]
+    several = len({c["case"] for c in cases}) > 1
+    for c in cases:
         sums = [rd.read_summary(d) for d in c["dirs"]]
         done = [x for x in sums if x and x.get("status") in ("settled", "max_time")]
         if not done:
             continue
         wall = statistics.median(x["wall_time_s"] for x in done)
-        out.append(f"| fibreflow {c['engine']} | {c['settled']}/{c['runs']} | {wall:.1f} | {peer_wall / wall:.2f} | "
+        out.append(f"| fibreflow {c['engine']}{': ' + c['case'] if several else ''} | {c['settled']}/{c['runs']} | {wall:.1f} | {peer_wall / wall:.2f} | "
                    f"{statistics.median(x['steps'] for x in done):.0f} | {fmt(c['values']['vf_sensor'])} | "
                    f"{fmt(c['values']['vf_bed'])} | {fmt(c['values']['s2'], 2)} |")
     return out
@@ -97,7 +100,7 @@ def main(argv, *, name: str, script: str, doc: str, default_out: str, beside_hel
               f"{s['vf_bed']:.3f} | {s['s2']:+.3f} |" for sd, s in zip(args.seeds, res)]
     lines += ["", f"Median wall time {med:.1f} s."]
     if args.beside:
-        lines += ["", *beside(Path(args.beside), res, med, name)]
+        lines += ["", *beside(Path(args.beside), res, med, name, base["fibre"]["model"])]
     lines += ["", "Differences from fibreflow's scene:", *[f"- {x}" for x in differences]]
     emit("\n".join(lines), args.report)
     return 0
