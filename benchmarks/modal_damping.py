@@ -23,30 +23,22 @@ sys.path.insert(0, str(ROOT))
 
 from _study import emit  # noqa: E402
 from fibreflow import mechanics as mech  # noqa: E402
-from fibreflow.engines.lammps.model import fibre_model  # noqa: E402
+from fibreflow.engines.lammps.model import bending_dashpot_ratio, fibre_model  # noqa: E402
 from fibreflow.engines.reference.model import ref_model  # noqa: E402
 from fibreflow.run import run_scene  # noqa: E402
 from fibreflow.scene import load_scene, resolve  # noqa: E402
 
 
-def c_over_kb(model) -> float:
-    """The bonds' c_b / Kb, averaged over the bonds (mechanics.bond_damping: c_b = gamma_r l / 2)."""
-    r = np.array([bt["gamma_r"] * model.layout.spacing / 2.0 / bt["kb"] for bt in model.bond_types])
-    return float(np.mean(r[np.asarray(model.bond_type_of) - 1]))
-
-
-def free_fibre(scene) -> tuple[float, float]:
+def free_fibre(scene, model, c_over_kb: float) -> tuple[float, float]:
     """First bending mode of the free fibre, rad/s, and the damping the bonds give it."""
-    model = fibre_model(scene)
     f, lay = scene["fibre"], model.layout
-    ck = c_over_kb(model)
     if model.kind == "joints":
         w = mech.free_link_chain_bending_omegas(lay.n_elem, lay.L_e, model.element.mass,
                                                 model.element.i_transverse, model.bond_types[0]["kb"])[0]
     else:
         EI = f["young_modulus"] * mech.second_moment(lay.d)
         w = mech.free_beam_first_bending_omega(EI, f["density"] * mech.area(lay.d), lay.length)
-    return float(w), mech.stiffness_proportional_damping(ck, 2 * np.pi / w)
+    return float(w), mech.stiffness_proportional_damping(c_over_kb, 2 * np.pi / w)
 
 
 def main() -> None:
@@ -67,12 +59,11 @@ def main() -> None:
             raw["bend"]["periods"] = args.periods
             sc = resolve(raw)
             out = run_scene(sc, Path(tmp) / f"{name}_{engine}")
-            if engine == "reference":
-                j = ref_model(sc).joint
-                ck = j["cb"] / j["kb"]
-            else:
-                ck = c_over_kb(fibre_model(sc))
-            w, z = free_fibre(sc)
+            model = fibre_model(sc)
+            lammps_ck = bending_dashpot_ratio(model)
+            j = ref_model(sc).joint if engine == "reference" else None
+            ck = j["cb"] / j["kb"] if j else lammps_ck
+            w, z = free_fibre(sc, model, lammps_ck)
             zm, se = out.get("damping_ratio_measured"), out.get("damping_ratio_se")
             meas = f"{zm:.3g} ± {se:.1g}" if zm is not None and se is not None else (
                 f"{zm:.3g}" if zm is not None else f"not resolved: {out.get('damping_ratio_note')}")

@@ -233,7 +233,9 @@ def free_link_chain_bending_omegas(n: int, L_e: float, mass: float, inertia: flo
     D = np.zeros((n - 1, n + 1))
     for j in range(n - 1):
         D[j, j + 1], D[j, j + 2] = -1.0, 1.0
-    w2 = np.sort(np.real(np.linalg.eigvals(np.linalg.solve(M, K * D.T @ D))))
+    from scipy.linalg import eigh
+
+    w2 = eigh(K * D.T @ D, M, eigvals_only=True)  # ascending; the two rigid-body modes at zero
     return np.sqrt(np.clip(w2[2:], 0.0, None))
 
 

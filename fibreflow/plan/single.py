@@ -54,6 +54,13 @@ def damping_from_decay(t: np.ndarray, y: np.ndarray, v: np.ndarray) -> tuple[flo
     return float(s / math.hypot(s, w_d)), len(amp), s_se / w_d  # d zeta / d s = 1 / w_d for small zeta
 
 
+def damping_theory(c_over_kb: float, period: float) -> dict:
+    """The theory keys of a bend run's first-mode damping: what bending dashpots standing beside
+    their springs at c_b / Kb give a mode of that period (mechanics.stiffness_proportional_damping)."""
+    return {"damping_ratio_theory": mech.stiffness_proportional_damping(c_over_kb, period),
+            "damping_ratio_theory_name": "bending dashpots beside their springs: zeta = pi (c_b / Kb) / period"}
+
+
 def _damping_fields(out: dict, th: dict, t, y, v) -> dict:
     """The dominant mode's measured damping ratio against the bonds' own law (docs/summary.md).
     A decay the record does not resolve (none, or a standard error over half of it) is null, with why."""

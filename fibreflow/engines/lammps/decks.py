@@ -12,9 +12,10 @@ from ... import rundir as rd
 from ...plan.fill import layout, place
 from ...plan.fill import LOOSEST_BED
 from ...plan.pour import feed_plan, layer_fibres, pour_plan
+from ...plan import single
 from ...plan.single import SAMPLES_PER_PERIOD
 from ...scene import Scene
-from .model import FibreModel, bond_coeff_values, fibre_model
+from .model import FibreModel, bending_dashpot_ratio, bond_coeff_values, fibre_model
 from .system import System, place_fibres
 from .timestep import choose_timestep
 
@@ -59,18 +60,9 @@ def single_system(model: FibreModel) -> System:
 
 
 # ------------------------------------------------------------------ theory
-def bending_damping_theory(model: FibreModel, period: float) -> dict:
-    """The bending dashpots' share of a bending mode's damping: each bond's rolling dashpot
-    c_b = gamma_r l / 2 beside its Kb (mechanics.bond_damping), c_b / Kb averaged over the bonds."""
-    ratio = np.array([bt["gamma_r"] * model.layout.spacing / 2.0 / bt["kb"] for bt in model.bond_types])
-    c_over_k = float(np.mean(ratio[np.asarray(model.bond_type_of) - 1]))
-    return {"damping_ratio_theory": mech.stiffness_proportional_damping(c_over_k, period),
-            "damping_ratio_theory_name": "bending dashpots beside their springs: zeta = pi (c_b / Kb) / period"}
-
-
 def bend_theory(scene: Scene, model: FibreModel, clamp: np.ndarray) -> dict:
     th = _bend_statics(scene, model, clamp)
-    th.update(bending_damping_theory(model, th["period_theory"]))
+    th.update(single.damping_theory(bending_dashpot_ratio(model), th["period_theory"]))
     return th
 
 

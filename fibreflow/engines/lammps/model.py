@@ -99,6 +99,13 @@ def fibre_model(scene: Scene) -> FibreModel:
     return FibreModel(kind, spec, lay, mass, body, elem, k, bond_types, type_of, notes)
 
 
+def bending_dashpot_ratio(model: FibreModel) -> float:
+    """c_b / Kb of the bonds' rolling dashpots and springs, averaged over the bonds: each rolling
+    dashpot is c_b = gamma_r l / 2 (mechanics.bond_damping), l the bond length."""
+    ratio = np.array([bt["gamma_r"] * model.layout.spacing / 2.0 / bt["kb"] for bt in model.bond_types])
+    return float(np.mean(ratio[np.asarray(model.bond_type_of) - 1]))
+
+
 def bond_coeff_values(bt: dict) -> list[float]:
     """bond_coeff order as bond_bpm_rotational.cpp reads it:
     Kr Ks Kt Kb Fcr Fcs Tct Tcb gamma_n gamma_s gamma_r gamma_t (no breaking: huge critical values)."""

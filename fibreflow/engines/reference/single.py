@@ -31,8 +31,7 @@ def bend_theory(scene: Scene, m: RefModel) -> dict:
     T = mech.lowest_period(M, K)
     return {"theory": delta, "theory_name": "rigid links with rotational springs, small deflection (Appendix A)",
             "period_theory": T, "period_theory_name": "linearised link chain, lowest mode",
-            "damping_ratio_theory": mech.stiffness_proportional_damping(m.joint["cb"] / m.joint["kb"], T),
-            "damping_ratio_theory_name": "bending dashpots beside their springs: zeta = pi (c_b / Kb) / period"}
+            **measure.damping_theory(m.joint["cb"] / m.joint["kb"], T)}
 
 
 def torsion_theory(m: RefModel) -> dict:
