@@ -218,11 +218,11 @@ def test_keeping_a_bench_directory_keeps_its_report(tmp_path):
 
     d = tmp_path / "bench"
     d.mkdir()
-    for name in ("sweep.toml", "bench.md", "bench.json", "bench.png", "runs.csv"):
+    for name in ("sweep.toml", "bench.md", "bench.json", "bench.png", "runs.csv", "sittings.json"):
         (d / name).write_text(name)
     keep(d, tmp_path / "kept")
     assert {p.name for p in (tmp_path / "kept").iterdir()} == {"sweep.toml", "bench.md", "bench.json", "bench.png",
-                                                              "runs.csv"}
+                                                              "runs.csv", "sittings.json"}
 
 
 def test_a_trend_is_held_only_beyond_the_scatter_of_the_seeds():
@@ -351,6 +351,65 @@ def test_a_bench_report_only_runs_nothing_and_says_its_calibration_is_of_now(tmp
     monkeypatch.setattr(B, "report", lambda d, calib, file: got.append(calib) or d)
     B.bench(f, tmp_path / "out", run=False, log=lambda *a: None)
     assert got[0][0] == 0.8 and math.isnan(got[0][1])
+
+
+def test_each_bench_run_is_timed_in_units_of_its_own_sittings_calibration(tmp_path):
+    """Seeds run in two sittings on machines of different speed (calibration 1.0 s, then 2.0 s): each
+    run's wall time is divided by its own sitting's calibration (the mean of before and after), so
+    the slower sitting's doubled times come out equal; a run no sitting recorded takes the report's
+    calibration and is counted and named in the report."""
+    from fibreflow import rundir as rd
+    from fibreflow.studies import bench as B
+    from fibreflow.studies.pool import prepare, run_dir
+
+    sw = load_sweep(sweep_file(tmp_path, 'seeds = [1, 2, 3]\n[[case]]\nlabel = "finest"\n'))
+    out = tmp_path / "out"
+    prepare(sw, out)
+    speed = {1: 1.0, 2: 2.0, 3: 4.0}  # seed 3 on a machine four times slower, recorded by no sitting
+    names = {}
+    for r in sw.runs:
+        d = run_dir(out, sw, r)
+        names[r.seed] = d.name
+        rd.write_json(d / rd.SUMMARY, {"status": "settled", "resolved_scene": r.scene.to_dict(), "vf_sensor": 0.5,
+                                       "vf_bed": 0.4, "s2": -0.4, "wall_time_s": 10.0 * speed[r.seed], "steps": 100,
+                                       "timestep": 1e-5, "atom_steps_per_s": 1e6, "fibre_steps_per_s": 3e5,
+                                       "peak_memory_mb": 200.0})
+    bench_dir = out / "sw"
+    B.record_sitting(bench_dir, "2026-01-01T00:00:00Z", 0.9, 1.1, {names[1]})
+    B.record_sitting(bench_dir, "2026-01-02T00:00:00Z", 2.0, math.nan, {names[2]})  # cut short: before only
+    assert B.sitting_units(bench_dir) == {names[1]: pytest.approx(1.0), names[2]: 2.0}
+    row = B.points(bench_dir, unit=4.0)[0]
+    assert row["wall_calibrated"] == pytest.approx(10.0) and row["runs_calibrated_now"] == 1
+    assert row["wall_time_s"] == 20.0  # the raw median: 10, 20, 40
+    text = B.report(bench_dir, (4.0, math.nan), "b.toml").read_text()
+    assert "2 sitting(s)" in text and "1.00 to 2.00 s" in text and "1 run(s) that no sitting recorded" in text
+    assert json.loads((bench_dir / "bench.json").read_text())["sittings"][1]["runs"] == [names[2]]
+
+
+def test_an_interrupted_bench_sitting_still_records_the_runs_it_finished(tmp_path, monkeypatch):
+    """Ctrl-C or kill during the points: sittings.json gets the sitting with the runs that finished in
+    it (not those finished before) and its calibration before, the one after being NaN."""
+    from fibreflow import rundir as rd
+    from fibreflow.studies import bench as B
+    from fibreflow.studies.pool import prepare, run_dir
+
+    f = sweep_file(tmp_path, 'seeds = [1, 2]\n[[case]]\nlabel = "finest"\n')
+    sw = load_sweep(f)
+    prepare(sw, tmp_path / "out")
+    first, second = (run_dir(tmp_path / "out", sw, r) for r in sw.runs)
+    rd.write_json(first / rd.SUMMARY, {"status": "settled"})  # from an earlier sitting
+
+    def pool(sw, out, **kw):
+        rd.write_json(second / rd.SUMMARY, {"status": "settled"})
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(B, "calibrate", lambda: 0.7)
+    monkeypatch.setattr(B, "run_pool", pool)
+    with pytest.raises(KeyboardInterrupt):
+        B.bench(f, tmp_path / "out", log=lambda *a: None)
+    (s,) = B.read_sittings(first.parent)
+    assert s["runs"] == [second.name] and s["calibration_s"]["before"] == 0.7
+    assert math.isnan(s["calibration_s"]["after"])
 
 
 def test_a_sweep_started_in_the_background_still_stops_its_runs_at_a_checkpoint(tmp_path):

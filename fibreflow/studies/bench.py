@@ -2,7 +2,8 @@
 file (docs/sweeps.md) whose cases are the fidelity points, each pinned to its engine, all on the
 same seeds; the case labelled ``finest`` (and ``finest rigid`` for rigid fibres) is the reference
 against which each point's error is taken, seed by seed. Every time is also given in units of a
-fixed calibration scene timed in the same run, so that benches made on different days compare."""
+fixed calibration scene timed in the sitting that ran it (``sittings.json``), so that benches made
+on different days, or over several sittings, compare."""
 from __future__ import annotations
 
 import contextlib
@@ -11,6 +12,7 @@ import math
 import statistics
 import tempfile
 import time
+from datetime import datetime, timezone
 from pathlib import Path
 
 from .. import rundir as rd
@@ -21,6 +23,8 @@ from .sweep import ci95_half, load_sweep
 MEASURES = ("vf_sensor", "vf_bed", "s2")
 NAMES = {"vf_sensor": "vf sensor", "vf_bed": "vf bed", "s2": "S"}
 FINEST = "finest"
+#: one record per sitting that ran points: when, the calibration scene's times, the runs it finished
+SITTINGS = "sittings.json"
 
 
 def calibrate(repeats: int = 3) -> float:
@@ -42,6 +46,47 @@ def calibrate(repeats: int = 3) -> float:
     return statistics.median(times)
 
 
+def finished_runs(bench_dir: Path) -> set[str]:
+    """Names of the bench's runs that have ended with a bed (settled or at max_time)."""
+    bench_dir = Path(bench_dir)
+    if not bench_dir.is_dir():
+        return set()
+    return {d.name for d in bench_dir.iterdir() if d.is_dir()
+            and (rd.read_summary(d) or {}).get("status") in ("settled", "max_time")}
+
+
+def read_sittings(bench_dir: Path) -> list[dict]:
+    path = Path(bench_dir) / SITTINGS
+    return json.loads(path.read_text())["sittings"] if path.is_file() else []
+
+
+def record_sitting(bench_dir: Path, started: str, before: float, after: float, runs: set[str]) -> None:
+    """Append a sitting (its runs finished in it, its calibration before and after; ``after`` NaN
+    when the sitting was interrupted) to sittings.json."""
+    rows = read_sittings(bench_dir)
+    rows.append({"started_utc": started, "ended_utc": _now(), "calibration_s": {"before": before, "after": after},
+                 "runs": sorted(runs)})
+    Path(bench_dir).mkdir(parents=True, exist_ok=True)
+    rd.atomic_write(Path(bench_dir) / SITTINGS, json.dumps({"sittings": rows}, indent=1) + "\n")
+
+
+def _now() -> str:
+    return datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def sitting_units(bench_dir: Path) -> dict[str, float]:
+    """Each run's calibration time: the mean of its sitting's before and after (before alone when the
+    sitting was cut short); a run finished again in a later sitting takes the later one."""
+    units = {}
+    for s in read_sittings(bench_dir):
+        c = [v for v in (s["calibration_s"].get("before"), s["calibration_s"].get("after"))
+             if isinstance(v, (int, float)) and math.isfinite(v)]
+        for name in s["runs"]:
+            if c:
+                units[name] = statistics.mean(c)
+    return units
+
+
 def finest_for(case: dict, cases: list[dict]) -> dict | None:
     """The finest point of the same fibre model (rigid or flexible)."""
     model = case["ident"]["model"]
@@ -61,19 +106,27 @@ def _median(xs):
     return statistics.median(xs) if xs else math.nan
 
 
-def points(bench_dir: Path) -> list[dict]:
-    """One row per point: cost (medians over its finished runs) and accuracy against its finest."""
+def points(bench_dir: Path, unit: float = math.nan) -> list[dict]:
+    """One row per point: cost (medians over its finished runs) and accuracy against its finest.
+    ``wall_calibrated``: the median of each run's wall time over the calibration of the sitting that
+    ran it (sittings.json), or over ``unit`` for a run no sitting recorded (``runs_calibrated_now``)."""
     bench_dir = Path(bench_dir)
     sw = load_sweep(bench_dir / "sweep.toml")
     cases = gather(bench_dir)
+    units = sitting_units(bench_dir)
     rows = []
     for c in cases:
-        sums = [rd.read_summary(d) for d in c["dirs"]]
-        done = [s for s in sums if s and s.get("status") in ("settled", "max_time")]
+        pairs = [(Path(d).name, rd.read_summary(d)) for d in c["dirs"]]
+        pairs = [(n, s) for n, s in pairs if s and s.get("status") in ("settled", "max_time")]
+        done = [s for _, s in pairs]
+        walls = [s.get("wall_time_s") / units.get(n, unit) for n, s in pairs
+                 if isinstance(s.get("wall_time_s"), (int, float))]
         scene = next(r.scene for r in sw.runs if r.case == c["case"] and r.engine == c["engine"])
         row = {"point": c["case"], "engine": c["engine"], "model": c["ident"]["model"], "runs": c["runs"],
                "settled": c["settled"], "finished": len(done), "timestep_s": _median([s.get("timestep") for s in done]),
                "wall_time_s": _median([s.get("wall_time_s") for s in done]),
+               "wall_calibrated": _median(walls),
+               "runs_calibrated_now": sum(n not in units for n, _ in pairs),
                "steps": _median([s.get("steps") for s in done]),
                "atom_steps_per_s": _median([s.get("atom_steps_per_s") for s in done]),
                "fibre_steps_per_s": _median([s.get("fibre_steps_per_s") for s in done]),
@@ -115,18 +168,29 @@ def _f(v, digits=3):
 
 
 def report(bench_dir: Path, calib: tuple[float, float] | None, file: str) -> Path:
-    """bench.md, bench.json and bench.png in the bench directory."""
+    """bench.md, bench.json and bench.png in the bench directory. ``calib``: this invocation's
+    calibration times (before, after; after NaN for ``--report-only``); each run's own time is taken
+    in units of the calibration of the sitting that ran it (sittings.json), these serving only runs
+    that no sitting recorded."""
     bench_dir = Path(bench_dir)
-    rows = points(bench_dir)
     before, after = calib or (math.nan, math.nan)
-    unit = before if math.isfinite(before) else math.nan
+    now = [v for v in (before, after) if math.isfinite(v)]
+    unit = statistics.mean(now) if now else math.nan
+    rows = points(bench_dir, unit)
+    sittings = read_sittings(bench_dir)
+    cal = sorted(sitting_units(bench_dir).values())
+    unrecorded = sum(r["runs_calibrated_now"] for r in rows)
+    how = (f"{len(sittings)} sitting(s) ran the points; each run's time is also given in units of the calibration "
+           "scene (a fixed 40-fibre reference pour) timed in the sitting that ran it, the mean of its times before "
+           f"and after the points ({_f(cal[0], 2)} to {_f(cal[-1], 2)} s here; `sittings.json`)") if cal else \
+        "each run's time is also given in units of the calibration scene (a fixed 40-fibre reference pour)"
+    if unrecorded:
+        how += (f"; {unrecorded} run(s) that no sitting recorded are divided by the calibration timed when this "
+                f"report was written ({_f(unit, 2)} s)")
     lines = [f"# fibreflow bench: {bench_dir.name}", "",
              f"`fibreflow bench {file}`; each point's runs on the same seeds; error = the seed-by-seed "
              "difference from the finest point of the same fibre model (mean ± 95%); times are medians over "
-             "the point's runs, also in units of the calibration scene (a fixed 40-fibre reference pour, timed "
-             + (f"in this run: {_f(before, 2)} s before the points, {_f(after, 2)} s after)." if math.isfinite(after) else
-                f"when this report was written, its runs being from earlier sittings (`--report-only`): {_f(before, 2)} s).")
-             , "",
+             f"the point's runs; {how}.", "",
              "| point | engine | settled | step (s) | wall (s) | wall / calibration | steps | atom-steps/s | "
              "peak MB | vf sensor | vf bed | S | error vf sensor | error vf bed | error S | within scatter | "
              "error resolved (95%) |",
@@ -134,7 +198,7 @@ def report(bench_dir: Path, calib: tuple[float, float] | None, file: str) -> Pat
     for r in rows:
         lines.append(
             f"| {r['point']} | {r['engine']} | {r['settled']}/{r['runs']} | {r['timestep_s']:.3g} | "
-            f"{_f(r['wall_time_s'], 1)} | {_f(r['wall_time_s'] / unit, 1)} | {_f(r['steps'], 0)} | "
+            f"{_f(r['wall_time_s'], 1)} | {_f(r['wall_calibrated'], 1)} | {_f(r['steps'], 0)} | "
             f"{r['atom_steps_per_s']:.3g} | {_f(r['peak_memory_mb'], 0)} | "
             f"{_f(r['vf_sensor'])} ± {_f(r['vf_sensor_ci95'])} | {_f(r['vf_bed'])} ± {_f(r['vf_bed_ci95'])} | "
             f"{_f(r['s2'], 2)} ± {_f(r['s2_ci95'], 2)} | {_f(r['err_vf_sensor'])} ± {_f(r['err_vf_sensor_ci95'])} | "
@@ -153,7 +217,8 @@ def report(bench_dir: Path, calib: tuple[float, float] | None, file: str) -> Pat
     lines += ["", f"![speed against error]({fig.name})"]
     rd.atomic_write(bench_dir / "bench.md", "\n".join(lines) + "\n")
     rd.atomic_write(bench_dir / "bench.json", json.dumps(
-        {"calibration_s": {"before": before, "after": after}, "points": rows}, indent=1, default=str) + "\n")
+        {"calibration_s": {"before": before, "after": after}, "sittings": sittings, "points": rows},
+        indent=1, default=str) + "\n")
     return bench_dir / "bench.md"
 
 
@@ -227,6 +292,10 @@ def bench(file: Path, out: Path, jobs: int = 1, ranks: int = 1, log=print, seeds
         if not (bench_dir / "sweep.toml").exists():  # the copy the first sitting's runs left
             raise SweepError(f"{bench_dir}: no bench directory to report on; run `fibreflow bench {file}` first")
         return report(bench_dir, (before, math.nan), str(file))
-    run_pool(todo, out, jobs=jobs, ranks=ranks, log=log)
-    after = calibrate()
+    started, done_before, after = _now(), finished_runs(bench_dir), math.nan
+    try:
+        run_pool(todo, out, jobs=jobs, ranks=ranks, log=log)
+        after = calibrate()
+    finally:  # interrupted too: the runs it finished keep this sitting's calibration
+        record_sitting(bench_dir, started, before, after, finished_runs(bench_dir) - done_before)
     return report(bench_dir, (before, after), str(file))

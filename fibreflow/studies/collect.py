@@ -59,7 +59,7 @@ def write_csv(path: Path, rows: list[dict]) -> None:
 
 #: what of a sweep directory is kept with its results (small text and pictures; no dumps, restarts)
 KEEP_TOP = ("sweep.toml", "base_scene.toml", "runs.csv", "cases.csv", "report.md",
-            "bench.md", "bench.json")  # a bench directory is a sweep directory with its own report
+            "bench.md", "bench.json", "sittings.json")  # a bench directory: a sweep directory with its own report
 KEEP_RUN = ("scene.toml", "summary.json")
 #: a kept run's orientation histogram (from results.h5, which is not kept): what compare's plots need
 KEPT_HISTOGRAM = "orientation.csv"
