@@ -234,6 +234,52 @@ def test_thread_choice_keeps_the_faster_mode_and_probes_the_other(monkeypatch):
     assert not any(modes) and one.summary() == {"threads": 1, "threaded_share": 0.0}
 
 
+def test_thread_choice_probes_again_as_the_bed_grows(monkeypatch):
+    """A pour's fill: one thread wins while few elements are in, threads once more than 100 are
+    (stand-in costs: serial n, threaded n/2 + 50 per step). The early lost probes back the wait
+    off towards 400 chunks, but a bed grown by a fifth since the last probe is probed at once, so
+    the threads take over within that growth of the crossing and keep the rest of the fill."""
+    import numba
+
+    from fibreflow.engines.reference import threads as th
+
+    clock = [0.0]
+    sizes, modes = [], []
+
+    class Filling:
+        active = np.ones(10, np.uint8)
+
+        def run(self, n, par=False):
+            size = int(self.active.sum())
+            sizes.append(size)
+            modes.append(par)
+            clock[0] += (size / 2 + 50 if par else size) * n
+
+    monkeypatch.setattr(th.time, "perf_counter", lambda: clock[0])
+    monkeypatch.setattr(numba, "set_num_threads", lambda n: None)
+    monkeypatch.setattr(numba.config, "NUMBA_NUM_THREADS", 2)
+    ch = th.ThreadChoice(2, probe=25, probe_max=400)
+    f = Filling()
+    for k in range(200):
+        f.active = np.ones(int(10 * 1.03 ** k), np.uint8)  # 10 elements to about 3700
+        ch.run(f, 10)
+    first = next(k for k in range(3, 200) if modes[k] and modes[k - 1] and modes[k - 2])  # threads kept
+    # a probe at n is timed against the serial chunk before it (n / 1.03): it wins above n = 106.1;
+    # the first probe past that comes within a growth of 1.2, then two chunks to see three in a row
+    win = 50 / (1 / 1.03 - 0.5)
+    assert 100 < sizes[first] <= win * 1.2 * 1.03 ** 4
+    after = modes[first:]
+    assert sum(after) >= len(after) - len(after) // 20  # serial only as the odd probe
+    # without the growth rule the threads would have waited for the backed-off probe
+    clock[0], sizes[:], modes[:] = 0.0, [], []
+    slow = th.ThreadChoice(2, probe=25, probe_max=400, growth=float("inf"))
+    for k in range(200):
+        f.active = np.ones(int(10 * 1.03 ** k), np.uint8)
+        slow.run(f, 10)
+    late = next(k for k in range(3, 200) if modes[k] and modes[k - 1] and modes[k - 2])
+    assert sizes[late] > 2 * sizes[first]
+
+
 # ------------------------------------------------------------------ conservation
 @pytest.mark.parametrize("oblique", [False, True])
 def test_rod_collisions_conserve_momentum(oblique):
