@@ -192,12 +192,21 @@ def test_threads_give_the_same_steps_to_the_bit():
     assert st.npairs == twin.npairs and np.array_equal(st.pairs[:st.npairs], twin.pairs[:twin.npairs])
 
 
+def _stand_in_clock(monkeypatch, clock):
+    """ThreadChoice timed by ``clock[0]`` on two (stand-in) numba threads."""
+    import numba
+
+    from fibreflow.engines.reference import threads as th
+
+    monkeypatch.setattr(th.time, "perf_counter", lambda: clock[0])
+    monkeypatch.setattr(numba, "set_num_threads", lambda n: None)
+    monkeypatch.setattr(numba.config, "NUMBA_NUM_THREADS", 2)
+
+
 def test_thread_choice_keeps_the_faster_mode_and_probes_the_other(monkeypatch):
     """ThreadChoice on a stand-in state and clock: threaded chunks cost 1 (then 3 once the machine
     is "busy"), serial ones 2; it keeps the faster, tries the other every 25 chunks, and backs off
     after a lost probe."""
-    import numba
-
     from fibreflow.engines.reference import threads as th
 
     clock = [0.0]
@@ -209,9 +218,7 @@ def test_thread_choice_keeps_the_faster_mode_and_probes_the_other(monkeypatch):
             modes.append(par)
             clock[0] += cost[par] * n
 
-    monkeypatch.setattr(th.time, "perf_counter", lambda: clock[0])
-    monkeypatch.setattr(numba, "set_num_threads", lambda n: None)
-    monkeypatch.setattr(numba.config, "NUMBA_NUM_THREADS", 2)
+    _stand_in_clock(monkeypatch, clock)
     ch = th.ThreadChoice(2, probe=25, probe_max=400)
     f = Fake()
     for _ in range(60):
@@ -239,8 +246,6 @@ def test_thread_choice_probes_again_as_the_bed_grows(monkeypatch):
     (stand-in costs: serial n, threaded n/2 + 50 per step). The early lost probes back the wait
     off towards 400 chunks, but a bed grown by a fifth since the last probe is probed at once, so
     the threads take over within that growth of the crossing and keep the rest of the fill."""
-    import numba
-
     from fibreflow.engines.reference import threads as th
 
     clock = [0.0]
@@ -255,9 +260,7 @@ def test_thread_choice_probes_again_as_the_bed_grows(monkeypatch):
             modes.append(par)
             clock[0] += (size / 2 + 50 if par else size) * n
 
-    monkeypatch.setattr(th.time, "perf_counter", lambda: clock[0])
-    monkeypatch.setattr(numba, "set_num_threads", lambda n: None)
-    monkeypatch.setattr(numba.config, "NUMBA_NUM_THREADS", 2)
+    _stand_in_clock(monkeypatch, clock)
     ch = th.ThreadChoice(2, probe=25, probe_max=400)
     f = Filling()
     for k in range(200):
