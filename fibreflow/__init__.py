@@ -36,12 +36,24 @@ def _numba_cache_dir() -> None:
     os.environ["NUMBA_CACHE_DIR"] = str(cache)
 
 
+OMP_FIRST = "omp tbb workqueue"
+
+
 def _numba_threading() -> None:
     """OpenMP first: its threads spin between the many short parallel loops of a reference step,
-    TBB's fall asleep (docs/reference.md, "Threads"). Read when numba starts its threads."""
+    TBB's fall asleep (docs/reference.md, "Threads"), unless the user chose a layer or an order.
+    numba reads the environment when it is imported; if it already was (a script that imports
+    numba before fibreflow), its config is set too: the layer is picked at the first parallel
+    launch, which no fibreflow kernel has made yet."""
     import os
+    import sys
 
-    os.environ.setdefault("NUMBA_THREADING_LAYER_PRIORITY", "omp tbb workqueue")
+    if "NUMBA_THREADING_LAYER" in os.environ or "NUMBA_THREADING_LAYER_PRIORITY" in os.environ:
+        return
+    os.environ["NUMBA_THREADING_LAYER_PRIORITY"] = OMP_FIRST
+    numba = sys.modules.get("numba")
+    if numba is not None and hasattr(numba, "config"):
+        numba.config.THREADING_LAYER_PRIORITY = OMP_FIRST.split()
 
 
 _numba_cache_dir()

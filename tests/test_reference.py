@@ -192,6 +192,31 @@ def test_threads_give_the_same_steps_to_the_bit():
     assert st.npairs == twin.npairs and np.array_equal(st.pairs[:st.npairs], twin.pairs[:twin.npairs])
 
 
+@pytest.mark.parametrize("first", ["numba", "fibreflow"])
+def test_numba_takes_openmp_whichever_is_imported_first(first):
+    """numba's OpenMP layer is taken for the reference engine's threads (TBB, which numba prefers
+    where a system TBB is installed, measured 0.48x on two threads against OpenMP's 2.04x here),
+    also when a script imports numba before fibreflow and numba starts its threads before it
+    compiles anything (numba rereads the environment only when it compiles); a layer the user sets
+    is kept."""
+    code = (f"import {first}; import numba, fibreflow\n"
+            "try:\n    from numba.np.ufunc import omppool  # noqa: F401\nexcept ImportError:\n"
+            "    print('no-omp'); raise SystemExit\n"
+            "numba.set_num_threads(1)  # starts the threads, as ThreadChoice does, before any compile\n"
+            "from numba import njit, prange\nimport numpy as np\n"
+            "@njit(parallel=True)\ndef f(a):\n    for i in prange(a.shape[0]):\n        a[i] += 1.0\n"
+            "f(np.zeros(64)); print(numba.threading_layer())")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_THREADING_LAYER")}
+    got = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert got.returncode == 0, got.stderr
+    if got.stdout.strip() == "no-omp":
+        pytest.skip("this numba build has no OpenMP layer")
+    assert got.stdout.strip() == "omp"
+    env["NUMBA_THREADING_LAYER"] = "workqueue"
+    kept = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert kept.stdout.strip() == "workqueue", kept.stderr
+
+
 def _stand_in_clock(monkeypatch, clock):
     """ThreadChoice timed by ``clock[0]`` on two (stand-in) numba threads."""
     import numba
