@@ -425,7 +425,8 @@ def test_a_sweep_started_in_the_background_still_stops_its_runs_at_a_checkpoint(
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     first = out / "sw" / "base_s1"
-    deadline = time.time() + 120
+    # the sweep's first run may start late: once, in CI's second pass, it began 2 min after the sweep
+    deadline = time.time() + 300
     while time.time() < deadline and not (first / "checkpoint.json").exists():
         time.sleep(0.05)
     assert (first / "checkpoint.json").exists(), "the run wrote no checkpoint"
@@ -478,7 +479,8 @@ def test_a_killed_sweep_stops_its_runs_at_a_checkpoint_and_resumes(tmp_path):
     proc = subprocess.Popen(cli + ["sweep", str(p), "--out", str(out)], stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
     first = out / "sw" / "base_s1"
-    deadline = time.time() + 120
+    # the sweep's first run may start late: once, in CI's second pass, it began 2 min after the sweep
+    deadline = time.time() + 300
     while time.time() < deadline and not (first / "checkpoint.json").exists():
         time.sleep(0.05)
     assert (first / "checkpoint.json").exists(), "the first run wrote no checkpoint"
