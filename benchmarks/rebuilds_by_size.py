@@ -9,9 +9,10 @@ import argparse
 from pathlib import Path
 
 import fibreflow  # noqa: F401  (first: it sets numba's threading layer before numba starts)
+from _study import variant
 from fibreflow.engines.reference import threads as th
 from fibreflow.run import run_scene
-from fibreflow.scene import load_scene, resolve
+from fibreflow.scene import load_scene
 
 
 def main() -> None:
@@ -31,9 +32,8 @@ def main() -> None:
 
     th.ThreadChoice.run = run
     d = load_scene(args.scene).to_dict()
-    d["engine"] = "reference"
-    d["run"]["max_time"], d["run"]["allow_partial_fill"] = args.max_time, True
-    run_scene(resolve(d), Path(args.out), ranks=1, force=True)
+    sc = variant(d, {"run": {"max_time": args.max_time, "allow_partial_fill": True}}, d["name"], engine="reference")
+    run_scene(sc, Path(args.out), ranks=1, force=True)
     bands: dict[int, list] = {}
     for act, n, r, p in log:
         b = bands.setdefault((act // args.band) * args.band, [0, 0.0, 0])

@@ -15,9 +15,10 @@ import time
 from pathlib import Path
 
 import fibreflow  # noqa: F401  (first: it sets numba's threading layer before numba starts)
+from _study import variant
 from fibreflow.engines.reference import threads as th
 from fibreflow.run import run_scene
-from fibreflow.scene import load_scene, resolve
+from fibreflow.scene import load_scene
 
 
 def main() -> None:
@@ -28,9 +29,7 @@ def main() -> None:
     a.add_argument("--out", default="runs/out/thread_probe_ab")
     args = a.parse_args()
     d = load_scene(args.scene).to_dict()
-    d["engine"] = "reference"
-    d["run"]["max_time"], d["run"]["allow_partial_fill"] = args.max_time, True
-    sc = resolve(d)
+    sc = variant(d, {"run": {"max_time": args.max_time, "allow_partial_fill": True}}, d["name"], engine="reference")
     init = th.ThreadChoice.__init__
     times = {"off": [], "on": []}
     digests = set()

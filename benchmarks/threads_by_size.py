@@ -16,9 +16,10 @@ import time
 from pathlib import Path
 
 import fibreflow  # noqa: F401  (first: it sets numba's threading layer before numba starts)
+from _study import variant
 from fibreflow.engines.reference import threads as th
 from fibreflow.run import run_scene
-from fibreflow.scene import load_scene, resolve
+from fibreflow.scene import load_scene
 
 
 def alternate_and_log(scene: Path, out: Path, max_time: float) -> list[tuple[int, bool, float]]:
@@ -34,9 +35,8 @@ def alternate_and_log(scene: Path, out: Path, max_time: float) -> list[tuple[int
 
     th.ThreadChoice.run = run
     d = load_scene(scene).to_dict()
-    d["engine"] = "reference"
-    d["run"]["max_time"], d["run"]["allow_partial_fill"] = max_time, True
-    run_scene(resolve(d), out, ranks=2)
+    sc = variant(d, {"run": {"max_time": max_time, "allow_partial_fill": True}}, d["name"], engine="reference")
+    run_scene(sc, out, ranks=2)
     return log
 
 

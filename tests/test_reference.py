@@ -239,6 +239,8 @@ def test_thread_choice_keeps_the_faster_mode_and_probes_the_other(monkeypatch):
     modes = []
 
     class Fake:
+        active = np.ones(10, np.uint8)  # a bed that does not grow
+
         def run(self, n, par=False):
             modes.append(par)
             clock[0] += cost[par] * n

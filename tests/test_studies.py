@@ -377,7 +377,7 @@ def test_each_bench_run_is_timed_in_units_of_its_own_sittings_calibration(tmp_pa
     bench_dir = out / "sw"
     B.record_sitting(bench_dir, "2026-01-01T00:00:00Z", 0.9, 1.1, {names[1]})
     B.record_sitting(bench_dir, "2026-01-02T00:00:00Z", 2.0, math.nan, {names[2]})  # cut short: before only
-    assert B.sitting_units(bench_dir) == {names[1]: pytest.approx(1.0), names[2]: 2.0}
+    assert B.sitting_units(B.read_sittings(bench_dir)) == {names[1]: pytest.approx(1.0), names[2]: 2.0}
     row = B.points(bench_dir, unit=4.0)[0]
     assert row["wall_calibrated"] == pytest.approx(10.0) and row["runs_calibrated_now"] == 1
     assert row["wall_time_s"] == 20.0  # the raw median: 10, 20, 40

@@ -46,13 +46,17 @@ def calibrate(repeats: int = 3) -> float:
     return statistics.median(times)
 
 
+def _has_bed(summary: dict | None) -> bool:
+    """A run that ended with a bed: settled, or stopped at max_time."""
+    return bool(summary) and summary.get("status") in ("settled", "max_time")
+
+
 def finished_runs(bench_dir: Path) -> set[str]:
-    """Names of the bench's runs that have ended with a bed (settled or at max_time)."""
+    """Names of the bench's runs that have ended with a bed."""
     bench_dir = Path(bench_dir)
     if not bench_dir.is_dir():
         return set()
-    return {d.name for d in bench_dir.iterdir() if d.is_dir()
-            and (rd.read_summary(d) or {}).get("status") in ("settled", "max_time")}
+    return {d.name for d in bench_dir.iterdir() if d.is_dir() and _has_bed(rd.read_summary(d))}
 
 
 def read_sittings(bench_dir: Path) -> list[dict]:
@@ -74,16 +78,16 @@ def _now() -> str:
     return datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
-def sitting_units(bench_dir: Path) -> dict[str, float]:
-    """Each run's calibration time: the mean of its sitting's before and after (before alone when the
-    sitting was cut short); a run finished again in a later sitting takes the later one."""
+def sitting_units(sittings: list[dict]) -> dict[str, float]:
+    """Each run's calibration time (``read_sittings``): the mean of its sitting's before and after
+    (before alone when the sitting was cut short); a run finished again in a later sitting takes the
+    later one."""
     units = {}
-    for s in read_sittings(bench_dir):
+    for s in sittings:
         c = [v for v in (s["calibration_s"].get("before"), s["calibration_s"].get("after"))
              if isinstance(v, (int, float)) and math.isfinite(v)]
-        for name in s["runs"]:
-            if c:
-                units[name] = statistics.mean(c)
+        if c:
+            units.update(dict.fromkeys(s["runs"], statistics.mean(c)))
     return units
 
 
@@ -106,18 +110,20 @@ def _median(xs):
     return statistics.median(xs) if xs else math.nan
 
 
-def points(bench_dir: Path, unit: float = math.nan) -> list[dict]:
+def points(bench_dir: Path, unit: float = math.nan, units: dict[str, float] | None = None) -> list[dict]:
     """One row per point: cost (medians over its finished runs) and accuracy against its finest.
     ``wall_calibrated``: the median of each run's wall time over the calibration of the sitting that
-    ran it (sittings.json), or over ``unit`` for a run no sitting recorded (``runs_calibrated_now``)."""
+    ran it (``units``, by run name; by default from sittings.json), or over ``unit`` for a run no
+    sitting recorded (``runs_calibrated_now``)."""
     bench_dir = Path(bench_dir)
     sw = load_sweep(bench_dir / "sweep.toml")
     cases = gather(bench_dir)
-    units = sitting_units(bench_dir)
+    if units is None:
+        units = sitting_units(read_sittings(bench_dir))
     rows = []
     for c in cases:
         pairs = [(Path(d).name, rd.read_summary(d)) for d in c["dirs"]]
-        pairs = [(n, s) for n, s in pairs if s and s.get("status") in ("settled", "max_time")]
+        pairs = [(n, s) for n, s in pairs if _has_bed(s)]
         done = [s for _, s in pairs]
         walls = [s.get("wall_time_s") / units.get(n, unit) for n, s in pairs
                  if isinstance(s.get("wall_time_s"), (int, float))]
@@ -176,9 +182,10 @@ def report(bench_dir: Path, calib: tuple[float, float] | None, file: str) -> Pat
     before, after = calib or (math.nan, math.nan)
     now = [v for v in (before, after) if math.isfinite(v)]
     unit = statistics.mean(now) if now else math.nan
-    rows = points(bench_dir, unit)
     sittings = read_sittings(bench_dir)
-    cal = sorted(sitting_units(bench_dir).values())
+    units = sitting_units(sittings)
+    rows = points(bench_dir, unit, units)
+    cal = sorted(units.values())
     unrecorded = sum(r["runs_calibrated_now"] for r in rows)
     how = (f"{len(sittings)} sitting(s) ran the points; each run's time is also given in units of the calibration "
            "scene (a fixed 40-fibre reference pour) timed in the sitting that ran it, the mean of its times before "

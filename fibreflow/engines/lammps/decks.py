@@ -12,8 +12,7 @@ from ... import rundir as rd
 from ...plan.fill import layout, place
 from ...plan.fill import LOOSEST_BED
 from ...plan.pour import feed_plan, layer_fibres, pour_plan
-from ...plan import single
-from ...plan.single import SAMPLES_PER_PERIOD
+from ...plan.single import SAMPLES_PER_PERIOD, damping_theory
 from ...scene import Scene
 from .model import FibreModel, bending_dashpot_ratio, bond_coeff_values, fibre_model
 from .system import System, place_fibres
@@ -62,7 +61,7 @@ def single_system(model: FibreModel) -> System:
 # ------------------------------------------------------------------ theory
 def bend_theory(scene: Scene, model: FibreModel, clamp: np.ndarray) -> dict:
     th = _bend_statics(scene, model, clamp)
-    th.update(single.damping_theory(bending_dashpot_ratio(model), th["period_theory"]))
+    th.update(damping_theory(bending_dashpot_ratio(model), th["period_theory"]))
     return th
 
 

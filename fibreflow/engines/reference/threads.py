@@ -51,8 +51,7 @@ class ThreadChoice:
         return self.current
 
     def run(self, state, nsteps: int) -> None:
-        active = getattr(state, "active", None)
-        size = int(active.sum()) if active is not None else 0
+        size = int(state.active.sum())
         par = self._mode(size)
         t0 = time.perf_counter()
         state.run(nsteps, par=par)
