@@ -166,6 +166,84 @@ def test_neighbour_list_forces_equal_all_pairs():
     np.testing.assert_allclose(T3, T2, rtol=0, atol=1e-12 * np.abs(T).max())
 
 
+def _listed_by_rule(x, u, active, fibre, prm):
+    """build_pairs' documented list, worked out pair by pair: every pair i < j of different fibres,
+    both active, whose enclosing spheres overlap (reach) and whose segments' closest points are
+    nearer than d + skin; ordered by i, then by j's cell among the 27 around i's (x, y, z order)
+    on the grid of cells of reach, then by decreasing j."""
+    from fibreflow.engines.reference.model import P_H, P_R, P_SKIN
+    r, h, skin = prm[P_R], prm[P_H], prm[P_SKIN]
+    reach, cut = 2 * (h + r) + skin, 2 * r + skin
+    act = np.flatnonzero(active)
+    lo, hi = x[act].min(0), x[act].max(0)
+    size = reach
+    dims = np.maximum(1, ((hi - lo) / size).astype(int) + 1)
+    while dims.prod() > 4 * len(act) + 64:
+        size *= 1.5
+        dims = np.maximum(1, ((hi - lo) / size).astype(int) + 1)
+    cell = np.minimum(dims - 1, ((x - lo) / size).astype(int))
+    a, b = x - u * h, x + u * h
+    out = []
+    for i in act:
+        found = []
+        for j in act[act > i]:
+            if fibre[j] == fibre[i] or np.sum((x[i] - x[j]) ** 2) >= reach * reach:
+                continue
+            s, t = closest_params(a[i], b[i], a[j], b[j])
+            dv = (a[i] + s * (b[i] - a[i])) - (a[j] + t * (b[j] - a[j]))
+            if dv @ dv < cut * cut:
+                off = cell[j] - cell[i] + 1
+                found.append(((off[0] * 3 + off[1]) * 3 + off[2], -j, j))
+        out += [(i, j) for _, _, j in sorted(found)]
+    return np.array(out, np.int64).reshape(-1, 2)
+
+
+@pytest.mark.parametrize("n_elem,count", [(3, 140), (1, 60)])
+def test_neighbour_list_is_the_documented_one_in_its_order(n_elem, count):
+    """The list (its members and their order, which fixes the force sums' order and so every run's
+    bits) against the rule worked out pair by pair, on a crowded random bed with inactive elements;
+    serial and threaded builds alike."""
+    sc = _scene(fibre={"model": "flexible" if n_elem > 1 else "rigid", "aspect_ratio": 10.0, "n_elem": n_elem})
+    m = ref_model(sc)
+    rng = np.random.default_rng(11)
+    n = count * n_elem
+    x = np.column_stack([rng.uniform(-0.05, 0.05, (n, 2)), rng.uniform(0.0, 0.08, n)])
+    u = rng.normal(size=(n, 3))
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    fibre = np.repeat(np.arange(count), n_elem).astype(np.int64)
+    active = (rng.uniform(size=n) > 0.15).astype(np.uint8)
+    prm = params(m, sc, 1e-5, vessel_radius=0.06, floor=True, gravity=9.81)
+    want = _listed_by_rule(x, u, active, fibre, prm)
+    assert len(want) > 3 * count  # crowded: many pairs, many per cell
+    for par in (False, True):
+        pairs, npairs = kn.build_pairs(x, u, active, fibre, prm, 16, par)
+        assert np.array_equal(pairs[:npairs], want), par
+
+
+def test_history_carried_over_by_first_element_equals_by_sorting():
+    """carry_history's two ways (old list ordered by its first element, as build_pairs makes it,
+    or in any order): each new pair takes the old history of the same pair, others start at zero."""
+    rng = np.random.default_rng(3)
+    n_el = 50
+    i, j = np.triu_indices(n_el, 1)
+    pick = rng.uniform(size=len(i)) < 0.2
+    old = np.column_stack([i[pick], j[pick]]).astype(np.int64)
+    hist = rng.normal(size=(len(old), 3))
+    new = old[rng.uniform(size=len(old)) < 0.6]
+    extra = np.column_stack([i[~pick], j[~pick]])[:40].astype(np.int64)
+    new = np.ascontiguousarray(np.concatenate([new, extra])[rng.permutation(len(new) + len(extra))])
+    want = np.zeros((len(new), 3))
+    where = {tuple(p): q for q, p in enumerate(old)}
+    for q, p in enumerate(new):
+        if tuple(p) in where:
+            want[q] = hist[where[tuple(p)]]
+    assert np.array_equal(kn.carry_history(old, len(old), hist, new, len(new), n_el), want)
+    shuf = rng.permutation(len(old))  # not ordered by the first element: matched by sorting
+    got = kn.carry_history(np.ascontiguousarray(old[shuf]), len(old), np.ascontiguousarray(hist[shuf]), new, len(new),
+                           n_el)
+    assert np.array_equal(got, want)
+
+
 def test_threads_give_the_same_steps_to_the_bit():
     """Serial and threaded stepping (kernels.py's fixed summation order) from the same state: every
     array equal to the bit, with contacts, walls, joints, neighbour rebuilds and inactive elements."""

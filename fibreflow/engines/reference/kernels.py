@@ -567,13 +567,17 @@ def _forces(x, u, p, v, L, w, active, act, jact, mode, pairs, npairs, phist, whi
     stats[6] = ncontact
 
 
-def _pairs_by_chunk_py(x, u, act, fibre, cell, head, nxt, dims, prm, nch, capc, buf, cnt):
+def _pairs_by_chunk_py(x, u, act, fibre, cell, cstart, order, sx, sa, sb, dims, prm, nch, capc, buf, cnt):
     """Chunk c of the active elements act (consecutive in it) writes its pairs to
     buf[c capc:(c + 1) capc] in the order of a serial sweep over i, and its count (which may exceed
-    capc) to cnt[c]."""
+    capc) to cnt[c]. Cell q holds order[cstart[q]:cstart[q + 1]], in decreasing index, with their
+    centres sx and end points sa, sb alongside (contiguous, so a cell is read in one pass)."""
     r, h, skin = prm[P_R], prm[P_H], prm[P_SKIN]
     cut = 2.0 * r + skin
     reach = 2.0 * (h + r) + skin
+    # a centre farther than h + cut from segment i leaves its own segment (within h of it) farther
+    # than cut: such j are passed over before the exact test; the margin keeps round-off out of it
+    near2 = (h + cut) * (h + cut) * (1.0 + 1e-9) + 1e-300
     nact = act.shape[0]
     for c in prange(nch):
         m = 0
@@ -582,6 +586,8 @@ def _pairs_by_chunk_py(x, u, act, fibre, cell, head, nxt, dims, prm, nch, capc, 
             i = act[t]
             xi_, ui = _row(x, i), _row(u, i)
             ai, bi = _sub(xi_, _mul(ui, h)), _add(xi_, _mul(ui, h))
+            e = _sub(bi, ai)
+            ee = _dot(e, e)
             for dx in range(-1, 2):
                 cx = cell[i, 0] + dx
                 if cx < 0 or cx >= dims[0]:
@@ -594,22 +600,30 @@ def _pairs_by_chunk_py(x, u, act, fibre, cell, head, nxt, dims, prm, nch, capc, 
                         cz = cell[i, 2] + dz
                         if cz < 0 or cz >= dims[2]:
                             continue
-                        j = head[(cx * dims[1] + cy) * dims[2] + cz]
-                        while j >= 0:
-                            if j > i and fibre[j] != fibre[i]:
-                                xj_ = _row(x, j)
-                                dc = _sub(xi_, xj_)
-                                if _dot(dc, dc) < reach * reach:
-                                    uj = _row(u, j)
-                                    aj, bj = _sub(xj_, _mul(uj, h)), _add(xj_, _mul(uj, h))
-                                    s, t = closest_params(ai, bi, aj, bj)
-                                    dv = _sub(_add(ai, _mul(_sub(bi, ai), s)), _add(aj, _mul(_sub(bj, aj), t)))
-                                    if _dot(dv, dv) < cut * cut:
-                                        if m < capc:
-                                            buf[base + m, 0] = i
-                                            buf[base + m, 1] = j
-                                        m += 1
-                            j = nxt[j]
+                        q = (cx * dims[1] + cy) * dims[2] + cz
+                        for k in range(cstart[q], cstart[q + 1]):
+                            j = order[k]
+                            if j <= i:  # the rest of the cell is lower still
+                                break
+                            if fibre[j] == fibre[i]:
+                                continue
+                            xj_ = _row(sx, k)
+                            dc = _sub(xi_, xj_)
+                            if _dot(dc, dc) >= reach * reach:
+                                continue
+                            tp = _dot(_sub(xj_, ai), e) / ee if ee > 0.0 else 0.0
+                            tp = min(max(tp, 0.0), 1.0)
+                            dq = _sub(xj_, _add(ai, _mul(e, tp)))
+                            if _dot(dq, dq) > near2:
+                                continue
+                            aj, bj = _row(sa, k), _row(sb, k)
+                            s, tt = closest_params(ai, bi, aj, bj)
+                            dv = _sub(_add(ai, _mul(_sub(bi, ai), s)), _add(aj, _mul(_sub(bj, aj), tt)))
+                            if _dot(dv, dv) < cut * cut:
+                                if m < capc:
+                                    buf[base + m, 0] = i
+                                    buf[base + m, 1] = j
+                                m += 1
         cnt[c] = m
 
 
@@ -621,8 +635,9 @@ N_CHUNKS = 64  # of the neighbour search; the list does not depend on it or on t
 def build_pairs(x, u, active, fibre, prm, cap, par=False):
     """Element pairs of different fibres whose axis segments are closer than d + skin: cells of the
     enclosing-sphere reach, the 27 around each element's cell, then the exact segment distance;
-    ordered by the first element, then as found (the same list for any number of threads).
-    Returns (pairs, npairs); cap is the first guess of the list's length."""
+    ordered by the first element i, then by the cell of j (the 27 in x, y, z order), then by
+    decreasing j (the same list for any number of threads). Returns (pairs, npairs); cap is the
+    first guess of the list's length."""
     n_el = x.shape[0]
     r, h, skin = prm[P_R], prm[P_H], prm[P_SKIN]
     reach = 2.0 * (h + r) + skin
@@ -646,17 +661,34 @@ def build_pairs(x, u, active, fibre, prm, cap, par=False):
         for a in range(3):
             dims[a] = max(1, int((hi[a] - lo[a]) / size) + 1)
     ncell = dims[0] * dims[1] * dims[2]
-    head = np.full(ncell, -1, np.int64)
-    nxt = np.full(n_el, -1, np.int64)
+    # the active elements sorted by cell (counting sort), in decreasing index within a cell
     cell = np.zeros((n_el, 3), np.int64)
+    cid = np.full(n_el, -1, np.int64)
+    cstart = np.zeros(ncell + 1, np.int64)
     for i in range(n_el):
         if not active[i]:
             continue
         for a in range(3):
             cell[i, a] = min(dims[a] - 1, int((x[i, a] - lo[a]) / size))
-        c = (cell[i, 0] * dims[1] + cell[i, 1]) * dims[2] + cell[i, 2]
-        nxt[i] = head[c]
-        head[c] = i
+        cid[i] = (cell[i, 0] * dims[1] + cell[i, 1]) * dims[2] + cell[i, 2]
+        cstart[cid[i] + 1] += 1
+    for q in range(ncell):
+        cstart[q + 1] += cstart[q]
+    fill = cstart[:ncell].copy()
+    order = np.empty(nact, np.int64)
+    sx = np.empty((nact, 3))
+    sa = np.empty((nact, 3))
+    sb = np.empty((nact, 3))
+    for i in range(n_el - 1, -1, -1):
+        if cid[i] < 0:
+            continue
+        k = fill[cid[i]]
+        fill[cid[i]] += 1
+        order[k] = i
+        for a in range(3):
+            sx[k, a] = x[i, a]
+            sa[k, a] = x[i, a] - u[i, a] * h
+            sb[k, a] = x[i, a] + u[i, a] * h
     nch = N_CHUNKS if par else 1
     act = active_lists(active, np.empty((0, 2), np.int64))[0]
     capc = 2 * max(cap, 16) // nch + 64
@@ -664,9 +696,9 @@ def build_pairs(x, u, active, fibre, prm, cap, par=False):
     while True:
         buf = np.empty((nch * capc, 2), np.int64)
         if par:
-            _pairs_by_chunk_par(x, u, act, fibre, cell, head, nxt, dims, prm, nch, capc, buf, cnt)
+            _pairs_by_chunk_par(x, u, act, fibre, cell, cstart, order, sx, sa, sb, dims, prm, nch, capc, buf, cnt)
         else:
-            _pairs_by_chunk_ser(x, u, act, fibre, cell, head, nxt, dims, prm, nch, capc, buf, cnt)
+            _pairs_by_chunk_ser(x, u, act, fibre, cell, cstart, order, sx, sa, sb, dims, prm, nch, capc, buf, cnt)
         if cnt.max() <= capc:
             break
         capc = cnt.max() + cnt.max() // 4  # a chunk overflowed: again with room for the fullest
@@ -681,9 +713,29 @@ def build_pairs(x, u, active, fibre, prm, cap, par=False):
 
 @njit(cache=True)
 def carry_history(old_pairs, old_n, old_hist, new_pairs, new_n, n_el):
-    """Tangential history of the new list's pairs, taken over from the old list where a pair was there."""
+    """Tangential history of the new list's pairs, taken over from the old list where a pair was
+    there. Lists from build_pairs are ordered by their first element: each new pair then looks
+    among the few old pairs of the same first element; any other list is matched by sorting."""
     hist = np.zeros((max(new_n, 1), 3))
     if old_n == 0:
+        return hist
+    by_first = True
+    for q in range(1, old_n):
+        if old_pairs[q, 0] < old_pairs[q - 1, 0]:
+            by_first = False
+            break
+    if by_first:
+        first = np.zeros(n_el + 1, np.int64)  # old pairs of element i: first[i]:first[i + 1]
+        for q in range(old_n):
+            first[old_pairs[q, 0] + 1] += 1
+        for i in range(n_el):
+            first[i + 1] += first[i]
+        for q in range(new_n):
+            i, j = new_pairs[q, 0], new_pairs[q, 1]
+            for o in range(first[i], first[i + 1]):
+                if old_pairs[o, 1] == j:
+                    hist[q, 0], hist[q, 1], hist[q, 2] = old_hist[o, 0], old_hist[o, 1], old_hist[o, 2]
+                    break
         return hist
     keys = old_pairs[:old_n, 0] * n_el + old_pairs[:old_n, 1]
     order = np.argsort(keys)
