@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shlex
 import sys
 from pathlib import Path
 
@@ -168,7 +169,8 @@ def _sweep_command(a) -> str:
 
 def _pool_words(a) -> list[str]:
     """The seeds, workers and cores chosen, as a sweep's or a bench's command line gives them."""
-    return ((["--seeds", a.seeds] if a.seeds else []) + (["--jobs", str(a.jobs)] if a.jobs != 1 else [])
+    cases = [w for c in (a.case or []) for w in ("--case", shlex.quote(c))]
+    return (cases + (["--seeds", a.seeds] if a.seeds else []) + (["--jobs", str(a.jobs)] if a.jobs != 1 else [])
             + (["--np", str(a.np)] if a.np != 1 else []))
 
 
@@ -181,7 +183,7 @@ def _cmd_sweep(a) -> int:
         seeds = [int(v) for v in a.seeds.split(",")] if a.seeds else None
     except ValueError:
         raise SweepError(f"--seeds = {a.seeds!r}: allowed: seeds of the sweep separated by commas, e.g. 1,2,3") from None
-    sw = subset(sw, a.engine, seeds)
+    sw = subset(sw, a.engine, seeds, a.case)
     if a.jobs < 1 or a.np < 1:
         raise SceneError(f"--jobs = {a.jobs}, --np = {a.np}: allowed: integers >= 1")
     est = estimate_s(sw)
@@ -230,7 +232,8 @@ def _cmd_bench(a) -> int:
     except ValueError:
         raise SceneError(f"--seeds = {a.seeds!r}: allowed: seeds of the bench file separated by commas, e.g. 1,2") from None
     try:
-        path = bench(file, Path(a.out), jobs=a.jobs, ranks=a.np, seeds=seeds, run=not a.report_only)
+        path = bench(file, Path(a.out), jobs=a.jobs, ranks=a.np, seeds=seeds, run=not a.report_only,
+                     cases=a.case)
     except KeyboardInterrupt:  # Ctrl-C or kill: as a sweep, its runs have stopped at their checkpoints
         print(f"\ninterrupted; the same command resumes the bench: `{_bench_command(a)}`", file=sys.stderr)
         return 130
@@ -300,6 +303,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--engine", action="append", choices=("lammps", "reference"),
                    help="only this engine's runs (repeatable; default: the sweep's engines)")
     q.add_argument("--seeds", help="only these of the sweep's seeds, e.g. 1,2,3 (default: all)")
+    q.add_argument("--case", action="append", help="only this case, by its label (repeatable; default: all)")
     q.add_argument("--emit", choices=("slurm",), help="write a Slurm job-array script instead of running")
     q.add_argument("--mem-mb", type=int, default=2048, help="--emit slurm: memory per task, MB")
     q.add_argument("--hours", type=float, help="--emit slurm: time limit per task (default: from the plan)")
@@ -313,6 +317,8 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--np", type=int, default=1, help="cores per run: MPI ranks on LAMMPS, threads on the reference engine")
     q.add_argument("--seeds", help="only these of the bench's seeds now, e.g. 1 (the rest later into the same "
                                    "directory; the report covers every finished run)")
+    q.add_argument("--case", action="append", help="only this point now, by its case label (repeatable; the report "
+                                                   "covers every finished run)")
     q.add_argument("--report-only", action="store_true", help="run nothing: calibrate and write the report over the "
                    "runs that have finished (a bench built over several sittings)")
     q.set_defaults(func=_cmd_bench)

@@ -74,6 +74,18 @@ def test_a_subset_of_engines_and_seeds_keeps_the_directory_names(tmp_path):
         subset(sw, None, [4])
 
 
+def test_a_subset_of_cases_keeps_the_directory_names_and_refuses_an_unknown_label(tmp_path):
+    """`--case LABEL`: a case added to a study later runs alone, into the same directories."""
+    sw = load_sweep(sweep_file(tmp_path, 'seeds = [1, 2]\n[[case]]\nlabel = "finest"\n[[case]]\nlabel = "rigid coarse"\n'
+                                         '"fibre.model" = "rigid"\n[[case]]\nlabel = "other"\n'))
+    part = subset(sw, None, None, ["rigid coarse"])
+    assert [(r.case, r.seed) for r in part.runs] == [("rigid coarse", 1), ("rigid coarse", 2)]
+    assert {r.dirname for r in part.runs} <= {r.dirname for r in sw.runs}
+    assert [r.seed for r in subset(sw, None, [2], ["finest", "other"]).runs] == [2, 2]
+    with pytest.raises(SweepError, match=r"--case 'rigid': allowed: the sweep's case labels \(finest, rigid coarse, other\)"):
+        subset(sw, None, None, ["rigid"])
+
+
 def test_runs_go_seed_by_seed_and_the_costliest_first_within_a_seed(tmp_path):
     """Every case's first seed before any second seed; within a seed the run of more fibres first (a
     sweep spread over several sessions should start its long runs while the machine is there)."""
@@ -331,6 +343,11 @@ def test_a_bench_runs_some_seeds_now_and_reports_on_what_has_finished(tmp_path, 
     assert sorted(ran) == [("coarse", 1), ("finest", 1)]
     with pytest.raises(SweepError, match="--seeds 4: allowed"):
         B.bench(f, tmp_path / "out", seeds=[4], log=lambda *a: None)
+    ran.clear()
+    B.bench(f, tmp_path / "out", cases=["coarse"], log=lambda *a: None)  # a point added later, alone
+    assert sorted(ran) == [("coarse", 1), ("coarse", 2), ("coarse", 3)]
+    with pytest.raises(SweepError, match="--case 'fine': allowed"):
+        B.bench(f, tmp_path / "out", cases=["fine"], log=lambda *a: None)
 
 
 def test_a_bench_report_only_runs_nothing_and_says_its_calibration_is_of_now(tmp_path, monkeypatch):
@@ -464,6 +481,8 @@ def test_an_interrupted_bench_says_how_to_go_on_not_a_traceback(monkeypatch, cap
     assert "the same command resumes the bench: `fibreflow bench --out /tmp/x --seeds 2 --jobs 2`" in capsys.readouterr().err
     a = cli.build_parser().parse_args(["bench", "--quick"])
     assert cli._bench_command(a) == "fibreflow bench --quick"
+    a = cli.build_parser().parse_args(["bench", "--case", "reference rigid auto step", "--jobs", "2"])
+    assert cli._bench_command(a) == "fibreflow bench --case 'reference rigid auto step' --jobs 2"
 
 
 def test_a_killed_sweep_stops_its_runs_at_a_checkpoint_and_resumes(tmp_path):

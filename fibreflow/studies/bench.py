@@ -281,17 +281,17 @@ def _plot(bench_dir: Path, rows: list[dict]) -> Path:
 
 
 def bench(file: Path, out: Path, jobs: int = 1, ranks: int = 1, log=print, seeds: list[int] | None = None,
-          run: bool = True) -> Path:
+          run: bool = True, cases: list[str] | None = None) -> Path:
     """Calibrate, run every point (resumable: finished runs are kept), calibrate again, report.
-    ``seeds``: only these of the bench's seeds now (the others later, into the same directory); the
-    report covers every run that has finished. ``run=False``: run nothing, only calibrate and write
+    ``seeds``, ``cases``: only these of the bench's seeds and points (case labels) now (the others
+    later, into the same directory); the report covers every run that has finished. ``run=False``: run nothing, only calibrate and write
     the report over the runs that have finished (a bench built over several sittings)."""
     from .sweep import SweepError, subset
 
     sw = load_sweep(file)
     if not any(c.startswith(FINEST) for c in sw.cases):
         raise SweepError(f"{file}: a bench file needs a case labelled {FINEST!r} (the reference of the error)")
-    todo = subset(sw, None, seeds) if seeds else sw
+    todo = subset(sw, None, seeds, cases) if seeds or cases else sw
     before = calibrate()
     log(f"calibration scene: {before:.2f} s")
     bench_dir = run_dir(out, sw, sw.runs[0]).parent

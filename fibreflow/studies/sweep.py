@@ -214,13 +214,18 @@ def ci95_half(values: list[float]) -> float:
     return float(stats.t.ppf(0.975, n - 1) * statistics.stdev(values) / math.sqrt(n))
 
 
-def subset(sweep: Sweep, engines: list[str] | None = None, seeds: list[int] | None = None) -> Sweep:
-    """The sweep's runs on some of its engines and seeds only (same directories and names), so that a
-    study can run one engine's seeds first and the rest later into the same sweep directory."""
-    for what, chosen, allowed in (("--engine", engines, sweep.engines), ("--seeds", seeds, sweep.seeds)):
+def subset(sweep: Sweep, engines: list[str] | None = None, seeds: list[int] | None = None,
+           cases: list[str] | None = None) -> Sweep:
+    """The sweep's runs on some of its engines, seeds and cases (by label) only (same directories and
+    names), so that a study can run one engine's seeds, or a case added later, now and the rest
+    later into the same sweep directory."""
+    for what, chosen, allowed in (("--engine", engines, sweep.engines), ("--seeds", seeds, sweep.seeds),
+                                  ("--case", cases, sweep.cases)):
         bad = [v for v in chosen or [] if v not in allowed]
         if bad:
-            raise SweepError(f"{sweep.path}: {what} {', '.join(map(str, bad))}: allowed: the sweep's "
-                             f"{what.lstrip('-')} ({', '.join(map(str, allowed))})")
-    runs = [r for r in sweep.runs if (not engines or r.engine in engines) and (not seeds or r.seed in seeds)]
+            names = {"--case": "case labels"}.get(what, f"{what.lstrip('-')}")
+            raise SweepError(f"{sweep.path}: {what} {', '.join(map(repr if what == '--case' else str, bad))}: allowed: "
+                             f"the sweep's {names} ({', '.join(map(str, allowed))})")
+    runs = [r for r in sweep.runs if (not engines or r.engine in engines) and (not seeds or r.seed in seeds)
+            and (not cases or r.case in cases)]
     return Sweep(sweep.name, sweep.path, sweep.base, sweep.seeds, sweep.engines, sweep.description, runs)
