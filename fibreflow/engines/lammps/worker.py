@@ -211,6 +211,7 @@ def main(argv: list[str]) -> int:
 
     lmp = new_lammps(["-log", log, "-screen", "none", "-nocite"])
     rank = lmp.extract_setting("world_rank")
+    finished = False
     try:
         started, sees = int(os.environ.get(RANKS_ENV, "1")), lmp.extract_setting("world_size")
         if sees != started:
@@ -226,6 +227,7 @@ def main(argv: list[str]) -> int:
             lmp.command(f"include {plan['steps']['final']}")  # the final state
             if rank == 0:
                 write_json(Path(RESULT), res)
+        finished = True
     except Exception as e:  # the lammps module raises a plain Exception carrying LAMMPS's message
         print(f"{WORKER_FAILED} {e}", file=sys.stderr, flush=True)
         return 3
@@ -235,6 +237,13 @@ def main(argv: list[str]) -> int:
 
         # every rank its own file (the ranks' output lines can interleave): the runner sums them
         Path(PEAK_FILE.format(rank=rank)).write_text(f"{peak_rss_mb()!r}\n")
+        if finished:
+            # the ranks leave MPI together (MPI_Finalize is collective), so none exits while rank 0
+            # still writes: a rank that exited without it let mpiexec clean up the others, and once
+            # (CI, 2026-12-18) rank 0 died between writing result.json's temporary file and renaming
+            # it, with mpiexec's exit code 0. Not after a failure: the other ranks may be stuck in a
+            # collective, and mpiexec then stops them when this rank exits
+            lmp.lib.lammps_mpi_finalize()
     return 0
 
 
