@@ -291,7 +291,7 @@ def bench(file: Path, out: Path, jobs: int = 1, ranks: int = 1, log=print, seeds
     sw = load_sweep(file)
     if not any(c.startswith(FINEST) for c in sw.cases):
         raise SweepError(f"{file}: a bench file needs a case labelled {FINEST!r} (the reference of the error)")
-    todo = subset(sw, None, seeds, cases) if seeds or cases else sw
+    todo = subset(sw, None, seeds, cases)  # all of it when neither is given
     before = calibrate()
     log(f"calibration scene: {before:.2f} s")
     bench_dir = run_dir(out, sw, sw.runs[0]).parent

@@ -219,12 +219,12 @@ def subset(sweep: Sweep, engines: list[str] | None = None, seeds: list[int] | No
     """The sweep's runs on some of its engines, seeds and cases (by label) only (same directories and
     names), so that a study can run one engine's seeds, or a case added later, now and the rest
     later into the same sweep directory."""
-    for what, chosen, allowed in (("--engine", engines, sweep.engines), ("--seeds", seeds, sweep.seeds),
-                                  ("--case", cases, sweep.cases)):
+    for what, chosen, allowed, names, show in (("--engine", engines, sweep.engines, "engine", str),
+                                               ("--seeds", seeds, sweep.seeds, "seeds", str),
+                                               ("--case", cases, sweep.cases, "case labels", repr)):
         bad = [v for v in chosen or [] if v not in allowed]
         if bad:
-            names = {"--case": "case labels"}.get(what, f"{what.lstrip('-')}")
-            raise SweepError(f"{sweep.path}: {what} {', '.join(map(repr if what == '--case' else str, bad))}: allowed: "
+            raise SweepError(f"{sweep.path}: {what} {', '.join(map(show, bad))}: allowed: "
                              f"the sweep's {names} ({', '.join(map(str, allowed))})")
     runs = [r for r in sweep.runs if (not engines or r.engine in engines) and (not seeds or r.seed in seeds)
             and (not cases or r.case in cases)]

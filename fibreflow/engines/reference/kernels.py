@@ -618,7 +618,7 @@ def _pairs_by_chunk_py(x, u, act, fibre, cell, cstart, order, sx, sa, sb, dims, 
                                 continue
                             aj, bj = _row(sa, k), _row(sb, k)
                             s, tt = closest_params(ai, bi, aj, bj)
-                            dv = _sub(_add(ai, _mul(_sub(bi, ai), s)), _add(aj, _mul(_sub(bj, aj), tt)))
+                            dv = _sub(_add(ai, _mul(e, s)), _add(aj, _mul(_sub(bj, aj), tt)))
                             if _dot(dv, dv) < cut * cut:
                                 if m < capc:
                                     buf[base + m, 0] = i
