@@ -328,6 +328,36 @@ def test_the_bench_takes_each_points_error_seed_by_seed_against_the_finest(tmp_p
     assert (out / "sw" / "bench.png").exists() and (out / "sw" / "bench.json").exists()
 
 
+def test_a_bench_point_is_judged_against_the_finest_of_its_own_angular_velocity_limit(tmp_path):
+    """Two finest points, with the paper's limit and without: each point's error is taken against
+    the finest with the same limit, so a point without the limit whose bed is the unlimited finest's
+    has no error, though it differs from the limited finest by what the limit does; a point with a
+    limit no finest has falls back to the first finest of its fibre model."""
+    from fibreflow import rundir as rd
+    from fibreflow.studies.bench import points
+    from fibreflow.studies.pool import prepare, run_dir
+
+    lim = '"run.omega_limit_fill" = 12.5\n"run.omega_limit_settle" = 0.6\n'
+    sw = load_sweep(sweep_file(tmp_path, 'seeds = [1, 2, 3]\n[[case]]\nlabel = "finest"\n' + lim +
+                                         '[[case]]\nlabel = "finest no limit"\n[[case]]\nlabel = "limited"\n' + lim +
+                                         '[[case]]\nlabel = "no limit"\n[[case]]\nlabel = "other limit"\n'
+                                         '"run.omega_limit_fill" = 3.0\n'))
+    out = tmp_path / "out"
+    prepare(sw, out)
+    vf = {"finest": 0.50, "finest no limit": 0.53, "limited": 0.51, "no limit": 0.53, "other limit": 0.55}
+    for r in sw.runs:
+        v = vf[r.case] + 0.01 * r.seed
+        rd.write_json(run_dir(out, sw, r) / rd.SUMMARY, {
+            "status": "settled", "resolved_scene": r.scene.to_dict(), "vf_sensor": v, "vf_bed": v - 0.1,
+            "s2": -0.4, "wall_time_s": 1.0, "steps": 100, "timestep": 1e-5,
+            "atom_steps_per_s": 1e6, "fibre_steps_per_s": 3e5, "peak_memory_mb": 200.0})
+    rows = {r["point"]: r for r in points(out / "sw")}
+    assert rows["limited"]["finest"] == "finest" and rows["limited"]["err_vf_sensor"] == pytest.approx(0.01)
+    assert rows["no limit"]["finest"] == "finest no limit" and rows["no limit"]["err_vf_sensor"] == pytest.approx(0.0)
+    assert rows["finest no limit"]["finest"] == "finest no limit" and rows["no limit"]["within_scatter"]
+    assert rows["other limit"]["finest"] == "finest" and rows["other limit"]["err_vf_sensor"] == pytest.approx(0.05)
+
+
 def test_a_bench_runs_some_seeds_now_and_reports_on_what_has_finished(tmp_path, monkeypatch):
     """`bench --seeds 1`: only seed 1's runs of every point are run (the rest later, into the same
     directory); a seed the bench file lacks is refused before anything runs."""

@@ -92,10 +92,13 @@ def sitting_units(sittings: list[dict]) -> dict[str, float]:
 
 
 def finest_for(case: dict, cases: list[dict]) -> dict | None:
-    """The finest point of the same fibre model (rigid or flexible)."""
+    """The finest point of the same fibre model (rigid or flexible) and, where the bench has one,
+    the same angular-velocity limit (``limits``: the fill's and the settle's): the limit is part of
+    the model a point simulates, so its error measures the fidelity (step, spheres, engine) alone."""
     model = case["ident"]["model"]
     cands = [c for c in cases if c["case"].startswith(FINEST) and c["ident"]["model"] == model]
-    return cands[0] if cands else None
+    same = [c for c in cands if c.get("limits") == case.get("limits")]
+    return (same or cands or [None])[0]
 
 
 def paired_error(case: dict, ref: dict, key: str) -> tuple[float, float, int]:
@@ -120,6 +123,9 @@ def points(bench_dir: Path, unit: float = math.nan, units: dict[str, float] | No
     cases = gather(bench_dir)
     if units is None:
         units = sitting_units(read_sittings(bench_dir))
+    for c in cases:
+        run = next(r.scene for r in sw.runs if r.case == c["case"] and r.engine == c["engine"])["run"]
+        c["limits"] = (run["omega_limit_fill"], run["omega_limit_settle"])
     rows = []
     for c in cases:
         pairs = [(Path(d).name, rd.read_summary(d)) for d in c["dirs"]]
@@ -196,24 +202,25 @@ def report(bench_dir: Path, calib: tuple[float, float] | None, file: str) -> Pat
                 f"report was written ({_f(unit, 2)} s)")
     lines = [f"# fibreflow bench: {bench_dir.name}", "",
              f"`fibreflow bench {file}`; each point's runs on the same seeds; error = the seed-by-seed "
-             "difference from the finest point of the same fibre model (mean ± 95%); times are medians over "
+             "difference from the finest point of the same fibre model and angular-velocity limit (column `against`; the first finest of the model where none has the point's limit) (mean ± 95%); times are medians over "
              f"the point's runs; {how}.", "",
              "| point | engine | settled | step (s) | wall (s) | wall / calibration | steps | atom-steps/s | "
-             "peak MB | vf sensor | vf bed | S | error vf sensor | error vf bed | error S | within scatter | "
+             "peak MB | vf sensor | vf bed | S | against | error vf sensor | error vf bed | error S | within scatter | "
              "error resolved (95%) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(
             f"| {r['point']} | {r['engine']} | {r['settled']}/{r['runs']} | {r['timestep_s']:.3g} | "
             f"{_f(r['wall_time_s'], 1)} | {_f(r['wall_calibrated'], 1)} | {_f(r['steps'], 0)} | "
             f"{r['atom_steps_per_s']:.3g} | {_f(r['peak_memory_mb'], 0)} | "
             f"{_f(r['vf_sensor'])} ± {_f(r['vf_sensor_ci95'])} | {_f(r['vf_bed'])} ± {_f(r['vf_bed_ci95'])} | "
-            f"{_f(r['s2'], 2)} ± {_f(r['s2_ci95'], 2)} | {_f(r['err_vf_sensor'])} ± {_f(r['err_vf_sensor_ci95'])} | "
+            f"{_f(r['s2'], 2)} ± {_f(r['s2_ci95'], 2)} | {r['finest'] or '-'} | "
+            f"{_f(r['err_vf_sensor'])} ± {_f(r['err_vf_sensor_ci95'])} | "
             f"{_f(r['err_vf_bed'])} ± {_f(r['err_vf_bed_ci95'])} | "
             f"{_f(r['err_s2'], 2)} ± {_f(r['err_s2_ci95'], 2)} | {'yes' if r['within_scatter'] else 'no'} | "
             f"{', '.join(NAMES[k] for k in r['differs']) or '-'} |")
     lines += ["", "Within scatter: the mean errors of the sensor-cell packing, the whole bed's packing and S "
-              "each no larger than the finest point's run-to-run standard deviation of that measure over its seeds. "
+              "each no larger than its finest point's run-to-run standard deviation of that measure over its seeds. "
               "Error resolved: the measures whose seed-by-seed error has a 95% interval that excludes zero.", ""]
     for model in sorted({r["model"] for r in rows}):
         for eng in sorted({r["engine"] for r in rows if r["model"] == model}):
