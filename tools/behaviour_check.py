@@ -23,6 +23,8 @@ SCENES = {
     "pour_rigid": {"scene": "pour", "fibre": {"aspect_ratio": 10.0, "model": "rigid"},
                    "run": {"omega_limit_fill": 12.566370614359172, "omega_limit_settle": 0.6283185307179586}},
     "pour_beam": {"scene": "pour", "fibre": {"aspect_ratio": 10.0, "flex_mode": "beam"}},
+    "pour_joints_limit": {"scene": "pour", "fibre": {"aspect_ratio": 10.0},
+                          "run": {"omega_limit_fill": 12.566370614359172, "omega_limit_settle": 0.6283185307179586}},
     "pour_reference": {"scene": "pour", "engine": "reference", "fibre": {"aspect_ratio": 10.0}},
     "pour_reference_rigid": {"scene": "pour", "engine": "reference", "fibre": {"aspect_ratio": 10.0, "model": "rigid"}},
     "bend_joints": {"scene": "bend", "bend": {"gravity_scale": 0.05}},
