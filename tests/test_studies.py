@@ -261,6 +261,22 @@ def test_a_trend_is_held_only_beyond_the_scatter_of_the_seeds():
     assert "**not held**" in next(l for l in apart if "n_elem 5" in l)
 
 
+def test_a_trend_on_a_single_seed_is_not_judged():
+    """A case with one settled seed has no interval: its comparison is reported, not called held or
+    not held, however large the difference."""
+    from fibreflow.studies.compare import trends
+
+    def case(n, vf):
+        return {"ident": {"model": "flexible", "n_elem": n, "aspect_ratio": 20.0, "varied": "none", "value": None},
+                "engine": "lammps", "values": {"vf_sensor": vf, "s2": [-0.4] * len(vf), "vf_bed": vf,
+                                               "share_within_30_deg": [0.9] * len(vf)}}
+
+    lines = trends([case(1, [0.22]), case(3, [0.30, 0.31]), case(5, [0.40])])
+    denser = next(l for l in lines if "packs denser" in l)
+    assert "**not judged**" in denser and "difference +0.085; 1 and 2 seed(s): no interval" in denser
+    assert "**not judged**" in next(l for l in lines if "n_elem 5" in l)
+
+
 def test_the_vessel_width_and_larger_cell_trends_are_judged_from_the_seeds():
     """Fig. 11's cases (one rigid fibre, vessels of D/L 1.5 and 4): a whole bed that rises beyond the
     scatter while the sensor cell stays is held on both counts; the other way round, not. Table 5's

@@ -113,8 +113,10 @@ def trends(cases: list[dict]) -> list[str]:
         if math.isfinite(h):
             word = "held" if b - a > h else "not held" if b - a < -h else "within the scatter"
             diff = f"difference {b - a:+.{digits}f} ± {h:.{digits}f}"
-        else:
-            word, diff = ("held" if b > a else "not held"), "one seed each: no interval"
+        else:  # a case with a single seed has no interval: nothing to judge the difference against
+            word = "not judged"
+            diff = (f"difference {b - a:+.{digits}f}; {len(c_lo['values'][key])} and {len(c_hi['values'][key])} "
+                    "seed(s): no interval")
         out.append(f"- {name}: **{word}** ({label}{b:.{digits}f} against {label}{a:.{digits}f}; {diff})")
 
     for eng in sorted({c["engine"] for c in cases}):
@@ -135,10 +137,13 @@ def trends(cases: list[dict]) -> list[str]:
             if three and five:  # the paper: no clear trend from 3 to 5 elements
                 (a3, h3), (a5, h5) = m(three), m(five)
                 h = math.hypot(h3, h5)
-                ok = abs(a5 - a3) <= h if math.isfinite(h) else abs(a5 - a3) < 0.01
-                spread = f"± {h:.3f}" if math.isfinite(h) else "(one seed each: no interval; within 0.01 counts as no trend)"
-                verdict(f"n_elem 5 shows no clear trend against 3 (lambda {lam:g}, {eng})", ok,
-                        f"{a5:.3f} against {a3:.3f}; difference {a5 - a3:+.3f} {spread}")
+                name = f"n_elem 5 shows no clear trend against 3 (lambda {lam:g}, {eng})"
+                if math.isfinite(h):
+                    verdict(name, abs(a5 - a3) <= h, f"{a5:.3f} against {a3:.3f}; difference {a5 - a3:+.3f} ± {h:.3f}")
+                else:
+                    out.append(f"- {name}: **not judged** ({a5:.3f} against {a3:.3f}; difference {a5 - a3:+.3f}; "
+                               f"{len(three['values']['vf_sensor'])} and {len(five['values']['vf_sensor'])} seed(s): "
+                               "no interval)")
         for (model, n, lam, varied), name, want in (
                 (("flexible", 3, 20.0, "friction"), "lower friction packs denser", "falls"),
                 (("rigid", 1, 30.0, "friction"), "lower friction packs denser (rigid lambda 30)", "falls"),
