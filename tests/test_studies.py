@@ -273,8 +273,9 @@ def test_a_trend_on_a_single_seed_is_not_judged():
 
     lines = trends([case(1, [0.22]), case(3, [0.30, 0.31]), case(5, [0.40])])
     denser = next(l for l in lines if "packs denser" in l)
-    assert "**not judged**" in denser and "difference +0.085; 1 and 2 seed(s): no interval" in denser
-    assert "**not judged**" in next(l for l in lines if "n_elem 5" in l)
+    assert "**not judged**" in denser and "0.305 against 0.220; difference +0.085; 2 and 1 seed(s), in that order: no interval" in denser
+    five = next(l for l in lines if "n_elem 5" in l)
+    assert "**not judged**" in five and "0.400 against 0.305; difference +0.095; 1 and 2 seed(s), in that order" in five
 
 
 def test_the_vessel_width_and_larger_cell_trends_are_judged_from_the_seeds():

@@ -115,8 +115,8 @@ def trends(cases: list[dict]) -> list[str]:
             diff = f"difference {b - a:+.{digits}f} ± {h:.{digits}f}"
         else:  # a case with a single seed has no interval: nothing to judge the difference against
             word = "not judged"
-            diff = (f"difference {b - a:+.{digits}f}; {len(c_lo['values'][key])} and {len(c_hi['values'][key])} "
-                    "seed(s): no interval")
+            diff = (f"difference {b - a:+.{digits}f}; {len(c_hi['values'][key])} and {len(c_lo['values'][key])} "
+                    "seed(s), in that order: no interval")
         out.append(f"- {name}: **{word}** ({label}{b:.{digits}f} against {label}{a:.{digits}f}; {diff})")
 
     for eng in sorted({c["engine"] for c in cases}):
@@ -142,7 +142,7 @@ def trends(cases: list[dict]) -> list[str]:
                     verdict(name, abs(a5 - a3) <= h, f"{a5:.3f} against {a3:.3f}; difference {a5 - a3:+.3f} ± {h:.3f}")
                 else:
                     out.append(f"- {name}: **not judged** ({a5:.3f} against {a3:.3f}; difference {a5 - a3:+.3f}; "
-                               f"{len(three['values']['vf_sensor'])} and {len(five['values']['vf_sensor'])} seed(s): "
+                               f"{len(five['values']['vf_sensor'])} and {len(three['values']['vf_sensor'])} seed(s), in that order: "
                                "no interval)")
         for (model, n, lam, varied), name, want in (
                 (("flexible", 3, 20.0, "friction"), "lower friction packs denser", "falls"),
