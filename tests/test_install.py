@@ -18,7 +18,8 @@ def test_every_subpackage_is_listed_for_the_wheel():
     cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
     listed = set(cfg["packages"])
     found = {"fibreflow." + ".".join(p.relative_to(ROOT / "fibreflow").parts) if p != ROOT / "fibreflow" else "fibreflow"
-             for p in (ROOT / "fibreflow").rglob("*") if p.is_dir() and (p / "__init__.py").exists()}
+             for p in (ROOT / "fibreflow").rglob("*")
+             if p.is_dir() and not p.is_symlink() and p.name != "__pycache__" and any(p.glob("*.*"))}
     assert found - {"fibreflow.templates"} <= listed, found - listed
     assert "fibreflow.templates" in listed and cfg["package-dir"]["fibreflow.templates"] == "templates"
 

@@ -278,6 +278,33 @@ def test_a_trend_on_a_single_seed_is_not_judged():
     assert "**not judged**" in five and "0.400 against 0.305; difference +0.095; 1 and 2 seed(s), in that order" in five
 
 
+def test_packing_falls_with_aspect_ratio_is_judged_step_by_step_against_the_intervals():
+    """Each step from one aspect ratio to the next must fall beyond the two cases' 95% intervals
+    combined to hold; a step that rises beyond them is not held; an unresolved step is within the
+    scatter; a case of one seed leaves the trend not judged. Mean 0.40 ± 0.0248 over (0.39, 0.40, 0.41):
+    the t-interval's half-width is t(0.975, 2) * 0.01 / sqrt(3) = 4.303 * 0.00577."""
+    from fibreflow.studies.compare import trends
+
+    def case(lam, vf):
+        return {"ident": {"model": "flexible", "n_elem": 1, "aspect_ratio": lam, "varied": "none", "value": None},
+                "engine": "lammps", "values": {"vf_sensor": vf, "s2": [-0.4] * len(vf), "vf_bed": vf,
+                                               "share_within_30_deg": [0.9] * len(vf)}}
+
+    def line(*cases):
+        return next(l for l in trends(list(cases)) if l.startswith("- packing falls with aspect ratio"))
+
+    spread = [-0.01, 0.0, 0.01]
+    held = line(case(10, [0.40 + d for d in spread]), case(20, [0.30 + d for d in spread]),
+                case(30, [0.20 + d for d in spread]))
+    assert "**held**" in held and "lambda 10: 0.400 ± 0.025" in held and "steps -0.100 ± 0.035, -0.100 ± 0.035" in held
+    close = line(case(10, [0.40 + d for d in spread]), case(20, [0.38 + d for d in spread]))
+    assert "**within the scatter**" in close
+    rises = line(case(10, [0.30 + d for d in spread]), case(20, [0.40 + d for d in spread]))
+    assert "**not held**" in rises
+    single = line(case(10, [0.40 + d for d in spread]), case(20, [0.30]))
+    assert "**not judged**" in single and "lambda 20: 0.300 (1 seed)" in single
+
+
 def test_the_vessel_width_and_larger_cell_trends_are_judged_from_the_seeds():
     """Fig. 11's cases (one rigid fibre, vessels of D/L 1.5 and 4): a whole bed that rises beyond the
     scatter while the sensor cell stays is held on both counts; the other way round, not. Table 5's

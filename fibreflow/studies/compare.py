@@ -119,13 +119,29 @@ def trends(cases: list[dict]) -> list[str]:
                     "seed(s), in that order: no interval")
         out.append(f"- {name}: **{word}** ({label}{b:.{digits}f} against {label}{a:.{digits}f}; {diff})")
 
+    def falls(name, pts, what):
+        """Whether the sensor cell falls at every step of pts [(x, case)] beyond the two cases' 95%
+        intervals combined: held; not held when a step rises beyond them; within the scatter when a
+        step is not resolved; not judged when a case has a single seed (no interval)."""
+        ms = [m(c) for _, c in pts]
+        steps = [(b - a, math.hypot(ha, hb)) for (a, ha), (b, hb) in zip(ms, ms[1:])]
+        if any(math.isfinite(h) and d > h for d, h in steps):
+            word = "not held"
+        elif not all(math.isfinite(h) for _, h in steps):
+            word = "not judged"
+        else:
+            word = "held" if all(d < -h for d, h in steps) else "within the scatter"
+        vals = ", ".join(f"{what} {x:g}: {a:.3f}" + (f" ± {h:.3f}" if math.isfinite(h) else f" ({len(c['values']['vf_sensor'])} seed)")
+                         for (x, c), (a, h) in zip(pts, ms))
+        diffs = ", ".join(f"{d:+.3f}" + (f" ± {h:.3f}" if math.isfinite(h) else "") for d, h in steps)
+        out.append(f"- {name}: **{word}** ({vals}; steps {diffs})")
+
     for eng in sorted({c["engine"] for c in cases}):
         for model, n in sorted({(k[0], k[1]) for k in by if k[3] == "none" and k[5] == eng}):
             lams = sorted(k[2] for k in by if k[:2] == (model, n) and k[3] == "none" and k[5] == eng)
             if len(lams) > 1:
-                v = [m(by[(model, n, l, "none", None, eng)])[0] for l in lams]
-                verdict(f"packing falls with aspect ratio ({model}, n_elem {n}, {eng})", all(np.diff(v) < 0),
-                        ", ".join(f"lambda {l:g}: {x:.3f}" for l, x in zip(lams, v)))
+                falls(f"packing falls with aspect ratio ({model}, n_elem {n}, {eng})",
+                      [(l, by[(model, n, l, "none", None, eng)]) for l in lams], "lambda")
         for lam in sorted({k[2] for k in by if k[5] == eng}):
             one = by.get(("flexible", 1, lam, "none", None, eng)) or by.get(("rigid", 1, lam, "none", None, eng))
             three = by.get(("flexible", 3, lam, "none", None, eng))
@@ -159,7 +175,7 @@ def trends(cases: list[dict]) -> list[str]:
             vals = [m(c)[0] for _, c in pts]
             halves = [m(c)[1] for _, c in pts]
             if want == "falls":
-                verdict(f"{name} ({eng})", all(np.diff(vals) < 0), ", ".join(f"{x:g}: {v:.3f}" for (x, _), v in zip(pts, vals)))
+                falls(f"{name} ({eng})", pts, varied)
             else:
                 spread = max(vals) - min(vals)
                 scatter = max(h for h in halves if math.isfinite(h)) if any(math.isfinite(h) for h in halves) else math.nan
