@@ -33,6 +33,9 @@ from _peer import as_run_dir, main as peer_main  # noqa: E402 (beside this file:
 from fibreflow import rundir as rd  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
+# the drag on the nodes' spins across the axis that brings a bed to rest (yade_spin_audit.md: 10
+# fibres at rest at 2.07 s with it; 0.05 s left them moving at 10 s)
+SPIN_DRAG_TIME = 0.01
 DIFFERENCES = [
     "dissipation is Yade's local (Cundall) damping on every node, set to give the scene's restitution of one "
     "contact (sqrt((1 - a)/(1 + a)) = e); it also damps the joints and the free fall (a fibre accelerates "
@@ -44,6 +47,9 @@ DIFFERENCES = [
     "the place a fibre is let go is above the highest node near it (fibreflow's stream looks under every point "
     "of the fibre, and waits where a falling fibre is in the way)",
     "no angular-velocity limit (Yade has none)",
+    f"a drag (time constant {SPIN_DRAG_TIME:g} s) on each node's spin across its fibre's axis: without it the grid "
+    "connections' friction torque drives a spin their contact does not see and the beds gain energy instead "
+    "of coming to rest (runs/results/yade_spin_audit.md); it also damps the joints' bending rate",
     "the kinetic energy of the rest rule is the nodes' (their masses and Yade's node inertia)",
 ]
 
@@ -80,7 +86,7 @@ def params(scene, seed: int, count: int) -> dict:
             "v": np.asarray(fp["v"]).tolist(), "arrival": np.asarray(fp["arrival"]).tolist(), "drop": fp["drop"],
             "check_steps": check_steps, "hold_checks": max(1, math.ceil(st["hold_time"] / (check_steps * dt))),
             "ke_per_fibre": st["ke_per_fibre"], "max_speed": st["max_speed"], "max_time": run["max_time"],
-            "contact_k": k}
+            "contact_k": k, "spin_drag_time": SPIN_DRAG_TIME}
 
 
 def to_fibreflow(out: Path, scene, p: dict, res: dict) -> dict:

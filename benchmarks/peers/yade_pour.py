@@ -34,9 +34,9 @@ O.engines = [
     PyRunner(command="check()", iterPeriod=P["check_steps"], label="checker"),
     PyRunner(command="audit()", iterPeriod=P["check_steps"] * 5, label="auditor"),
 ]
-# an experiment (yade_spin_audit.py): a viscous drag, time constant spin_drag_time, on each node's
-# spin across its fibre's axis, the motion the connections' friction torque drives and their contact
-# does not see
+# a viscous drag, time constant spin_drag_time (the peer's default, yade.py), on each node's spin
+# across its fibre's axis, the motion the connections' friction torque drives and their contact does
+# not see (yade_spin_audit.py; 0 or absent: none)
 SPIN_DRAG_STEPS = 10
 if P.get("spin_drag_time"):
     O.engines = O.engines + [PyRunner(command="spin_drag()", iterPeriod=SPIN_DRAG_STEPS, label="drag")]

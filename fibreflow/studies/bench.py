@@ -238,7 +238,8 @@ def report(bench_dir: Path, calib: tuple[float, float] | None, file: str) -> Pat
 
 def _plot(bench_dir: Path, rows: list[dict]) -> Path:
     """Wall time against the signed sensor-cell packing error (mean ± 95%), one panel per fibre
-    model, the finest point's run-to-run standard deviation shaded (inside it: within the scatter);
+    model, each finest point's run-to-run standard deviation shaded; a marker filled when its point is
+    within the scatter of its own finest on all three measures (bench.md's rule), hollow otherwise;
     points numbered, their names listed beside, so that no label hides another."""
     import matplotlib
 
@@ -248,14 +249,17 @@ def _plot(bench_dir: Path, rows: list[dict]) -> Path:
 
     shown = [r for r in rows if math.isfinite(r["wall_time_s"])]
     models = sorted({r["model"] for r in shown}) or ["flexible"]
-    fig, axes = plt.subplots(1, len(models), figsize=(5.2 * len(models) + 2.6, 4.4), squeeze=False)
+    fig, axes = plt.subplots(1, len(models), figsize=(5.2 * len(models) + 2.6, 5.4), squeeze=False)
     names = []
     for ax, model in zip(axes[0], models):
         rs = [r for r in shown if r["model"] == model]
-        ref = next((r for r in rows if r["model"] == model and r["point"] == r["finest"]), None)
-        if ref and math.isfinite(ref["vf_sensor_sd"]):
-            ax.axhspan(-ref["vf_sensor_sd"], ref["vf_sensor_sd"], color="0.88", lw=0,
-                       label="finest: run-to-run s.d.")
+        # one band per finest point of this model (with and without the angular-velocity limit):
+        # each point is judged against its own finest, named in bench.md's "against" column
+        refs = [r for r in rows if r["model"] == model and r["point"] == r["finest"] and math.isfinite(r["vf_sensor_sd"])]
+        for ref, shade, hatch in zip(sorted(refs, key=lambda r: -r["vf_sensor_sd"]), ("0.90", "0.80", "0.70"),
+                                     ("", "//", "\\\\")):
+            ax.axhspan(-ref["vf_sensor_sd"], ref["vf_sensor_sd"], facecolor=shade, edgecolor="0.6", hatch=hatch,
+                       lw=0, label=f"{ref['point']}: run-to-run s.d.")
         for eng, marker, colour in (("lammps", "o", "tab:blue"), ("reference", "s", "tab:orange")):
             er = [r for r in rs if r["engine"] == eng]
             if not er:
@@ -263,7 +267,12 @@ def _plot(bench_dir: Path, rows: list[dict]) -> Path:
             x = [r["wall_time_s"] for r in er]
             y = [r["err_vf_sensor"] if math.isfinite(r["err_vf_sensor"]) else 0.0 for r in er]
             h = [r["err_vf_sensor_ci95"] if math.isfinite(r["err_vf_sensor_ci95"]) else 0.0 for r in er]
-            ax.errorbar(x, y, yerr=h, fmt=marker, color=colour, capsize=3, label=eng)
+            for filled in (True, False):  # filled: within the scatter of its own finest on every measure
+                sel = [i for i, r in enumerate(er) if bool(r["within_scatter"]) is filled]
+                if sel:
+                    ax.errorbar([x[i] for i in sel], [y[i] for i in sel], yerr=[h[i] for i in sel], fmt=marker,
+                                color=colour, mfc=colour if filled else "white", capsize=3,
+                                label=f"{eng}, {'within' if filled else 'outside'} the scatter")
             for r, xi, yi in zip(er, x, y):
                 late = r["finished"] - r["settled"]  # stopped at max_time: not yet at rest
                 names.append(r["point"] + (f" ({late} of {r['finished']} not at rest)" if late else ""))
@@ -276,7 +285,7 @@ def _plot(bench_dir: Path, rows: list[dict]) -> Path:
         ax.set_title(f"{model} fibres")
         ax.set_xlabel("wall time to rest, median (s)")
         ax.set_ylabel("sensor-cell packing error against the finest")
-        ax.legend(fontsize=8, loc="best")
+        ax.legend(fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2)  # below: hides no point
     right = 1.0 - 2.6 / fig.get_figwidth()
     fig.text(right + 0.005, 0.5, "\n".join(f"{i:2d}  {n}" for i, n in enumerate(names, 1)), fontsize=7.5,
              va="center", ha="left", family="monospace")
