@@ -1,33 +1,56 @@
 """What the peers of the bench share: fibreflow's engines on the same scene beside a peer's runs."""
 from __future__ import annotations
 
+import json
+import math
 import statistics
 from pathlib import Path
 
 from fibreflow import rundir as rd
 
 
-def beside(sweep_dir: Path, peer: list[dict], peer_wall: float, name: str, model: str | None = None) -> list[str]:
+CALIBRATION = "calibration.json"  # a peer run's sitting: the calibration scene's time when it ran
+
+
+def _mtime(p: Path) -> float | None:
+    return p.stat().st_mtime_ns if p.exists() else None
+
+
+def _ratio(a: float, b: float) -> str:
+    return f"{a / b:.2f}" if math.isfinite(a) and math.isfinite(b) and b > 0 else "-"
+
+
+def beside(sweep_dir: Path, peer: list[dict], peer_wall: float, name: str, model: str | None = None,
+           peer_calibrated: float = math.nan) -> list[str]:
     """fibreflow's engines on the same scene (a sweep or bench directory) beside the peer: medians,
-    means, ratios; only the cases of the peer's fibre model, each named when there are several."""
+    means, ratios; only the cases of the peer's fibre model, each named when there are several.
+    Where both sides know the calibration scene's time of the sitting each run ran in (a bench
+    directory's sittings.json; the peer's calibration.json), the ratio of times in calibrations
+    too: the one to read across sittings (docs/bench.md)."""
+    from fibreflow.studies.bench import read_sittings, sitting_units
     from fibreflow.studies.compare import fmt, gather
 
-    out = [f"| engine | settled | median wall (s) | {name} wall / this | median steps | vf sensor | vf bed | S |",
-           "|---|---|---|---|---|---|---|---|"]
+    units = sitting_units(read_sittings(sweep_dir)) if (Path(sweep_dir) / "sittings.json").exists() else {}
+    out = [f"| engine | settled | median wall (s) | {name} wall / this | in calibrations | median steps | vf sensor | "
+           "vf bed | S |", "|---|---|---|---|---|---|---|---|---|"]
     vals = {k: [s[k] for s in peer if s["status"] == "settled"] for k in ("vf_sensor", "vf_bed", "s2")}
     out.append(f"| {name} | {len(vals['vf_sensor'])}/{len(peer)} | {peer_wall:.1f} | 1 | "
+               f"{_ratio(peer_calibrated, peer_calibrated)} | "
                f"{statistics.median(s['steps'] for s in peer):.0f} | {fmt(vals['vf_sensor'])} | {fmt(vals['vf_bed'])} | "
                f"{fmt(vals['s2'], 2)} |")
     cases = [c for c in gather(sweep_dir) if model is None or c["ident"]["model"] == model]
     several = len({c["case"] for c in cases}) > 1
     for c in cases:
-        sums = [rd.read_summary(d) for d in c["dirs"]]
-        done = [x for x in sums if x and x.get("status") in ("settled", "max_time")]
+        runs = [(Path(d).name, rd.read_summary(d)) for d in c["dirs"]]
+        done = [(n, x) for n, x in runs if x and x.get("status") in ("settled", "max_time")]
         if not done:
             continue
-        wall = statistics.median(x["wall_time_s"] for x in done)
+        wall = statistics.median(x["wall_time_s"] for _, x in done)
+        cal = [x["wall_time_s"] / units[n] for n, x in done if n in units]
+        wall_cal = statistics.median(cal) if len(cal) == len(done) else math.nan
         out.append(f"| fibreflow {c['engine']}{': ' + c['case'] if several else ''} | {c['settled']}/{c['runs']} | {wall:.1f} | {peer_wall / wall:.2f} | "
-                   f"{statistics.median(x['steps'] for x in done):.0f} | {fmt(c['values']['vf_sensor'])} | "
+                   f"{_ratio(peer_calibrated, wall_cal)} | "
+                   f"{statistics.median(x['steps'] for _, x in done):.0f} | {fmt(c['values']['vf_sensor'])} | "
                    f"{fmt(c['values']['vf_bed'])} | {fmt(c['values']['s2'], 2)} |")
     return out
 
@@ -78,29 +101,46 @@ def main(argv, *, name: str, script: str, doc: str, default_out: str, beside_hel
     args = a.parse_args(argv)
     base = load_scene(args.scene)
     count = args.count or base["pour"]["count"]
-    res = []
+    # this sitting's calibration scene (fibreflow bench's), kept beside each run made now so that
+    # its time compares with runs of other sittings
+    from fibreflow.studies.bench import calibrate
+
+    unit = calibrate()
+    print(f"calibration scene: {unit:.2f} s", flush=True)
+    res, cals = [], []
     for seed in args.seeds:
         raw = base.to_dict()
         raw["seed"] = seed
         raw["pour"]["count"] = count
         sc = resolve(raw)
-        s = run(sc, Path(args.out) / f"{Path(args.scene).stem}_n{count}_s{seed}", seed, count)
+        out = Path(args.out) / f"{Path(args.scene).stem}_n{count}_s{seed}"
+        before = _mtime(out / rd.SUMMARY)
+        s = run(sc, out, seed, count)
+        if _mtime(out / rd.SUMMARY) != before:  # made now (a kept run keeps its own sitting's)
+            rd.write_json(out / CALIBRATION, {"calibration_s": unit})
+        c = json.loads((out / CALIBRATION).read_text())["calibration_s"] if (out / CALIBRATION).exists() else math.nan
         res.append(s)
+        cals.append(c)
         print(f"seed {seed}: {s['status']}, {s['steps']} steps in {s['wall_time_s']:.1f} s; vf sensor "
               f"{s['vf_sensor']:.3f}, bed {s['vf_bed']:.3f}, S {s['s2']:+.3f}", flush=True)
     med = statistics.median(s["wall_time_s"] for s in res)
+    med_cal = statistics.median(s["wall_time_s"] / c for s, c in zip(res, cals)) \
+        if all(math.isfinite(c) for c in cals) else math.nan
     seeds = " ".join(map(str, args.seeds))
     lines = [f"# {name} peer: {Path(args.scene).name}, {count} {base['fibre']['model']} fibres, seeds {seeds}", "",
              f"`{script} {args.scene} --count {count} --seeds {seeds}`"
              + (f" `--beside {args.beside}`" if args.beside else ""), ""]
     if notes:
         lines += [*notes(sc, args.seeds[0], count), ""]
-    lines += ["| seed | status | steps | wall (s) | vf sensor | vf bed | S |", "|---|---|---|---|---|---|---|"]
-    lines += [f"| {sd} | {s['status']} | {s['steps']} | {s['wall_time_s']:.1f} | {s['vf_sensor']:.3f} | "
-              f"{s['vf_bed']:.3f} | {s['s2']:+.3f} |" for sd, s in zip(args.seeds, res)]
-    lines += ["", f"Median wall time {med:.1f} s."]
+    lines += ["| seed | status | steps | wall (s) | calibration (s) | vf sensor | vf bed | S |",
+              "|---|---|---|---|---|---|---|---|"]
+    lines += [f"| {sd} | {s['status']} | {s['steps']} | {s['wall_time_s']:.1f} | "
+              f"{c:.2f} | {s['vf_sensor']:.3f} | {s['vf_bed']:.3f} | {s['s2']:+.3f} |"
+              for sd, s, c in zip(args.seeds, res, cals)]
+    lines += ["", f"Median wall time {med:.1f} s" + (f", {med_cal:.1f} calibrations" if math.isfinite(med_cal) else "")
+              + f" (this sitting's calibration scene: {unit:.2f} s)."]
     if args.beside:
-        lines += ["", *beside(Path(args.beside), res, med, name, base["fibre"]["model"])]
+        lines += ["", *beside(Path(args.beside), res, med, name, base["fibre"]["model"], med_cal)]
     lines += ["", "Differences from fibreflow's scene:", *[f"- {x}" for x in differences]]
     emit("\n".join(lines), args.report)
     return 0

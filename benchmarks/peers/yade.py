@@ -10,7 +10,8 @@ E and G the bending and twisting stiffnesses are Appendix A's E I / L_e and G J 
 fibre's real mass is spread over the nodes. Connections touch each other along their axes with the
 scene's linear contact stiffness k and friction; nodes touch the floor and the vessel's wall.
 fibreflow's stream plan (place, axis, velocity and arrival of every fibre) is followed, each fibre let
-go drop_height above what is under it; fibreflow's rest rule ends the run. The deck is
+go drop_height above what rests under it by the stream's own rule (yade_pour.py, ``enter``);
+fibreflow's rest rule ends the run. The deck is
 `yade_pour.py` beside this file; each run's directory keeps params.json, Yade's output and a
 fibreflow run directory (scene.toml, final.dump, summary.json, results.h5).
 """
@@ -44,8 +45,9 @@ DIFFERENCES = [
     "stiffness of Appendix A; their damping is the local damping above",
     "nodes, not connections, touch the floor and the vessel (Yade has no grid connection-wall contact): a fibre "
     "lying on the floor rests on its nodes; the vessel is a 64-sided prism of facets",
-    "the place a fibre is let go is above the highest node near it (fibreflow's stream looks under every point "
-    "of the fibre, and waits where a falling fibre is in the way)",
+    "the place a fibre is let go follows fibreflow's stream rule (height maps of resting and falling axis points "
+    "in cells of a diameter, 20 attempts, else it waits), rebuilt in the deck from the grid connections' axes; "
+    "the other attempts' places are drawn by the deck's own random numbers, not fibreflow's",
     "no angular-velocity limit (Yade has none)",
     f"a drag (time constant {SPIN_DRAG_TIME:g} s) on each node's spin across its fibre's axis: without it the grid "
     "connections' friction torque drives a spin their contact does not see and the beds gain energy instead "
@@ -84,6 +86,7 @@ def params(scene, seed: int, count: int) -> dict:
             "dt": dt, "skin": 0.2 * d, "R": scene["vessel"]["diameter"] / 2.0, "height": 2.0, "segments": 64,
             "xy": np.asarray(fp["xy"]).tolist(), "axes": np.asarray(fp["axes"]).tolist(),
             "v": np.asarray(fp["v"]).tolist(), "arrival": np.asarray(fp["arrival"]).tolist(), "drop": fp["drop"],
+            "fall_speed": fp["fall_speed"],
             "check_steps": check_steps, "hold_checks": max(1, math.ceil(st["hold_time"] / (check_steps * dt))),
             "ke_per_fibre": st["ke_per_fibre"], "max_speed": st["max_speed"], "max_time": run["max_time"],
             "contact_k": k, "spin_drag_time": SPIN_DRAG_TIME}

@@ -9,7 +9,10 @@
 import json
 import math
 import os
+import random
 import time
+
+import numpy as np
 
 from yade import *  # noqa: F401,F403 (Yade's own namespace: O, engines, materials)
 from yade import geom
@@ -61,24 +64,75 @@ entered = [False] * len(P["arrival"])
 state = {"quiet": 0, "steps": 0, "t0": time.time()}
 
 
-def node_top_near(x, y, reach):
-    """The highest node within ``reach`` of (x, y) in the plan view, or the floor."""
-    top = 0.0
+ATTEMPTS = 20  # places a waiting fibre tries, its planned one first (fibreflow's stream: the same number)
+NONE = -1e30  # a cell with nothing in it
+
+
+def axis_points(a, b, cell):
+    """Points along the segment a-b no further apart than a cell seen from above."""
+    m = max(2, int(math.ceil(math.hypot(b[0] - a[0], b[1] - a[1]) / cell)) + 1)
+    return [a + (b - a) * (k / (m - 1)) for k in range(m)]
+
+
+def height_maps():
+    """fibreflow's TopMap, in the peer's terms: over square cells of a diameter across the vessel,
+    the highest point of the fibres' axes (their connections, sampled a cell apart) that is not
+    falling, and of those falling (moving down faster than fibreflow's fall_speed, the stream
+    plan's: half the slowest speed a fibre let go has at the next check)."""
+    cell, R = P["d"], P["R"]
+    nc = int(math.ceil(2 * R / cell)) + 1
+    ground, fall = np.full((nc, nc), NONE), np.full((nc, nc), NONE)
     for ids in fibres:
-        for i in ids:
-            p = O.bodies[i].state.pos
-            if (p[0] - x) ** 2 + (p[1] - y) ** 2 < reach * reach and p[2] > top:
-                top = p[2]
-    return top
+        sts = [O.bodies[i].state for i in ids]
+        for k in range(len(ids) - 1):
+            pa, pb = np.array(sts[k].pos), np.array(sts[k + 1].pos)
+            falling = 0.5 * (sts[k].vel[2] + sts[k + 1].vel[2]) < -P["fall_speed"]
+            m = fall if falling else ground
+            for q in axis_points(pa, pb, cell):
+                i = min(max(int((q[0] + R) / cell), 0), nc - 1)
+                j = min(max(int((q[1] + R) / cell), 0), nc - 1)
+                m[i, j] = max(m[i, j], q[2])
+    return ground, fall
 
 
-def enter(f):
-    u = P["axes"][f]
-    le, n = P["L_e"], P["n_elem"]
-    x, y = P["xy"][f]
-    start = [x - u[0] * le * n / 2, y - u[1] * le * n / 2]
-    zmin = min(0.0, u[2]) * le * n  # the lowest node's height above the first
-    base = node_top_near(x, y, P["axis_length"] / 2 + P["d"]) + P["d"] + P["drop"] - zmin
+def enter(f, maps):
+    """Let fibre f go with its lowest point drop above the highest resting axis point under it (or
+    the floor), at its planned place or, while a falling fibre is in the way there (one under the
+    fibre higher than a diameter below that place), at one of ATTEMPTS - 1 places drawn in the
+    vessel, as fibreflow's stream does; False (it waits for the next check) when none is free. A
+    fibre let go marks its footprint as falling for the fibres after it. Without the falling map,
+    each new fibre went above the last and a 300-fibre pour's column reached 23 m (2026-12-21)."""
+    ground, fall = maps
+    u = np.array(P["axes"][f])
+    le, n, d, cell, R = P["L_e"], P["n_elem"], P["d"], P["d"], P["R"]
+    length = le * n
+    nc = ground.shape[0]
+    room = max(R - 0.5 * length * math.hypot(u[0], u[1]) - d, 0.0)
+    draw = random.Random(P["seed"] * 1000003 + f)
+    for attempt in range(ATTEMPTS):
+        if attempt == 0:
+            x, y = P["xy"][f]
+        else:
+            rr, ph = room * math.sqrt(draw.random()), 2 * math.pi * draw.random()
+            x, y = rr * math.cos(ph), rr * math.sin(ph)
+        a = np.array([x, y, 0.0]) - 0.5 * length * u
+        under = []
+        g_max = f_max = NONE
+        for q in axis_points(a, a + length * u, cell):
+            i = min(max(int((q[0] + R) / cell), 0), nc - 1)
+            j = min(max(int((q[1] + R) / cell), 0), nc - 1)
+            rise = q[2] - a[2]
+            under.append((i, j, rise))
+            g_max, f_max = max(g_max, ground[i, j] - rise), max(f_max, fall[i, j] - rise)
+        low = max(g_max + d, d / 2) + P["drop"]  # the first node's height
+        if f_max + d < low:
+            break
+    else:
+        return False
+    for i, j, rise in under:
+        fall[i, j] = max(fall[i, j], low + rise)
+    base = low
+    start = [a[0], a[1]]
     ids = []
     for k in range(n + 1):
         pos = (start[0] + u[0] * le * k, start[1] + u[1] * le * k, base + u[2] * le * k)
@@ -98,6 +152,7 @@ def enter(f):
         st.vel = tuple(P["v"][f])
     fibres.append(ids)
     entered[f] = True
+    return True
 
 
 def kinetic():
@@ -161,9 +216,11 @@ def spin_drag():
 
 def check():
     t = O.time
-    for f, a in enumerate(P["arrival"]):
-        if not entered[f] and a <= t:
-            enter(f)
+    due = [f for f, a in enumerate(P["arrival"]) if not entered[f] and a <= t]
+    if due:
+        maps = height_maps()
+        for f in due:
+            enter(f, maps)
     ke, vmax = kinetic()
     if all(entered) and ke <= P["ke_per_fibre"] and vmax <= P["max_speed"]:
         state["quiet"] += 1
