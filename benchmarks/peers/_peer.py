@@ -1,7 +1,6 @@
 """What the peers of the bench share: fibreflow's engines on the same scene beside a peer's runs."""
 from __future__ import annotations
 
-import json
 import math
 import statistics
 from pathlib import Path
@@ -118,7 +117,7 @@ def main(argv, *, name: str, script: str, doc: str, default_out: str, beside_hel
         s = run(sc, out, seed, count)
         if _mtime(out / rd.SUMMARY) != before:  # made now (a kept run keeps its own sitting's)
             rd.write_json(out / CALIBRATION, {"calibration_s": unit})
-        c = json.loads((out / CALIBRATION).read_text())["calibration_s"] if (out / CALIBRATION).exists() else math.nan
+        c = rd.read_json(out / CALIBRATION)["calibration_s"] if (out / CALIBRATION).exists() else math.nan
         res.append(s)
         cals.append(c)
         print(f"seed {seed}: {s['status']}, {s['steps']} steps in {s['wall_time_s']:.1f} s; vf sensor "

@@ -74,6 +74,12 @@ def axis_points(a, b, cell):
     return [a + (b - a) * (k / (m - 1)) for k in range(m)]
 
 
+def cell_of(q, nc):
+    """The height maps' cell (i, j) over the point q, the vessel's cross-section from -R to R."""
+    cell, R = P["d"], P["R"]
+    return min(max(int((q[0] + R) / cell), 0), nc - 1), min(max(int((q[1] + R) / cell), 0), nc - 1)
+
+
 def height_maps():
     """fibreflow's TopMap, in the peer's terms: over square cells of a diameter across the vessel,
     the highest point of the fibres' axes (their connections, sampled a cell apart) that is not
@@ -89,8 +95,7 @@ def height_maps():
             falling = 0.5 * (sts[k].vel[2] + sts[k + 1].vel[2]) < -P["fall_speed"]
             m = fall if falling else ground
             for q in axis_points(pa, pb, cell):
-                i = min(max(int((q[0] + R) / cell), 0), nc - 1)
-                j = min(max(int((q[1] + R) / cell), 0), nc - 1)
+                i, j = cell_of(q, nc)
                 m[i, j] = max(m[i, j], q[2])
     return ground, fall
 
@@ -119,8 +124,7 @@ def enter(f, maps):
         under = []
         g_max = f_max = NONE
         for q in axis_points(a, a + length * u, cell):
-            i = min(max(int((q[0] + R) / cell), 0), nc - 1)
-            j = min(max(int((q[1] + R) / cell), 0), nc - 1)
+            i, j = cell_of(q, nc)
             rise = q[2] - a[2]
             under.append((i, j, rise))
             g_max, f_max = max(g_max, ground[i, j] - rise), max(f_max, fall[i, j] - rise)
@@ -131,11 +135,9 @@ def enter(f, maps):
         return False
     for i, j, rise in under:
         fall[i, j] = max(fall[i, j], low + rise)
-    base = low
-    start = [a[0], a[1]]
     ids = []
     for k in range(n + 1):
-        pos = (start[0] + u[0] * le * k, start[1] + u[1] * le * k, base + u[2] * le * k)
+        pos = (a[0] + u[0] * le * k, a[1] + u[1] * le * k, low + u[2] * le * k)
         b = O.bodies[O.bodies.append(gridNode(pos, r, wire=False, fixed=False, material="node"))]
         b.mask, b.bounded = NODE, True
         ids.append(b.id)

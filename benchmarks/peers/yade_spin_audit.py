@@ -23,7 +23,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import yade as peer  # noqa: E402  (benchmarks/peers/yade.py, beside this file)
 from fibreflow.scene import load_scene, resolve  # noqa: E402
 
-VARIANTS = {"friction everywhere": {"spin_drag_time": 0.0},  # the peer's deck before the drag "no friction between connections": {"conn_friction": 0.0, "spin_drag_time": 0.0},
+# spin_drag_time 0: the peer's deck as it was before the drag became its default
+VARIANTS = {"friction everywhere": {"spin_drag_time": 0.0},
+            "no friction between connections": {"conn_friction": 0.0, "spin_drag_time": 0.0},
             "no friction at the walls": {"wall_friction": 0.0, "spin_drag_time": 0.0},
             "a drag on spins across the axis (0.05 s)": {"spin_drag_time": 0.05},
             "a drag on spins across the axis (0.01 s)": {"spin_drag_time": 0.01}}
