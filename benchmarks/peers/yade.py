@@ -123,11 +123,15 @@ def run(scene, out: Path, seed: int, count: int) -> dict:
     if not (same and (out / "yade_result.json").exists()):
         (out / "params.json").write_text(text)
         shutil.copyfile(HERE / "yade_pour.py", out / "yade_pour.py")
-        proc = subprocess.run(["yade", "-n", "-x", "yade_pour.py"], cwd=out, capture_output=True, text=True,
-                              env={**os.environ, "FIBREFLOW_YADE_PARAMS": "params.json", "OMP_NUM_THREADS": "1"})
-        (out / "yade.out").write_text(proc.stdout + proc.stderr)
+        (out / "yade_result.json").unlink(missing_ok=True)
+        # Yade's output goes to yade.out as it comes (a progress line every 30 s): a long run can be watched
+        with open(out / "yade.out", "w") as log:
+            proc = subprocess.run(["yade", "-n", "-x", "yade_pour.py"], cwd=out, stdout=log, stderr=subprocess.STDOUT,
+                                  env={**os.environ, "FIBREFLOW_YADE_PARAMS": "params.json", "OMP_NUM_THREADS": "1",
+                                       "PYTHONUNBUFFERED": "1"})
         if proc.returncode or not (out / "yade_result.json").exists():
-            raise RuntimeError(f"yade failed (exit {proc.returncode}): {proc.stdout[-800:]}{proc.stderr[-800:]}")
+            tail = (out / "yade.out").read_text(errors="replace")[-1600:]
+            raise RuntimeError(f"yade failed (exit {proc.returncode}), the end of {out / 'yade.out'}: {tail}")
     return to_fibreflow(out, scene, p, json.loads((out / "yade_result.json").read_text()))
 
 

@@ -61,7 +61,9 @@ O.bodies.append(geom.facetCylinder((0, 0, P["height"] / 2), P["R"], P["height"],
 
 fibres = []  # node ids of each fibre that is in
 entered = [False] * len(P["arrival"])
-state = {"quiet": 0, "steps": 0, "t0": time.time()}
+state = {"quiet": 0, "steps": 0, "t0": time.time(), "shown": time.time()}
+PROGRESS_EVERY = 30.0  # s of wall time between progress lines (yade.py streams them to yade.out)
+O.timingEnabled = True  # each engine's share of the time, in yade_result.json: where a peer's time goes
 
 
 ATTEMPTS = 20  # places a waiting fibre tries, its planned one first (fibreflow's stream: the same number)
@@ -180,9 +182,10 @@ def finish(status):
             kind = "-".join(sorted((type(O.bodies[i.id1].shape).__name__, type(O.bodies[i.id2].shape).__name__)))
             kn.setdefault(kind, i.phys.kn)
     ke, vmax = kinetic()
+    engine_s = {e.label or type(e).__name__: e.execTime * 1e-9 for e in O.engines}
     json.dump({"status": status, "steps": O.iter, "simulated_time": O.time, "fibres": len(fibres),
-               "wall_time_s": time.time() - state["t0"], "ke_per_fibre": ke, "vmax": vmax, "kn": kn},
-              open("yade_result.json", "w"))
+               "wall_time_s": time.time() - state["t0"], "ke_per_fibre": ke, "vmax": vmax, "kn": kn,
+               "engine_s": engine_s}, open("yade_result.json", "w"))
     print(f"FIBREFLOW_END {status} steps {O.iter} fibres {len(fibres)}", flush=True)
     O.pause()
 
@@ -228,6 +231,11 @@ def check():
         state["quiet"] += 1
     else:
         state["quiet"] = 0
+    now = time.time()
+    if now - state["shown"] >= PROGRESS_EVERY:
+        state["shown"] = now
+        print(f"PROGRESS t {t:.3f} s of {P['max_time']:g}, {now - state['t0']:.0f} s wall, steps {O.iter}, "
+              f"fibres in {len(fibres)}/{len(entered)}, ke/fibre {ke:.2e} J, vmax {vmax:.2e} m/s", flush=True)
     if state["quiet"] >= P["hold_checks"]:
         finish("settled")
     elif t >= P["max_time"]:
