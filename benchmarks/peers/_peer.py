@@ -55,9 +55,10 @@ def beside(sweep_dir: Path, peer: list[dict], peer_wall: float, name: str, model
 
 
 def as_run_dir(out: Path, scene, engine: str, step: int, box, fibre, elem, x, ends_a, ends_b, v, dt: float,
-               simulated_time: float, wall: float, status: str) -> dict:
+               simulated_time: float, wall: float, status: str, extra: dict | None = None) -> dict:
     """A peer's final state (one row per element: its fibre, its index in it, its centre, axis ends
-    and velocity) as a fibreflow run directory, and fibreflow's own analysis of it."""
+    and velocity) as a fibreflow run directory, and fibreflow's own analysis of it; ``extra``: the
+    peer's own figures for its summary (where its time went)."""
     import numpy as np
 
     from fibreflow import dumps
@@ -72,7 +73,7 @@ def as_run_dir(out: Path, scene, engine: str, step: int, box, fibre, elem, x, en
     nf = int(np.max(fibre))
     summary = {"name": scene.name, "engine": engine, "status": status, "steps": step, "timestep": dt,
                "simulated_time": simulated_time, "wall_time_s": wall, "n_atoms": n, "n_fibres": nf,
-               "fibre_steps_per_s": nf * step / wall}
+               "fibre_steps_per_s": nf * step / wall, **(extra or {})}
     rd.write_json(out / rd.SUMMARY, summary)
     summary.update(analyse(out, every_frame=False))
     return summary
@@ -138,6 +139,10 @@ def main(argv, *, name: str, script: str, doc: str, default_out: str, beside_hel
               for sd, s, c in zip(args.seeds, res, cals)]
     lines += ["", f"Median wall time {med:.1f} s" + (f", {med_cal:.1f} calibrations" if math.isfinite(med_cal) else "")
               + f" (this sitting's calibration scene: {unit:.2f} s)."]
+    deck = [s["deck_python_s"] / s["wall_time_s"] for s in res if "deck_python_s" in s]
+    if deck:  # the deck's own Python (checks, audit, drag) is in the peer's time: how much of it
+        lines += ["", f"Of each run's wall time, the deck's Python engines took {min(deck):.0%} to {max(deck):.0%} "
+                  f"(median {statistics.median(deck):.0%}): {name}'s own engines ran the rest."]
     if args.beside:
         lines += ["", *beside(Path(args.beside), res, med, name, base["fibre"]["model"], med_cal)]
     lines += ["", "Differences from fibreflow's scene:", *[f"- {x}" for x in differences]]

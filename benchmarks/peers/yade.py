@@ -108,7 +108,16 @@ def to_fibreflow(out: Path, scene, p: dict, res: dict) -> dict:
     box = [[-R - d, R + d], [-R - d, R + d], [-2 * d, p["height"]]]
     return as_run_dir(out, scene, "yade", res["steps"], box, np.repeat(np.arange(1, nf + 1), n),
                       np.tile(np.arange(1, n + 1), nf), 0.5 * (ends_a + ends_b), ends_a, ends_b, v, p["dt"], res["simulated_time"],
-                      res["wall_time_s"], res["status"])
+                      res["wall_time_s"], res["status"], extra=_time_shares(res))
+
+
+def _time_shares(res: dict) -> dict:
+    """Yade's engines' times (yade_result.json's engine_s, from Yade's timingEnabled) and the part of
+    them that is the deck's own Python (its PyRunners: the checks, the audit lines, the spin drag)."""
+    eng = res.get("engine_s")
+    if not eng:  # a run made before the deck timed its engines
+        return {}
+    return {"peer_engine_s": eng, "deck_python_s": sum(eng.get(k, 0.0) for k in ("checker", "auditor", "drag"))}
 
 
 def run(scene, out: Path, seed: int, count: int) -> dict:

@@ -28,7 +28,10 @@ VARIANTS = {"friction everywhere": {"spin_drag_time": 0.0},
             "no friction between connections": {"conn_friction": 0.0, "spin_drag_time": 0.0},
             "no friction at the walls": {"wall_friction": 0.0, "spin_drag_time": 0.0},
             "a drag on spins across the axis (0.05 s)": {"spin_drag_time": 0.05},
-            "a drag on spins across the axis (0.01 s)": {"spin_drag_time": 0.01}}
+            "a drag on spins across the axis (0.01 s)": {"spin_drag_time": 0.01},
+            # whether what the spins keep is the step's: the same time between checks, in twice the steps
+            "the drag (0.01 s), half the step": lambda p: {"spin_drag_time": 0.01, "dt": p["dt"] / 2,
+                                                          "check_steps": 2 * p["check_steps"]}}
 
 
 def main() -> None:
@@ -53,7 +56,7 @@ def main() -> None:
         label, over = item
         d = Path(args.out) / "".join(c if c.isalnum() else "_" for c in label)
         d.mkdir(parents=True, exist_ok=True)
-        (d / "params.json").write_text(json.dumps({**p, **over}))
+        (d / "params.json").write_text(json.dumps({**p, **(over(p) if callable(over) else over)}))
         shutil.copyfile(Path(__file__).parent / "yade_pour.py", d / "yade_pour.py")
         r = subprocess.run(["yade", "-n", "-x", "yade_pour.py"], cwd=d, capture_output=True, text=True,
                            env={**os.environ, "FIBREFLOW_YADE_PARAMS": "params.json", "OMP_NUM_THREADS": "1"})
