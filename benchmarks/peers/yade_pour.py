@@ -151,7 +151,9 @@ def enter(f, maps):
     for k, i in enumerate(ids):
         st = O.bodies[i].state
         m = P["mass"] * share[k] / n
-        st.inertia = st.inertia * (m / st.mass) if st.mass > 0 else st.inertia
+        # node_inertia_scale (absent: 1): a node's spin inertia times it, a trial against the spins'
+        # energy (yade_spin_audit.py); a grid fibre's turn across its axis is in its nodes' translations
+        st.inertia = (st.inertia * (m / st.mass) if st.mass > 0 else st.inertia) * P.get("node_inertia_scale", 1.0)
         st.mass = m
         st.vel = tuple(P["v"][f])
     fibres.append(ids)

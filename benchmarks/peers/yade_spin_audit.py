@@ -29,6 +29,8 @@ VARIANTS = {"friction everywhere": {"spin_drag_time": 0.0},
             "no friction at the walls": {"wall_friction": 0.0, "spin_drag_time": 0.0},
             "a drag on spins across the axis (0.05 s)": {"spin_drag_time": 0.05},
             "a drag on spins across the axis (0.01 s)": {"spin_drag_time": 0.01},
+            # the nodes' spin inertia x100 (a grid fibre's turn across its axis is its nodes' translations)
+            "node spin inertia x100, no drag": {"spin_drag_time": 0.0, "node_inertia_scale": 100.0},
             # whether what the spins keep is the step's: the same time between checks, in twice the steps
             "the drag (0.01 s), half the step": lambda p: {"spin_drag_time": 0.01, "dt": p["dt"] / 2,
                                                           "check_steps": 2 * p["check_steps"]}}
