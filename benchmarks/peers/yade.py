@@ -120,6 +120,18 @@ def _time_shares(res: dict) -> dict:
     return {"peer_engine_s": eng, "deck_python_s": sum(eng.get(k, 0.0) for k in ("checker", "auditor", "drag"))}
 
 
+def run_deck(out: Path, p: dict) -> int:
+    """The deck (yade_pour.py, copied beside its params.json) run by Yade in ``out`` on one thread;
+    Yade's output goes to yade.out as it comes (a progress line every 30 s: a long run can be
+    watched). Yade's exit code."""
+    (out / "params.json").write_text(json.dumps(p))
+    shutil.copyfile(HERE / "yade_pour.py", out / "yade_pour.py")
+    with open(out / "yade.out", "w") as log:
+        return subprocess.run(["yade", "-n", "-x", "yade_pour.py"], cwd=out, stdout=log, stderr=subprocess.STDOUT,
+                              env={**os.environ, "FIBREFLOW_YADE_PARAMS": "params.json", "OMP_NUM_THREADS": "1",
+                                   "PYTHONUNBUFFERED": "1"}).returncode
+
+
 def run(scene, out: Path, seed: int, count: int) -> dict:
     if shutil.which("yade") is None:
         raise SystemExit("yade is not installed (apt-get install -y yade)")
@@ -130,17 +142,11 @@ def run(scene, out: Path, seed: int, count: int) -> dict:
     if same and (out / rd.SUMMARY).exists() and "vf_sensor" in rd.read_summary(out):
         return rd.read_summary(out)  # this very run is here: kept
     if not (same and (out / "yade_result.json").exists()):
-        (out / "params.json").write_text(text)
-        shutil.copyfile(HERE / "yade_pour.py", out / "yade_pour.py")
         (out / "yade_result.json").unlink(missing_ok=True)
-        # Yade's output goes to yade.out as it comes (a progress line every 30 s): a long run can be watched
-        with open(out / "yade.out", "w") as log:
-            proc = subprocess.run(["yade", "-n", "-x", "yade_pour.py"], cwd=out, stdout=log, stderr=subprocess.STDOUT,
-                                  env={**os.environ, "FIBREFLOW_YADE_PARAMS": "params.json", "OMP_NUM_THREADS": "1",
-                                       "PYTHONUNBUFFERED": "1"})
-        if proc.returncode or not (out / "yade_result.json").exists():
+        code = run_deck(out, p)
+        if code or not (out / "yade_result.json").exists():
             tail = (out / "yade.out").read_text(errors="replace")[-1600:]
-            raise RuntimeError(f"yade failed (exit {proc.returncode}), the end of {out / 'yade.out'}: {tail}")
+            raise RuntimeError(f"yade failed (exit {code}), the end of {out / 'yade.out'}: {tail}")
     return to_fibreflow(out, scene, p, json.loads((out / "yade_result.json").read_text()))
 
 

@@ -61,7 +61,7 @@ O.bodies.append(geom.facetCylinder((0, 0, P["height"] / 2), P["R"], P["height"],
 
 fibres = []  # node ids of each fibre that is in
 entered = [False] * len(P["arrival"])
-state = {"quiet": 0, "steps": 0, "t0": time.time(), "shown": time.time()}
+state = {"quiet": 0, "t0": time.time(), "shown": time.time()}
 PROGRESS_EVERY = 30.0  # s of wall time between progress lines (yade.py streams them to yade.out)
 O.timingEnabled = True  # each engine's share of the time, in yade_result.json: where a peer's time goes
 

@@ -9,10 +9,7 @@ nodes' kinetic energy of translation, of spin about the fibre's axis and of spin
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import shutil
-import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -58,11 +55,9 @@ def main() -> None:
         label, over = item
         d = Path(args.out) / "".join(c if c.isalnum() else "_" for c in label)
         d.mkdir(parents=True, exist_ok=True)
-        (d / "params.json").write_text(json.dumps({**p, **(over(p) if callable(over) else over)}))
-        shutil.copyfile(Path(__file__).parent / "yade_pour.py", d / "yade_pour.py")
-        r = subprocess.run(["yade", "-n", "-x", "yade_pour.py"], cwd=d, capture_output=True, text=True,
-                           env={**os.environ, "FIBREFLOW_YADE_PARAMS": "params.json", "OMP_NUM_THREADS": "1"})
-        rows = [list(map(float, l.split()[1:])) for l in r.stdout.splitlines() if l.startswith("AUDIT")]
+        peer.run_deck(d, {**p, **(over(p) if callable(over) else over)})
+        rows = [list(map(float, l.split()[1:])) for l in (d / "yade.out").read_text(errors="replace").splitlines()
+                if l.startswith("AUDIT")]
         return label, rows
 
     with ThreadPoolExecutor(max_workers=len(variants)) as ex:
