@@ -242,6 +242,10 @@ def test_kill_minus_9_then_run_the_directory_resumes_and_ends_as_an_uninterrupte
         out = json.loads((tmp_path / "k" / "summary.json").read_text())
         assert out["status"] == "settled" and len(a) == len(b)
         assert out["s2"] == pytest.approx(full["s2"], abs=0.1)
+    # the run's wall time counts both sittings: the killed one up to its checkpoint, and this one
+    done = json.loads((tmp_path / "k" / "summary.json").read_text())
+    assert done["sittings"] == 2 and done["wall_time_total_s"] > done["wall_time_s"] > 0
+    assert full["sittings"] == 1 and full["wall_time_total_s"] == full["wall_time_s"]
     steps = [l for l in (tmp_path / "k" / "dump.lammpstrj").read_text().splitlines()]
     frame_steps = [int(steps[i + 1]) for i, l in enumerate(steps) if l.startswith("ITEM: TIMESTEP")]
     assert frame_steps == sorted(set(frame_steps)), "a dump frame written twice"

@@ -1,7 +1,13 @@
 """The pour's rules at each check (fibreflow.plan.rules), without an engine."""
 import math
 
-from fibreflow.plan.rules import PourMonitor
+import time
+
+import pytest
+
+from fibreflow import rundir as rd
+from fibreflow.errors import RunFileError
+from fibreflow.plan.rules import PourMonitor, add_wall_time, check_checkpoint
 
 
 def _plan(**over):
@@ -68,6 +74,38 @@ def test_checkpoint_alternates_and_resumes():
     assert m.checkpoint("restart", ".npz", 40)["file"] == "restart.b.npz"
     again = PourMonitor.resume(_plan(), ck)
     assert again.chunks == 2 and again.warned and again.worst == 0.06 and again.next_file == "b"
+
+
+def test_a_resumed_run_counts_its_sittings_and_their_wall_time():
+    first = PourMonitor(_plan())
+    time.sleep(0.05)
+    ck = check_checkpoint(first.checkpoint("restart", ".npz", 20), rd.RESTART_FILES["reference"])
+    assert ck["sittings"] == 1 and 0.05 <= ck["wall_s"] < 5.0  # the first sitting up to its checkpoint
+    second = PourMonitor.resume(_plan(), ck)
+    time.sleep(0.02)
+    ck2 = second.checkpoint("restart", ".npz", 40)
+    assert ck2["sittings"] == 2 and ck2["wall_s"] >= ck["wall_s"] + 0.02
+    summary = second.result("settled", "", 60)
+    assert summary["sittings"] == 2
+    add_wall_time(summary, 3.0)  # this sitting's wall, as the driver measured it
+    assert summary["wall_time_s"] == 3.0 and summary["wall_time_total_s"] == pytest.approx(ck["wall_s"] + 3.0)
+    assert "wall_time_earlier_s" not in summary
+    fresh = PourMonitor(_plan()).result("settled", "", 60)
+    add_wall_time(fresh, 2.0)
+    assert fresh["sittings"] == 1 and fresh["wall_time_total_s"] == 2.0
+
+
+def test_a_checkpoint_of_an_earlier_fibreflow_resumes_with_its_sittings_unknown():
+    ck = PourMonitor(_plan()).checkpoint("restart", ".npz", 20)
+    for k in ("wall_s", "sittings"):
+        del ck[k]
+    state = check_checkpoint(ck, rd.RESTART_FILES["reference"])
+    assert state["wall_s"] is None and state["sittings"] is None
+    summary = PourMonitor.resume(_plan(), state).result("settled", "", 60)
+    add_wall_time(summary, 3.0)
+    assert summary["sittings"] is None and summary["wall_time_total_s"] is None and summary["wall_time_s"] == 3.0
+    with pytest.raises(RunFileError, match="wall_s = -1.*a finite number >= 0 or null"):
+        check_checkpoint(ck | {"wall_s": -1.0}, rd.RESTART_FILES["reference"])
 
 
 def test_a_quiet_bed_is_at_rest_whatever_one_rocking_pair_does():

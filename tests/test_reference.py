@@ -725,6 +725,9 @@ def test_killed_reference_pour_resumes_to_the_same_end(tmp_path):
     ck = json.loads(newest.read_text())
     s = run_scene(resolve(raw), out)
     assert s["resumed_from_step"] == ck["step"] and s["status"] == whole["status"]
+    # the run's wall time: the killed sitting up to its checkpoint, and this one
+    assert s["sittings"] == 2 and s["wall_time_total_s"] == pytest.approx(ck["wall_s"] + s["wall_time_s"])
+    assert whole["sittings"] == 1 and whole["wall_time_total_s"] == whole["wall_time_s"]
     assert (out / "final.dump").read_text() == (tmp_path / "whole" / "final.dump").read_text()
     assert (out / "dump.lammpstrj").read_text() == (tmp_path / "whole" / "dump.lammpstrj").read_text()
 

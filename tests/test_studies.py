@@ -177,6 +177,34 @@ def test_the_confidence_interval_of_known_values():
     assert math.isnan(ci95_half([1.0]))
 
 
+def test_collect_counts_every_sitting_of_a_resumed_run_and_none_it_cannot_know(tmp_path):
+    """Known summaries: a run of two sittings is counted by its total wall time; a run of an
+    earlier fibreflow never resumed by its wall time; one resumed then (only its last sitting known)
+    is left out of the case's wall time and throughput, and the count says so."""
+    from fibreflow import rundir as rd
+    from fibreflow.studies.collect import collect
+    from fibreflow.studies.pool import prepare, run_dir
+
+    sw = load_sweep(sweep_file(tmp_path, 'seeds = [1, 2, 3]\n'))
+    out = tmp_path / "out"
+    prepare(sw, out)
+    timing = {1: {"wall_time_s": 30.0, "wall_time_total_s": 100.0, "sittings": 2, "resumed_from_step": 50},
+              2: {"wall_time_s": 60.0},  # an earlier fibreflow, one sitting
+              3: {"wall_time_s": 5.0, "resumed_from_step": 90}}  # an earlier fibreflow, resumed
+    for r in sw.runs:
+        rd.write_json(run_dir(out, sw, r) / rd.SUMMARY, {
+            "status": "settled", "resolved_scene": r.scene.to_dict(), "vf_sensor": 0.5, "fibre_steps": 6000,
+            **timing[r.seed]})
+    runs, cases = collect(out / "sw")
+    by = {x["seed"]: x for x in runs}
+    assert [by[s]["wall_time_total_s"] for s in (1, 2, 3)] == [100.0, 60.0, None]
+    assert [by[s]["sittings"] for s in (1, 2, 3)] == [2, 1, None]
+    assert [by[s]["integrated_fibre_steps_per_s"] for s in (1, 2, 3)] == [60.0, 100.0, None]
+    c = cases[0]
+    assert c["settled"] == 3 and c["wall_time_total_s"] == 80.0 and c["wall_time_total_s_n"] == 2
+    assert c["integrated_fibre_steps_per_s"] == 80.0 and c["integrated_fibre_steps_per_s_n"] == 2
+
+
 def test_the_slurm_array_runs_each_directory_once(tmp_path):
     from fibreflow.studies.pool import emit_slurm
 

@@ -4,6 +4,7 @@ keeps. An engine's driver measures, asks ``PourMonitor`` and acts (docs/model.md
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import asdict, dataclass, field, fields
 
 from ..errors import RunFileError, shown
@@ -28,6 +29,13 @@ class PourMonitor:
     seen_step: int = 0  # the step of the last check
     warnings: list = field(default_factory=list)
     extra: dict = field(default_factory=dict)  # an engine's own counters, kept in checkpoints
+    # the earlier sittings of an interrupted run: their wall time up to the checkpoint this one went on
+    # from, and how many there were (None: a checkpoint of a fibreflow that did not count them)
+    wall_s: float | None = 0.0
+    sittings: int | None = 0
+
+    def __post_init__(self):
+        self._t0 = time.perf_counter()  # this sitting's start (not a field: never in a checkpoint)
 
     @classmethod
     def resume(cls, plan: dict, state: dict | None) -> "PourMonitor":
@@ -137,6 +145,9 @@ class PourMonitor:
         name = f"{prefix}.{self.next_file}{suffix}"
         self.next_file = "b" if self.next_file == "a" else "a"
         state = {k: v for k, v in asdict(self).items() if k != "plan"}
+        # the sittings so far, this one included, as a resumed run will count them
+        state["wall_s"] = None if self.wall_s is None else self.wall_s + time.perf_counter() - self._t0
+        state["sittings"] = None if self.sittings is None else self.sittings + 1
         return {"file": name, "step": step, **state}
 
     def result(self, status: str, reason: str, steps: int) -> dict:
@@ -151,7 +162,18 @@ class PourMonitor:
                 "layers_released": self.layers_released, "layers": self.n_layers,
                 "release_steps": self.release_steps, "warnings": self.warnings,
                 "fibres_released": self.n_released, "fibre_steps": self.fibre_steps,
-                "last_entry_time": self.last_release_step * p["timestep"]}
+                "last_entry_time": self.last_release_step * p["timestep"],
+                "sittings": None if self.sittings is None else self.sittings + 1,
+                "wall_time_earlier_s": self.wall_s}
+
+
+def add_wall_time(summary: dict, wall: float) -> None:
+    """A pour's summary gets this sitting's wall time (``wall_time_s``) and the run's over all its
+    sittings (``wall_time_total_s``: the earlier ones up to the checkpoint this one went on from, the
+    result's ``wall_time_earlier_s``; None when a checkpoint did not record them)."""
+    earlier = summary.pop("wall_time_earlier_s", 0.0)
+    summary["wall_time_s"] = wall
+    summary["wall_time_total_s"] = None if earlier is None else earlier + wall
 
 
 class WallParts:
@@ -169,13 +191,9 @@ class WallParts:
         return self
 
     def __enter__(self):
-        import time
-
         self._t = time.perf_counter()
 
     def __exit__(self, *exc):
-        import time
-
         self.s[self._name] = self.s.get(self._name, 0.0) + time.perf_counter() - self._t
 
     def rounded(self) -> dict[str, float]:
@@ -188,7 +206,9 @@ _COUNTERS = {"held": "count", "worst": "number", "worst_strain": "number", "warn
              "next_file": ("a", "b"), "fill_end_step": "count|null", "ke_peak": "number",
              "layers_released": "count", "last_release_step": "count", "release_steps": "counts",
              "entered": "counts", "fibre_steps": "count", "seen_step": "count", "warnings": "texts",
-             "extra": "extra"}
+             "extra": "extra", "wall_s": "number|null", "sittings": "count|null"}
+# counters a checkpoint of an earlier fibreflow may lack: None (not known) when missing
+_OPTIONAL = ("wall_s", "sittings")
 _EXTRA = {"worst_bend": "number", "worst_twist": "number", "warned_joint": "bool"}
 assert set(_COUNTERS) == {f.name for f in fields(PourMonitor)} - {"plan"}
 
@@ -208,9 +228,11 @@ def _check(where: str, key: str, kind, v):
             return
         if isinstance(v, bool) or not isinstance(v, int) or v < 0:
             raise bad("allowed: an integer >= 0" + (" or null" if kind == "count|null" else ""))
-    elif kind == "number":
+    elif kind in ("number", "number|null"):
+        if v is None and kind == "number|null":
+            return
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-            raise bad("allowed: a finite number >= 0")
+            raise bad("allowed: a finite number >= 0" + (" or null" if kind == "number|null" else ""))
     elif kind == "counts":
         if not isinstance(v, list):
             raise bad("allowed: a list of integers >= 0")
@@ -240,8 +262,9 @@ def check_checkpoint(state: object, files: tuple[str, ...], max_steps: int | Non
         if k not in _COUNTERS and k not in ("file", "step"):
             raise RunFileError(f"{where}: {shown(k)!r} is not a known key; allowed: file, step, " + ", ".join(_COUNTERS))
     for k in ("file", "step", *_COUNTERS):
-        if k not in state:
+        if k not in state and k not in _OPTIONAL:
             raise RunFileError(f"{where}: the key {k!r} is missing")
+    state = {**dict.fromkeys(_OPTIONAL), **state}
     _check(where, "file", tuple(files), state["file"])
     _check(where, "step", "count", state["step"])
     if max_steps is not None and state["step"] > max_steps:

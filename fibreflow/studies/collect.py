@@ -14,7 +14,28 @@ from .pool import SWEEP_FILE, run_dir, state_of
 from .sweep import ci95_half, load_sweep
 
 MEASURES = ("vf_sensor", "vf_larger", "vf_bed", "s2", "share_within_30_deg", "mean_angle_deg", "contacts_per_fibre",
-            "max_overlap_over_d", "simulated_time", "fill_end_time", "wall_time_s")
+            "max_overlap_over_d", "simulated_time", "fill_end_time", "wall_time_total_s",
+            "integrated_fibre_steps_per_s")
+
+
+def total_wall_time(s: dict) -> float | None:
+    """A run's wall time over all its sittings: ``wall_time_total_s``; from a summary of an earlier
+    fibreflow, ``wall_time_s`` if the run was never resumed, else None (only its last sitting is known)."""
+    if "wall_time_total_s" in s:
+        return s["wall_time_total_s"]
+    return None if "resumed_from_step" in s else s.get("wall_time_s")
+
+
+def _ratio(a, b) -> float | None:
+    ok = all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in (a, b))
+    return a / b if ok and b > 0 else None
+
+
+def sittings(s: dict | None) -> int | None:
+    """How many sittings a run took (None: not run, or a resumed run of an earlier fibreflow)."""
+    if not s:
+        return None
+    return s.get("sittings", None if "resumed_from_step" in s else 1)
 
 
 def collect(sweep_dir: Path) -> tuple[list[dict], list[dict]]:
@@ -31,6 +52,11 @@ def collect(sweep_dir: Path) -> tuple[list[dict], list[dict]]:
                "status": (s or {}).get("status"), **{k: str(v) for k, v in r.varied.items()}}
         for m in MEASURES:
             row[m] = (s or {}).get(m)
+        # the run's total, its last sitting's wall time and how many sittings it took; the throughput
+        # of the whole run, comparable between engines: the fibre-steps it integrated per second
+        total = total_wall_time(s or {})
+        row.update(wall_time_total_s=total, wall_time_s=(s or {}).get("wall_time_s"), sittings=sittings(s),
+                   integrated_fibre_steps_per_s=_ratio((s or {}).get("fibre_steps"), total))
         runs.append(row)
     cases = []
     for case, engine in sweep.case_engines:
@@ -43,6 +69,8 @@ def collect(sweep_dir: Path) -> tuple[list[dict], list[dict]]:
             c[m] = statistics.mean(vals) if vals else math.nan
             c[m + "_sd"] = statistics.stdev(vals) if len(vals) > 1 else math.nan
             c[m + "_ci95"] = ci95_half(vals)
+            if m in ("wall_time_total_s", "integrated_fibre_steps_per_s"):
+                c[m + "_n"] = len(vals)  # fewer than settled: resumed runs of an earlier fibreflow
         cases.append(c)
     return runs, cases
 

@@ -11,6 +11,7 @@ from ... import __version__, dumps, rundir as rd
 from ...plan import single
 from ...plan.fibre import fibre_spec
 from ...plan.pour import omega_limit_text
+from ...plan.rules import add_wall_time
 from ...render import render, render_blocks
 from ...scene import Scene, SceneError
 from .chain import chain_layout
@@ -180,7 +181,7 @@ def _run_pour(scene, out: Path, ranks: int, ctx: dict, system, meta: dict, summa
         bar.close()
     result = json.loads((out / rd.RESULT).read_text())
     summary.update(result)
-    summary["wall_time_s"] = res.wall_time_s
+    add_wall_time(summary, res.wall_time_s)
     summary["worker_peak_memory_mb"] = res.peak_memory_mb
     summary["simulated_time"] = result["steps"] * plan["timestep"]
     # steps run by this process (after a resume, those since the checkpoint)

@@ -15,6 +15,7 @@ from ...plan.fibre import fibre_spec
 from ...plan.fill import layout, place
 from ...plan.feed import Feeder, TopMap, approach
 from ...plan.pour import feed_plan, layer_fibres, omega_limit_text, pour_plan
+from ...plan.rules import add_wall_time
 from ...scene import Scene
 from . import dump
 from .model import P_WLIM, choose_timestep, params, ref_model
@@ -235,7 +236,7 @@ def run_pour(scene: Scene, out: Path, summary: dict, resume: dict | None, thread
         bar.close()
     wall = time.perf_counter() - t0
     summary.update(result)
-    summary["wall_time_s"] = wall
+    add_wall_time(summary, wall)
     summary["simulated_time"] = result["steps"] * plan["timestep"]
     summary["atom_steps_per_s"] = (result["steps"] - first) * state.n / wall if wall > 0 else float("nan")
     summary["fibre_steps_per_s"] = summary["atom_steps_per_s"] / m.n_elem
