@@ -243,16 +243,16 @@ def _cmd_bench(a) -> int:
 
 
 def _cmd_collect(a) -> int:
-    from .studies.collect import collect, keep, write_csv
+    from .studies.collect import collect, keep, write_collected
 
     for d in a.dirs:
         try:
-            runs, cases = collect(Path(d))
+            runs, cases, pairs = collect(Path(d))
         except (OSError, ValueError) as e:
             raise SceneError(str(e)) from None
-        write_csv(Path(d) / "runs.csv", runs)
-        write_csv(Path(d) / "cases.csv", cases)
-        print(f"{d}: {len(runs)} runs, {len(cases)} cases: {Path(d) / 'runs.csv'}, {Path(d) / 'cases.csv'}")
+        written = write_collected(Path(d), runs, cases, pairs)
+        print(f"{d}: {len(runs)} runs, {len(cases)} cases, {len(pairs)} neighbouring pairs: "
+              + ", ".join(map(str, written)))
         if a.keep:
             dest = Path(a.keep) / Path(d).resolve().name if len(a.dirs) > 1 else Path(a.keep)
             print(f"{d}: {keep(Path(d), dest)} files kept in {dest}")

@@ -1,5 +1,7 @@
-"""Collecting a sweep: every run's summary.json into one table per run (CSV) and, per case, the
-mean, standard deviation and 95% confidence interval over seeds of each measure (CSV, Markdown)."""
+"""Collecting a sweep: every run's summary.json into one table per run and, per case, the mean,
+standard deviation and 95% confidence interval over seeds of each measure with the case's
+dimensionless groups; neighbouring cases' paired differences; all three as CSV and, with every
+run's results.h5, in one HDF5 file."""
 from __future__ import annotations
 
 import csv
@@ -27,8 +29,7 @@ def total_wall_time(s: dict) -> float | None:
 
 
 def _ratio(a, b) -> float | None:
-    ok = all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in (a, b))
-    return a / b if ok and b > 0 else None
+    return a / b if _number(a) and _number(b) and b > 0 else None
 
 
 def sittings(s: dict | None) -> int | None:
@@ -36,6 +37,66 @@ def sittings(s: dict | None) -> int | None:
     if not s:
         return None
     return s.get("sittings", None if "resumed_from_step" in s else 1)
+
+
+#: what a neighbouring pair of cases is compared by, seed by seed
+PAIRED = ("vf_sensor", "vf_larger", "vf_bed", "s2")
+
+
+def groups(scene) -> dict:
+    """A case's dimensionless groups, so that a user can place a fibre of their own among the studied
+    cases: aspect ratio, friction fibre-fibre and fibre-wall, vessel diameter over fibre length,
+    elements per fibre (1: the model cannot bend) and the fibre's bending number
+    B = rho g A L^3 / (E I), its weight against its bending stiffness."""
+    from .. import mechanics as mech
+
+    f, c = scene["fibre"], scene["contact"]
+    d, L = f["diameter"], f["aspect_ratio"] * f["diameter"]
+    return {"aspect_ratio": f["aspect_ratio"], "mu": c["friction"], "mu_wall": c["wall_friction"],
+            "D_over_L": scene["vessel"]["diameter"] / L, "n_elem": 1 if f["model"] == "rigid" else f["n_elem"],
+            "bending_number": f["density"] * mech.G_ACCEL * mech.area(d) * L ** 3
+            / (f["young_modulus"] * mech.second_moment(d))}
+
+
+def pairs(sweep, runs: list[dict]) -> list[dict]:
+    """Every two neighbouring cases on one engine (one step apart on one axis of the sweep: its
+    [[case]] list, its [zip] rows or one [grid] key) and their difference (the later minus the
+    earlier) seed by seed over the seeds both settled: mean and 95% interval of each PAIRED measure."""
+    first = {}
+    for r in sweep.runs:
+        first.setdefault((r.case, r.engine), r)
+    settled = {(x["case"], x["engine"], x["seed"]): x for x in runs if x["status"] == "settled"}
+    out = []
+    keys = list(first)
+    for i, ka in enumerate(keys):
+        for kb in keys[i + 1:]:
+            a, b = first[ka], first[kb]
+            if a.engine != b.engine or a.coords.keys() != b.coords.keys():
+                continue
+            apart = [k for k in a.coords if a.coords[k] != b.coords[k]]
+            if len(apart) != 1 or abs(a.coords[apart[0]] - b.coords[apart[0]]) != 1:
+                continue
+            lo, hi = (a, b) if a.coords[apart[0]] < b.coords[apart[0]] else (b, a)
+            changes = [f"{k} {_text(lo.varied.get(k))} -> {_text(hi.varied.get(k))}"
+                       for k in dict.fromkeys([*lo.varied, *hi.varied]) if lo.varied.get(k) != hi.varied.get(k)]
+            seeds = [s for s in sweep.seeds if (lo.case, lo.engine, s) in settled and (hi.case, hi.engine, s) in settled]
+            row = {"engine": lo.engine, "axis": apart[0], "case_a": lo.case, "case_b": hi.case,
+                   "changes": "; ".join(changes), "seeds": len(seeds)}
+            for m in PAIRED:
+                d = [settled[(hi.case, hi.engine, s)][m] - settled[(lo.case, lo.engine, s)][m] for s in seeds
+                     if _number(settled[(hi.case, hi.engine, s)][m]) and _number(settled[(lo.case, lo.engine, s)][m])]
+                row["diff_" + m] = statistics.mean(d) if d else math.nan
+                row["diff_" + m + "_ci95"] = ci95_half(d)
+            out.append(row)
+    return out
+
+
+def _number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _text(v) -> str:
+    return "(base)" if v is None else str(v)
 
 
 def collect(sweep_dir: Path) -> tuple[list[dict], list[dict]]:
@@ -62,8 +123,9 @@ def collect(sweep_dir: Path) -> tuple[list[dict], list[dict]]:
     for case, engine in sweep.case_engines:
         rows = [x for x in runs if x["case"] == case and x["engine"] == engine]
         ok = [x for x in rows if x["status"] == "settled"]
+        scene = next(r.scene for r in sweep.runs if r.case == case and r.engine == engine)
         c = {"case": case, "engine": engine, "runs": len(rows), "settled": len(ok),
-             "failed": sum(x["status"] == "failed" for x in rows)}
+             "failed": sum(x["status"] == "failed" for x in rows), **groups(scene)}
         for m in MEASURES:
             vals = [x[m] for x in ok if isinstance(x[m], (int, float)) and math.isfinite(x[m])]
             c[m] = statistics.mean(vals) if vals else math.nan
@@ -72,7 +134,59 @@ def collect(sweep_dir: Path) -> tuple[list[dict], list[dict]]:
             if m in ("wall_time_total_s", "integrated_fibre_steps_per_s"):
                 c[m + "_n"] = len(vals)  # fewer than settled: resumed runs of an earlier fibreflow
         cases.append(c)
-    return runs, cases
+    return runs, cases, pairs(sweep, runs)
+
+
+#: what ``write_collected`` writes into the sweep directory
+RUNS_CSV, CASES_CSV, PAIRS_CSV, COLLECTED_H5 = "runs.csv", "cases.csv", "pairs.csv", "collected.h5"
+
+
+def write_collected(sweep_dir: Path, runs: list[dict], cases: list[dict], pair_rows: list[dict]) -> list[Path]:
+    """The three tables as CSV, and one HDF5 file with the same tables and every run's summary
+    and results.h5 (docs/sweeps.md); returns the paths written."""
+    sweep_dir = Path(sweep_dir)
+    paths = []
+    for name, rows in ((RUNS_CSV, runs), (CASES_CSV, cases), (PAIRS_CSV, pair_rows)):
+        write_csv(sweep_dir / name, rows)
+        paths.append(sweep_dir / name)
+    write_h5(sweep_dir / COLLECTED_H5, sweep_dir, runs, {"runs": runs, "cases": cases, "pairs": pair_rows})
+    return paths + [sweep_dir / COLLECTED_H5]
+
+
+def write_h5(path: Path, sweep_dir: Path, runs: list[dict], tables: dict[str, list[dict]]) -> None:
+    """``tables/<name>/<column>`` (numbers as float64 with NaN where a value is missing, else text)
+    and ``runs/<run>``: the run's case, engine, seed, state and summary.json (as text) in attributes,
+    and the groups of its results.h5 copied in, where it has one."""
+    import h5py
+
+    from .. import __version__
+
+    tmp = Path(path).with_suffix(".tmp")
+    with h5py.File(tmp, "w") as h5:
+        h5.attrs.update(fibreflow=__version__, sweep_dir=Path(sweep_dir).name, units="SI")
+        for name, rows in tables.items():
+            g = h5.create_group(f"tables/{name}")
+            for k in dict.fromkeys(k for r in rows for k in r):
+                vals = [r.get(k) for r in rows]
+                if all(v is None or _number(v) for v in vals):
+                    g.create_dataset(k, data=np.array([math.nan if v is None else float(v) for v in vals]))
+                else:
+                    g.create_dataset(k, data=["" if v is None else str(v) for v in vals],
+                                     dtype=h5py.string_dtype())
+        for r in runs:
+            d = Path(sweep_dir) / r["dir"]
+            g = h5.create_group(f"runs/{r['dir']}")
+            g.attrs.update(case=r["case"], engine=r["engine"], seed=r["seed"], state=str(r["state"]))
+            if (d / rd.SUMMARY).is_file():
+                g.attrs["summary_json"] = (d / rd.SUMMARY).read_text()
+            try:
+                with h5py.File(d / "results.h5", "r") as src:
+                    for k in src:
+                        src.copy(src[k], g, name=k)
+                    g.attrs.update({f"results_{k}": v for k, v in src.attrs.items()})
+            except OSError:
+                pass  # not analysed, or a kept run (no results.h5)
+    tmp.replace(path)
 
 
 def write_csv(path: Path, rows: list[dict]) -> None:
@@ -86,7 +200,7 @@ def write_csv(path: Path, rows: list[dict]) -> None:
 
 
 #: what of a sweep directory is kept with its results (small text and pictures; no dumps, restarts)
-KEEP_TOP = ("sweep.toml", "base_scene.toml", "runs.csv", "cases.csv", "report.md",
+KEEP_TOP = ("sweep.toml", "base_scene.toml", "runs.csv", "cases.csv", "pairs.csv", "report.md",
             "bench.md", "bench.json", "sittings.json")  # a bench directory: a sweep directory with its own report
 KEEP_RUN = ("scene.toml", "summary.json")
 #: a kept run's orientation histogram (from results.h5, which is not kept): what compare's plots need

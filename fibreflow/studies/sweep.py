@@ -50,6 +50,9 @@ class Run:
     scene: Scene
     dirname: str
     varied: dict = field(default_factory=dict)  # "section.key" -> value, what this case sets
+    # where the case sits on the sweep's axes: "case" (its [[case]]), "zip" (its row of [zip]) and
+    # each [grid] key, as indices; two cases one step apart on one axis are neighbours (collect pairs them)
+    coords: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -159,31 +162,34 @@ def load_sweep(path: str | Path) -> Sweep:
     if not isinstance(cases_raw, list) or not all(isinstance(c, dict) for c in cases_raw):
         raise SweepError(f"{path}: case must be an array of tables ([[case]])")
     combos = []
-    for c in cases_raw:
+    for ci, c in enumerate(cases_raw):
         c = dict(c)
         label = c.pop("label", None)
         if label is not None and not isinstance(label, str):
             raise SweepError(f"{path}: label = {shown(repr(label))}: allowed: a text")
-        for g in itertools.product(*grid.values()) if grid else [()]:
-            for zrow in zip(*zipped.values()) if zipped else [()]:
-                over = {**dict(zip(zipped.keys(), zrow)), **dict(zip(grid.keys(), g)), **c}
-                varied = {**dict(zip(zipped.keys(), zrow)), **dict(zip(grid.keys(), g))}
+        grid_rows = itertools.product(*(list(enumerate(v)) for v in grid.values())) if grid else [()]
+        for g in grid_rows:
+            for zi, zrow in enumerate(zip(*zipped.values())) if zipped else [(0, ())]:
+                gvals = [v for _, v in g]
+                over = {**dict(zip(zipped.keys(), zrow)), **dict(zip(grid.keys(), gvals)), **c}
+                varied = {**dict(zip(zipped.keys(), zrow)), **dict(zip(grid.keys(), gvals))}
                 parts = [label] if label else []
                 if varied:
                     parts.append(_label(varied))
-                combos.append((" ".join(parts) if parts else _label(c), over))
-    labels = [l for l, _ in combos]
+                coords = {"case": ci, "zip": zi, **{k: i for k, (i, _) in zip(grid.keys(), g)}}
+                combos.append((" ".join(parts) if parts else _label(c), over, coords))
+    labels = [l for l, _, _ in combos]
     if len(set(labels)) != len(labels):
         raise SweepError(f"{path}: two cases have the same label; allowed: a distinct label per [[case]]")
     # a case that names its engine runs on it alone (a setting only one engine has)
-    pinned = {label: over.pop("engine") for label, over in combos if "engine" in over}
+    pinned = {label: over.pop("engine") for label, over, _ in combos if "engine" in over}
     for label, e in pinned.items():
         if e not in allowed:
             raise SweepError(f"{path}: case {label!r}: engine = {shown(repr(e))}: allowed: " + ", ".join(map(repr, allowed)))
     all_engines = list(dict.fromkeys([*engines, *pinned.values()]))
     runs = []
     base_raw = base_scene.to_dict()
-    for label, over in combos:
+    for label, over, coords in combos:
         for engine in [pinned[label]] if label in pinned else engines:
             for seed in seeds:
                 dirname = _safe(label) + (f"_{engine}" if len(all_engines) > 1 else "") + f"_s{seed}"
@@ -193,7 +199,7 @@ def load_sweep(path: str | Path) -> Sweep:
                     scene = resolve(raw_scene)
                 except SceneError as e:
                     raise SweepError(f"{path}: case {label!r}, engine {engine}, seed {seed}: {e}") from None
-                runs.append(Run(label, engine, seed, scene, dirname, over))
+                runs.append(Run(label, engine, seed, scene, dirname, over, coords))
     dirs = [r.dirname for r in runs]
     if len(set(dirs)) != len(dirs):
         dup = sorted({d for d in dirs if dirs.count(d) > 1})[:3]
