@@ -158,6 +158,8 @@ def test_a_small_sweep_runs_skips_what_is_done_records_a_failure_and_collects(tm
     row = next(l for l in report.splitlines() if l.startswith("| ok |"))
     assert f"| {sum(vf) / 2:.3f} ± " in row and "| 0.525 | table4 |" in row and "| 0.461 |" in row
     assert (d / "packing_vs_aspect_ratio.png").exists() and "whole bed packs looser" in report
+    # the two [[case]]s are neighbours; the failed one has no seed to pair
+    assert "| reference | ok | run.max_overlap (base) -> 0.0001 | 0 | - | - | - |" in report
     # on another machine (runs/out is not tracked): the kept runs copied back are done, not run again,
     # and the sweep collects and compares to the same table from them
     import shutil

@@ -264,12 +264,38 @@ def compare(sweep_dir: Path) -> Path:
             dif = [a["values"]["vf_sensor"][a["seeds"].index(s)] - b["values"]["vf_sensor"][b["seeds"].index(s)]
                    for s in common]
             lines.append(f"| {case} | {fmt(a['values']['vf_sensor'])} | {fmt(b['values']['vf_sensor'])} | {fmt(dif)} |")
+    lines += neighbours_table(sweep_dir)
     lines += ["", "## The paper's stated trends", ""] + (trends(cases) or ["- none of them can be tested with these cases"])
     plots = _plots(sweep_dir, cases, rows)
     lines += ["", *[f"![{p.stem}]({p.name})" for p in plots]]
     path = sweep_dir / "report.md"
     rd.atomic_write(path, "\n".join(lines) + "\n")
     return path
+
+
+def neighbours_table(sweep_dir: Path) -> list[str]:
+    """The report's section of neighbouring cases (collect's pairs.csv): what changes from one to
+    the next, and the difference seed by seed."""
+    from .collect import collect
+
+    pair_rows = collect(sweep_dir)[2]
+    if not pair_rows:
+        return []
+
+    def d(p, m, digits):
+        mean, half = p[f"diff_{m}"], p[f"diff_{m}_ci95"]
+        if not math.isfinite(mean):
+            return "-"
+        return f"{mean:+.{digits}f}" + (f" ± {half:.{digits}f}" if math.isfinite(half) else "")
+
+    lines = ["", "## Neighbouring cases, paired seed by seed", "",
+             "Each case against the next on one axis of the sweep, on the same engine: the later minus the "
+             "earlier, seed by seed over the seeds both settled (mean ± 95%; `pairs.csv`).", "",
+             "| engine | from | what changes | seeds | sensor cell | whole bed | S |", "|---|---|---|---|---|---|---|"]
+    for p in pair_rows:
+        lines.append(f"| {p['engine']} | {p['case_a']} | {p['changes']} | {p['seeds']} | {d(p, 'vf_sensor', 3)} | "
+                     f"{d(p, 'vf_bed', 3)} | {d(p, 's2', 2)} |")
+    return lines
 
 
 def _save(fig, path: Path) -> Path:
