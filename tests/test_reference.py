@@ -669,6 +669,10 @@ def test_reference_pour_settles_and_is_analysed(tmp_path):
     assert vol / 0.6 < s["bed_height"] + 0.05 < vol / 0.1 + 0.1
     assert 0.1 < s["vf_bed"] < 0.6
     assert (tmp_path / "results.h5").exists() and (tmp_path / "snapshot.png").exists()
+    import h5py
+    with h5py.File(tmp_path / "results.h5") as h5:  # one sitting: its wall time is the run's
+        perf = dict(h5["performance"].attrs)
+    assert perf["sittings"] == 1 and perf["wall_time_total_s"] == perf["wall_time_s"] == s["wall_time_s"]
     parts = s["wall_parts_s"]  # where the wall time went, within it, most of it stepping
     assert {"steps", "fill", "dumps"} <= set(parts) and sum(parts.values()) <= s["wall_time_s"]
     assert parts["steps"] > max(parts["fill"], parts["dumps"])

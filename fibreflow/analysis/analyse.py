@@ -118,9 +118,9 @@ def analyse(rundir: Path, every_frame: bool = True, workers: int = 1) -> dict:
                         "share_within_30_deg": ori["share_within_30_deg"],
                         "contacts_per_fibre": cpf})
         perf = h5.create_group("performance")
-        for k in ("wall_time_s", "atom_steps_per_s", "steps", "timestep", "simulated_time", "ranks", "n_atoms",
-                  "n_fibres", "status"):
-            if k in summary:
+        for k in ("wall_time_s", "wall_time_total_s", "sittings", "atom_steps_per_s", "steps", "timestep",
+                  "simulated_time", "ranks", "n_atoms", "n_fibres", "status"):
+            if summary.get(k) is not None:  # a resumed run of an earlier fibreflow: its total unknown
                 perf.attrs[k] = summary[k]
     os.replace(tmp, rundir / RESULTS)
 
