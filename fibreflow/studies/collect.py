@@ -99,8 +99,8 @@ def _text(v) -> str:
     return "(base)" if v is None else str(v)
 
 
-def collect(sweep_dir: Path) -> tuple[list[dict], list[dict]]:
-    """(rows per run, rows per case) of a sweep directory."""
+def collect(sweep_dir: Path) -> tuple[list[dict], list[dict], list[dict]]:
+    """(rows per run, rows per case, neighbouring pairs of cases) of a sweep directory."""
     sweep_dir = Path(sweep_dir)
     sweep = load_sweep(sweep_dir / SWEEP_FILE) if (sweep_dir / SWEEP_FILE).exists() else None
     if sweep is None:
