@@ -127,7 +127,7 @@ def collect(sweep_dir: Path) -> tuple[list[dict], list[dict], list[dict]]:
         c = {"case": case, "engine": engine, "runs": len(rows), "settled": len(ok),
              "failed": sum(x["status"] == "failed" for x in rows), **groups(scene)}
         for m in MEASURES:
-            vals = [x[m] for x in ok if isinstance(x[m], (int, float)) and math.isfinite(x[m])]
+            vals = [x[m] for x in ok if _number(x[m])]
             c[m] = statistics.mean(vals) if vals else math.nan
             c[m + "_sd"] = statistics.stdev(vals) if len(vals) > 1 else math.nan
             c[m + "_ci95"] = ci95_half(vals)
