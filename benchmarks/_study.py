@@ -1,12 +1,46 @@
-"""What the studies in benchmarks/ share: a variant of a base scene, the statistics of a column
-over seeds, and printing the report. Imported by the scripts beside it (run as files, so this
-directory is on sys.path)."""
+"""What the studies in benchmarks/ share: running a sweep file's runs, a variant of a base scene
+(for the probes that time one setting in-process), the statistics of a column over seeds, and
+printing the report. Imported by the scripts beside it (run as files, so this directory is on
+sys.path)."""
 from __future__ import annotations
 
 import statistics
 from pathlib import Path
 
 from fibreflow.scene import resolve
+
+
+def run_sweep(file: str | Path, out: str | Path, seeds: list[int] | None = None, cases: list[str] | None = None,
+              jobs: int = 1) -> list[tuple[object, dict]]:
+    """The sweep file's runs (some seeds or case labels only, if given) on the sweep's worker pool,
+    those already done skipped, interrupted ones resumed: the study is defined once, in its sweep
+    file, and its directory under ``out`` is the one ``fibreflow sweep``/``collect`` use. Returns
+    (run, summary) in the sweep's order; a run without a summary gives {}."""
+    from fibreflow import rundir as rd
+    from fibreflow.studies.pool import run_dir, run_pool
+    from fibreflow.studies.sweep import load_sweep, subset
+
+    sweep = subset(load_sweep(file), seeds=seeds, cases=cases)
+    run_pool(sweep, Path(out), jobs=jobs)
+    return [(r, rd.read_summary(run_dir(out, sweep, r)) or {}) for r in sweep.runs]
+
+
+def settled(summaries: list[dict]) -> list[dict]:
+    return [s for s in summaries if s.get("status") == "settled" and "vf_sensor" in s]
+
+
+def wall_s(s: dict) -> float:
+    """A run's wall time over all its sittings (a resumed run's last sitting alone undercounts)."""
+    from fibreflow.studies.collect import total_wall_time
+
+    t = total_wall_time(s)
+    return float("nan") if t is None else t
+
+
+def median(xs) -> float:
+    """The median of the values that are numbers (nan where none is)."""
+    xs = [x for x in xs if x == x]
+    return statistics.median(xs) if xs else float("nan")
 
 
 def variant(base: dict, over: dict, name: str, **top):

@@ -1,0 +1,82 @@
+"""The study scripts of benchmarks/ read their sweep file's runs: given known summaries in the
+sweep's directory (every run done, so nothing is simulated), each prints the table they imply."""
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).parents[1]
+if not (ROOT / "benchmarks").is_dir():  # an installed wheel's tests: the scripts are the repository's
+    pytest.skip("benchmarks/ is not beside the tests (installed package)", allow_module_level=True)
+
+
+def _done(sweep_file: Path, out: Path, summary) -> list:
+    """Every run of the sweep prepared under ``out`` with the summary ``summary(run)``."""
+    from fibreflow import rundir as rd
+    from fibreflow.studies.pool import prepare, run_dir
+    from fibreflow.studies.sweep import load_sweep
+
+    sw = load_sweep(sweep_file)
+    prepare(sw, out)
+    for r in sw.runs:
+        rd.write_json(run_dir(out, sw, r) / rd.SUMMARY, {"status": "settled", **summary(r)})
+    return sw.runs
+
+
+def _script(name: str, out: Path, *extra: str) -> str:
+    p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / name), "--out", str(out), *extra],
+                       capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert p.returncode == 0, p.stderr
+    return p.stdout
+
+
+def _row(text: str, first: str) -> list[str]:
+    line = next(x for x in text.splitlines() if x.startswith(f"| {first} |"))
+    return [c.strip() for c in line.strip("|").split("|")]
+
+
+def test_engines_prints_each_engine_and_model_and_the_speed_ratio_of_its_runs(tmp_path):
+    """Known speeds: the LAMMPS chain 1000 steps of 100 fibres in 10 s (over two sittings), the
+    reference engine in 2 s: 5.0x. The sensor cell over seeds 1-5, 0.40 ... 0.48: 0.440 ± t(0.975, 4)
+    sd / sqrt(5) = 0.039."""
+    def summary(r):
+        wall = 10.0 if r.engine == "lammps" else 2.0
+        return {"vf_sensor": 0.38 + 0.02 * r.seed, "vf_bed": 0.3, "s2": -0.4, "steps": 1000, "n_fibres": 100,
+                "n_atoms": 1800 if r.engine == "lammps" else 300, "timestep": 5e-5, "wall_time_s": 4.0,
+                "wall_time_total_s": wall, "sittings": 2}
+
+    _done(ROOT / "runs" / "sweeps" / "engines_l10_100.toml", tmp_path, summary)
+    text = _script("engines.py", tmp_path)
+    row = _row(text, "lammps flexible")
+    assert row[1] == "5/5" and row[2] == "0.440 ± 0.039" and row[5] == "18" and row[7] == "10.0"
+    assert row[8] == "1e+04"
+    assert _row(text, "reference rigid")[8] == "5e+04"
+    assert "flexible: the reference engine does 5.0x" in text and "rigid: the reference engine does 5.0x" in text
+
+
+def test_simplifications_prints_what_each_case_sets_with_its_mean_and_scatter(tmp_path):
+    sweep = ROOT / "runs" / "sweeps" / "simplifications.toml"
+    runs = _done(sweep, tmp_path, lambda r: {"vf_sensor": 0.5 + 0.01 * r.seed, "vf_bed": 0.4, "s2": 0.1,
+                                             "wall_time_total_s": 60.0 + r.seed})
+    text = _script("simplifications.py", tmp_path, "--cases", "shipped", "no_limit")
+    row = _row(text, "no_limit")
+    assert row[1] == "run.omega_limit_fill = 0.0, run.omega_limit_settle = 0.0"
+    assert row[2] == "3/3" and row[3] == "0.520 ± 0.010" and row[6] == "62"
+    assert _row(text, "shipped")[1] == "the sweep's base"
+    assert "tall_5L" not in text and len({r.case for r in runs}) == 9
+
+
+def test_release_height_prints_the_impact_speed_of_each_height(tmp_path):
+    """The impact speed is sqrt(u0^2 + 2 g h L) for the sweep's own scene."""
+    runs = _done(ROOT / "runs" / "sweeps" / "release_height.toml", tmp_path,
+                 lambda r: {"vf_sensor": 0.5, "vf_bed": 0.4, "s2": 0.1, "mean_angle_deg": 50.0,
+                            "wall_time_total_s": 20.0, "max_overlap_over_d": 0.05})
+    text = _script("release_height.py", tmp_path, "--seeds", "1", "2")
+    sc = next(r.scene for r in runs if r.scene["pour"]["drop_height"] == 5.0)
+    L = sc["fibre"]["aspect_ratio"] * sc["fibre"]["diameter"]
+    v = math.sqrt(sc["pour"]["initial_speed"] ** 2 + 2 * 9.81 * 5.0 * L)
+    row = _row(text, "5 L")
+    assert row[1] == f"{v:.2f}" and row[2] == "2/2" and row[7] == "20.0" and row[8] == "0.050"
+    assert "seeds 1 2;" in text and "reference engine" in text
