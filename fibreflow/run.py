@@ -27,6 +27,11 @@ def run_scene(scene: Scene, out: Path, ranks: int = 1, force: bool = False, log=
     its last usable checkpoint; ``force`` starts over."""
     out = Path(out)
     check(scene)
+    with rd.Held(out):  # one process at a time in a run directory
+        return _run_held(scene, out, ranks, force, log)
+
+
+def _run_held(scene: Scene, out: Path, ranks: int, force: bool, log) -> dict:
     held = rd.claim(out, scene, force)
     done = rd.read_summary(out) if held == "same" else None
     if done and not force and done.get("status") != "failed" and done.get("resolved_scene") == scene.to_dict():

@@ -26,6 +26,7 @@ RESULT = "result.json"
 CHECKPOINT = "checkpoint.json"
 PREV_CHECKPOINT = "checkpoint.prev.json"  # the one before, whose restart file is the other of the two
 OWNER = "run.json"  # which scene this directory holds: written first, checked on every run
+LOCK = "run.lock"  # held (flock) by the one process running in this directory
 DUMP = "dump.lammpstrj"
 FINAL_DUMP = "final.dump"
 SNAPSHOT = "snapshot.png"
@@ -34,7 +35,7 @@ POUR_OUTPUTS = (CHECKPOINT, PREV_CHECKPOINT, DUMP, FINAL_DUMP, RESULT, "restart.
                 "restart.b.rigid", "restart.a.npz", "restart.b.npz")
 # every name fibreflow writes in a run directory (docs/files.md); anything else is someone else's
 OURS = re.compile(r"(in\.lammps|data\.fibres|rigid_bodies\.txt|rigid_parked\.txt|release_bodies\.txt|log\.lammps|"
-                  r"scene\.toml|summary\.json|plan\.json|result\.json|checkpoint(\.prev|\.bad)?\.json|run\.json|"
+                  r"scene\.toml|summary\.json|plan\.json|result\.json|checkpoint(\.prev|\.bad)?\.json|run\.(json|lock)|"
                   r"dump\.lammpstrj|final\.dump|snapshot\.(png|jpg)|results\.h5(\.tmp)?|run\.out|peak_mb\.\d+|"
                   r"restart\.[ab](\.rigid|\.npz)?|release\.tmp(\.rigid)?|(log\.)?resume\d+\.lammps|pour_\w+\.lmp|"
                   r"(bend|torsion)_\w+\.txt|(orientation|packing_vs_time|profiles|bed_side)\.png|orientation\.csv|"
@@ -271,7 +272,7 @@ def claim(rundir: Path, scene, force: bool = False) -> str:
     foreign = [n for n in entries if not OURS.fullmatch(n)]
     if owner is not None and owner["scene_sha256"] == mine["scene_sha256"]:
         return "same"
-    if owner is None and set(entries) <= {"run.out"}:  # empty (a sweep's log aside)
+    if owner is None and set(entries) <= {"run.out", LOCK}:  # empty (a sweep's log and the lock aside)
         write_json(rundir / OWNER, mine)
         return "new"
     if owner is None and (rundir / SCENE).exists() and not foreign \
@@ -288,8 +289,83 @@ def claim(rundir: Path, scene, force: bool = False) -> str:
         raise RunFileError(f"{rundir}: holds files fibreflow did not write for this scene ({listing}); choose "
                            "another --out, or --force to write this run there (fibreflow's files are replaced, "
                            "no other is touched)")
-    for name in entries:
-        if OURS.fullmatch(name) and (rundir / name).is_file():
+    for name in entries:  # not the lock: this process holds it, a new file would be free to another
+        if OURS.fullmatch(name) and name != LOCK and (rundir / name).is_file():
             (rundir / name).unlink()
     write_json(rundir / OWNER, mine)
     return "replaced"
+
+
+def _holder(path: Path) -> str:
+    try:
+        return path.read_text(errors="replace").strip()[:200] or "a process that has not said which"
+    except OSError:
+        return "a process that has not said which"
+
+
+class Held:
+    """The run directory held by this process while it runs there (``with Held(d):``): a second
+    ``fibreflow run`` on it, from a second sweep, a requeued array task or a hand, is refused naming
+    the holder instead of writing the same checkpoints and dumps at once. An flock on run.lock: the
+    system drops it when the process ends, however it ends (no stale lock after a kill -9)."""
+
+    def __init__(self, rundir: Path):
+        self.rundir = Path(rundir)
+        self.fd: int | None = None
+        self.created = False
+
+    def __enter__(self) -> "Held":
+        import fcntl
+        import socket
+        import time
+
+        if self.rundir.exists() and not self.rundir.is_dir():
+            raise RunFileError(f"{self.rundir}: is a file, not a directory; allowed: a directory for the run (--out)")
+        lock = self.rundir / LOCK
+        try:
+            self.rundir.mkdir(parents=True, exist_ok=True)
+            self.created = not os.path.lexists(lock)
+            # O_NOFOLLOW: never lock (or write into) a file a link points at
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o666 & ~_umask())
+        except OSError as e:
+            raise RunFileError(f"{self.rundir / LOCK}: cannot be opened: {e.strerror}; allowed: a directory "
+                               "you may write in, without a link of that name (--out)") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            raise RunFileError(f"{self.rundir}: in use by another fibreflow run ({_holder(self.rundir / LOCK)}); "
+                               "wait for it to end, or stop it (Ctrl-C or kill: it stops at a checkpoint) and "
+                               "run again to resume") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"pid {os.getpid()} on {socket.gethostname()} since "
+                     f"{time.strftime('%Y-%m-%d %H:%M:%S %Z')}\n".encode())
+        self.fd = fd
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.fd is None:
+            return
+        if self.created and not (self.rundir / OWNER).exists():
+            # a directory the run was refused (another program's files): leave it as it was
+            (self.rundir / LOCK).unlink(missing_ok=True)
+        os.close(self.fd)  # releases the lock; the file stays (removing it would race a new holder)
+        self.fd = None
+
+
+def in_use(rundir: Path) -> str | None:
+    """Who holds ``rundir`` (a run going on in it now), or None. A probe: it takes the lock shared
+    for an instant, so a run starting at that very instant may be refused once."""
+    import fcntl
+
+    try:
+        fd = os.open(Path(rundir) / LOCK, os.O_RDONLY | os.O_NOFOLLOW)
+    except OSError:
+        return None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except OSError:
+        return _holder(Path(rundir) / LOCK)
+    finally:
+        os.close(fd)
+    return None

@@ -263,3 +263,51 @@ def test_a_rigid_body_file_of_another_step_is_not_resumed_from(tmp_path):
     state = resumable_checkpoint(tmp_path, s.to_toml(), "lammps", ("", ".rigid"), log=said.append)
     assert state["file"] == "restart.a" and state["step"] == 100
     assert said and "not of its step 200" in said[0]
+
+
+def test_a_directory_in_use_is_refused_naming_its_holder_and_runs_once_it_is_free(tmp_path):
+    """Two runs in one directory would write the same checkpoints and dumps at once: the second is
+    refused before it writes anything, naming the holder (here this test's process)."""
+    import os
+
+    (tmp_path / "a.toml").write_text(TINY.format(name="a", seed=1))
+    with rd.Held(tmp_path / "X"):
+        assert rd.in_use(tmp_path / "X").startswith(f"pid {os.getpid()} ")
+        r = _run("a.toml", "--out", "X", cwd=tmp_path)
+        assert r.returncode == 2 and "in use by another fibreflow run (pid " in r.stderr
+        assert "Traceback" not in r.stderr and sorted(os.listdir(tmp_path / "X")) == [rd.LOCK]
+    assert rd.in_use(tmp_path / "X") is None
+    assert _run("a.toml", "--out", "X", cwd=tmp_path).returncode == 0
+    assert json.loads((tmp_path / "X" / "summary.json").read_text())["status"] == "settled"
+
+
+def test_the_lock_goes_with_its_process_however_it_ends(tmp_path):
+    """kill -9 leaves no stale lock: the system drops an flock with its holder."""
+    code = ("import sys, time; from fibreflow import rundir as rd\n"
+            "with rd.Held(sys.argv[1]):\n    print('held', flush=True); time.sleep(60)\n")
+    p = subprocess.Popen([sys.executable, "-c", code, str(tmp_path / "X")], stdout=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline().strip() == "held"
+        assert rd.in_use(tmp_path / "X") is not None
+        with pytest.raises(RunFileError, match="in use by another fibreflow run"):
+            rd.Held(tmp_path / "X").__enter__()
+    finally:
+        p.kill()
+        p.wait()
+    with rd.Held(tmp_path / "X"):
+        pass
+
+
+def test_a_lock_that_is_a_link_is_refused_and_a_refused_folder_keeps_no_lock(tmp_path):
+    (tmp_path / "a.toml").write_text(TINY.format(name="a", seed=1))
+    (tmp_path / "L").mkdir()
+    (tmp_path / "target").write_text("precious\n")
+    (tmp_path / "L" / rd.LOCK).symlink_to(tmp_path / "target")
+    r = _run("a.toml", "--out", "L", cwd=tmp_path)
+    assert r.returncode == 2 and "run.lock: cannot be opened" in r.stderr
+    assert (tmp_path / "target").read_text() == "precious\n"
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "notes.txt").write_text("mine\n")
+    r = _run("a.toml", "--out", "mine", cwd=tmp_path)
+    assert r.returncode == 2 and "did not write" in r.stderr
+    assert sorted(p.name for p in (tmp_path / "mine").iterdir()) == ["notes.txt"]

@@ -173,6 +173,23 @@ def test_a_small_sweep_runs_skips_what_is_done_records_a_failure_and_collects(tm
     assert next(csv.DictReader(open(e / "cases.csv")))["vf_sensor"] == next(csv.DictReader(open(d / "cases.csv")))["vf_sensor"]
 
 
+def test_a_run_in_use_by_another_sweep_is_left_to_it_and_the_others_run(tmp_path):
+    """Two sweeps over one directory (a second terminal, a requeued array task): a run the other
+    holds is not started a second time; the pool says so and runs the rest."""
+    from fibreflow import rundir as rd
+    from fibreflow.studies.pool import prepare, run_dir, run_pool, state_of
+
+    sw = load_sweep(sweep_file(tmp_path, 'seeds = [1, 2]\n'))
+    out, lines = tmp_path / "out", []
+    prepare(sw, out)
+    held = run_dir(out, sw, sw.runs[0])
+    with rd.Held(held):
+        counts = run_pool(sw, out, jobs=1, log=lines.append)
+    assert any(f"{held.name}: in use by another fibreflow run (pid " in x for x in lines), lines
+    assert state_of(held) == "new" and state_of(run_dir(out, sw, sw.runs[1])) == "done"
+    assert counts == {"new": 1, "done": 1}
+
+
 def test_the_confidence_interval_of_known_values():
     # mean of 1, 2, 3: sd 1, t(0.975, 2) = 4.303
     assert ci95_half([1.0, 2.0, 3.0]) == pytest.approx(4.302653 / math.sqrt(3), rel=1e-6)

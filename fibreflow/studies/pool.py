@@ -107,6 +107,10 @@ def run_pool(sweep: Sweep, out: Path, jobs: int = 1, ranks: int = 1, retry_faile
     def one(r, d):
         if stopping.is_set():  # interrupted before this run started
             return r, d, None
+        who = rd.in_use(d)
+        if who:  # another sweep or a hand runs it now: left to that one (its own run would refuse)
+            log(f"{d.name}: in use by another fibreflow run ({who}); left to it")
+            return r, d, "in use"
         cmd = [sys.executable, "-m", "fibreflow.cli", "run", str(d), "--np", str(ranks)]
         if retry_failed and state_of(d) == "failed":
             cmd.append("--force")
