@@ -332,11 +332,16 @@ class Held:
                                "you may write in, without a link of that name (--out)") from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
+        except BlockingIOError:
             os.close(fd)
             raise RunFileError(f"{self.rundir}: in use by another fibreflow run ({_holder(self.rundir / LOCK)}); "
                                "wait for it to end, or stop it (Ctrl-C or kill: it stops at a checkpoint) and "
                                "run again to resume") from None
+        except OSError as e:  # a file system without locks (Lustre mounted without flock, some NFS)
+            import sys
+
+            print(f"fibreflow: warning: {lock}: cannot be locked ({e.strerror}); nothing stops a second run "
+                  "in this directory at the same time", file=sys.stderr)
         os.ftruncate(fd, 0)
         os.write(fd, f"pid {os.getpid()} on {socket.gethostname()} since "
                      f"{time.strftime('%Y-%m-%d %H:%M:%S %Z')}\n".encode())
@@ -364,8 +369,10 @@ def in_use(rundir: Path) -> str | None:
         return None
     try:
         fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
-    except OSError:
+    except BlockingIOError:
         return _holder(Path(rundir) / LOCK)
+    except OSError:  # no locks on this file system: nothing to tell
+        return None
     finally:
         os.close(fd)
     return None

@@ -311,3 +311,18 @@ def test_a_lock_that_is_a_link_is_refused_and_a_refused_folder_keeps_no_lock(tmp
     r = _run("a.toml", "--out", "mine", cwd=tmp_path)
     assert r.returncode == 2 and "did not write" in r.stderr
     assert sorted(p.name for p in (tmp_path / "mine").iterdir()) == ["notes.txt"]
+
+
+def test_a_file_system_without_locks_runs_with_a_warning(tmp_path, monkeypatch, capsys):
+    """Lustre mounted without flock answers ENOLCK: the run goes on (a cluster's scratch must work),
+    saying that nothing stops a second run there; only a lock held elsewhere refuses."""
+    import errno
+    import fcntl
+
+    def no_locks(fd, op):
+        raise OSError(errno.ENOLCK, "No locks available")
+
+    monkeypatch.setattr(fcntl, "flock", no_locks)
+    with rd.Held(tmp_path / "X"):
+        assert rd.in_use(tmp_path / "X") is None
+    assert "cannot be locked (No locks available)" in capsys.readouterr().err
