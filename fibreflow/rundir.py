@@ -243,14 +243,18 @@ def _changed(old: dict, new: dict, prefix: str = "") -> list[str]:
     return out
 
 
+def _not_a_file(rundir: Path) -> None:
+    if rundir.exists() and not rundir.is_dir():
+        raise RunFileError(f"{rundir}: is a file, not a directory; allowed: a directory for the run (--out)")
+
+
 def claim(rundir: Path, scene, force: bool = False) -> str:
     """Make ``rundir`` the run directory of ``scene``, or refuse (RunFileError naming the directory
     and what is in it). Returns "new" (nothing there), "same" (a run of this very scene: finish or
     resume it) or "replaced" (``force``: fibreflow's files of another run removed, anything else
     left). A directory never silently changes hands: run.json records the scene's content hash."""
     rundir = Path(rundir)
-    if rundir.exists() and not rundir.is_dir():
-        raise RunFileError(f"{rundir}: is a file, not a directory; allowed: a directory for the run (--out)")
+    _not_a_file(rundir)
     try:
         rundir.mkdir(parents=True, exist_ok=True)
     except OSError as e:
@@ -319,8 +323,7 @@ class Held:
         import socket
         import time
 
-        if self.rundir.exists() and not self.rundir.is_dir():
-            raise RunFileError(f"{self.rundir}: is a file, not a directory; allowed: a directory for the run (--out)")
+        _not_a_file(self.rundir)
         lock = self.rundir / LOCK
         try:
             self.rundir.mkdir(parents=True, exist_ok=True)
