@@ -244,6 +244,13 @@ def free_beam_first_bending_omega(EI: float, rho_a: float, length: float) -> flo
     return (4.730040745 / length) ** 2 * math.sqrt(EI / rho_a)
 
 
+def deformation_drag_rate(zeta: float, omega: float) -> float:
+    """gamma (1/s) of a drag -gamma m (v - v_rigid) on every mass point of a body, v_rigid its rigid
+    motion: each deformation mode of frequency omega, orthogonal to the rigid motion, then obeys
+    x'' + gamma x' + omega^2 x = 0, so the mode at omega is damped at zeta = gamma / (2 omega)."""
+    return 2.0 * zeta * omega
+
+
 def link_chain_tip_deflection(joint_x, com_x, masses, K, tip_x, g: float, k_shear: float | None = None) -> float:
     """Small-deflection static tip deflection of the clamped link chain under gravity g.
 

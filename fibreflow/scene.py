@@ -70,6 +70,13 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "shear_modulus": _f(1.0e7, 1.0, 1e13, "G, Pa"),
         "sphere_spacing": _f(0.5, 0.1, 1.0, "target centre spacing of the chain's spheres, in diameters"),
         "joint_damping": _f(0.1, 0.0, 1.0, "joint damping, fraction of critical"),
+        "mode_damping": Key("float|auto", "auto", 0.0, 1.0,
+                            doc="beam pours: a drag on each sphere's velocity relative to its fibre's rigid "
+                                "motion that damps the free fibre's first bending mode at this fraction of "
+                                "critical (the bonds' own dashpots leave it near 8e-4 in the base case; "
+                                "docs/model.md, \"Modal damping\"); auto: joint_damping, as a joints chain's "
+                                "first mode has it; 0 = off. Joints and rigid fibres and the bend and torsion "
+                                "tests have no such drag"),
     },
     "contact": {
         "stiffness": Key("float|paper", "paper", 1e-6, 1e12, lo_open=True,
@@ -344,10 +351,25 @@ def check_consistency(s: Scene) -> None:
     if s.data[""]["engine"] == "reference" and f["model"] == "flexible" and f["flex_mode"] == "beam":
         raise SceneError("fibre.flex_mode = 'beam': the reference engine models a flexible fibre as jointed "
                          "spherocylinders (the paper's Section 2.4); allowed with engine = 'reference': 'joints'")
+    md = f["mode_damping"]
+    beam_pour = s.kind == "pour" and f["model"] == "flexible" and f["flex_mode"] == "beam"
+    if md != "auto" and md > 0 and not beam_pour:
+        raise SceneError(f"fibre.mode_damping = {md!r}: only a beam chain's pour has this drag (here: "
+                         f"{s.kind}, {f['model'] if f['model'] == 'rigid' else f['flex_mode']}); allowed here: 'auto' or 0")
     p = s["pour"]
     if s.kind == "pour" and p["fill"] == "layers" and tilt_deg(p) > 30.0:
         raise SceneError(f"pour.tilt_deg = {p['tilt_deg']!r}: a layer of fibres tilted more than 30 degrees does not "
                          "fit its hexagonal grid; allowed with fill = 'layers': [0, 30]")
+
+
+def mode_damping(s: Scene) -> float:
+    """fibre.mode_damping resolved: the fraction of critical at which a beam pour's drag on the fibres'
+    deformation damps their first free bending mode; 0 where there is no such drag."""
+    f = s["fibre"]
+    if not (s.kind == "pour" and f["model"] == "flexible" and f["flex_mode"] == "beam"):
+        return 0.0
+    md = f["mode_damping"]
+    return float(f["joint_damping"] if md == "auto" else md)
 
 
 def tilt_deg(pour: dict) -> float:

@@ -30,6 +30,8 @@ def test_small_pour_settles_in_the_vessel(tmp_path, fibre):
     s = resolve(raw)
     out = run_scene(s, tmp_path)
     assert out["status"] == "settled", out.get("reason")
+    beam = raw["fibre"].get("flex_mode") == "beam"  # only a beam chain has the deformation drag, at 'auto'
+    assert out["mode_damping"] == (0.1 if beam else 0.0) and (out["mode_drag_per_s"] > 0) == beam
     # the worker's own peak (LAMMPS and the fibres: some tens of MB) within the run's
     assert 20.0 < out["worker_peak_memory_mb"] < out["peak_memory_mb"] < 4096.0
     cols, data = read_dump_frame(tmp_path / "final.dump")
@@ -457,3 +459,100 @@ def test_a_rigid_streams_checkpoint_right_after_an_entry_keeps_its_own_bodies(tm
         assert head[0].endswith(f"{len(ck['entered'])} bodies on timestep {ck['step']}"), (name, head[0], ck["step"])
         after_entry += ck["last_release_step"] == ck["step"]
     assert after_entry, "neither kept checkpoint came right after an entry: the test would not see the fault"
+
+
+def _one_free_beam_fibre(tmp_path, lmp, monkeypatch, mode_damping):
+    """One beam fibre (lambda = 20, spheres d/2 apart) of a layered pour, in the deck as rendered, with
+    gravity off, moved to the vessel's axis: (x, mass, fibre axis)."""
+    from fibreflow import rundir as rd
+    from fibreflow.engines.lammps.driver import write_inputs
+
+    raw = pour_scene(count=1, flex_mode="beam", aspect_ratio=20.0, mode_damping=mode_damping).to_dict()
+    raw["pour"]["fill"] = "layers"  # the fibre in from the start
+    raw["vessel"]["diameter"] = 0.41  # room to tumble
+    write_inputs(resolve(raw), tmp_path)
+    monkeypatch.chdir(tmp_path)
+    lmp.file(rd.DECK)
+    lmp.command("unfix gravity")
+    x = lmp.numpy.extract_atom("x")
+    lmp.command(f"displace_atoms all move {-float(x[:, 0].mean())!r} {-float(x[:, 1].mean())!r} 0.0 units box")  # to the axis
+    x = lmp.numpy.extract_atom("x").copy()
+    m = lmp.numpy.extract_atom("rmass").copy()
+    axis = (x[-1] - x[0]) / np.linalg.norm(x[-1] - x[0])
+    return x, m, axis
+
+
+def _set_velocities(lmp, v):
+    lmp.numpy.extract_atom("v")[:] = v
+
+
+@pytest.mark.parametrize("mode_damping,want", [("auto", 0.1), (0.0, None)])
+def test_a_beam_fibres_first_bending_mode_is_damped_at_mode_damping(tmp_path, lammps_instance, monkeypatch,
+                                                                    mode_damping, want):
+    """A free beam fibre set vibrating in its first free-free bending mode (Euler-Bernoulli's shape,
+    with its rigid part taken out) rings down at fibre.mode_damping of critical ('auto': the joint
+    damping, 0.1), measured from the decay of its mid-point's deflection; with the drag off, at the
+    bonds' own 8e-4 (docs/model.md, "Modal damping")."""
+    from fibreflow.plan.single import damping_from_decay
+
+    lmp = lammps_instance
+    x, m, axis = _one_free_beam_fibre(tmp_path, lmp, monkeypatch, mode_damping)
+    s = (x - x[0]) @ axis
+    L = s[-1] - s[0] + 0.01  # the fibre's length: centre line plus both caps (d = 0.01)
+    xi = (s + 0.005) / L
+    b = 4.730040745
+    sig = (math.cosh(b) - math.cos(b)) / (math.sinh(b) - math.sin(b))
+    phi = np.cosh(b * xi) + np.cos(b * xi) - sig * (np.sinh(b * xi) + np.sin(b * xi))
+    side = np.cross(axis, [0.0, 0.0, 1.0] if abs(axis[2]) < 0.9 else [1.0, 0.0, 0.0])
+    side /= np.linalg.norm(side)
+    v = 0.01 * phi[:, None] * side[None, :]
+    # take the rigid part out: the mass-weighted mean and the spin about the centre of mass
+    v -= (m[:, None] * v).sum(0) / m.sum()
+    r = x - (m[:, None] * x).sum(0) / m.sum()
+    w = (m[:, None] * np.cross(r, v)).sum(0) / (m * (r * r).sum(1)).sum()
+    v -= np.cross(w, r)
+    _set_velocities(lmp, v)
+    lmp.command("run 0 post no")
+    mid, ends = len(x) // 2, [0, len(x) - 1]
+    t, y, yv = [], [], []
+    step = lmp.extract_global("dt")
+    for k in range(int(0.25 / (10 * step)) + 2):  # 0.25 s: about 5.7 periods of 44 ms
+        xs, vs = lmp.numpy.extract_atom("x"), lmp.numpy.extract_atom("v")
+        t.append(k * 10 * step)
+        y.append((xs[mid] - xs[ends].mean(0)) @ side)
+        yv.append((vs[mid] - vs[ends].mean(0)) @ side)
+        lmp.command("run 10 pre no post no")
+        if t[-1] > 0.25:
+            break
+    zeta, cycles, se = damping_from_decay(np.array(t), np.array(y), np.array(yv))
+    assert cycles >= 3
+    if want is None:
+        assert zeta < 0.005, zeta
+    else:  # the drag's 0.1 plus the bonds' 8e-4; the discrete chain's mode is close to the shape above
+        assert zeta == pytest.approx(want, rel=0.1), zeta
+
+
+def test_the_beam_drag_leaves_a_fibres_flight_and_tumbling_alone(tmp_path, lammps_instance, monkeypatch):
+    """A straight beam fibre moving and tumbling as a rigid body keeps its momentum exactly and its
+    angular momentum within 0.5% over 1000 steps under the deformation drag (mode_damping 'auto'):
+    the drag sees only deformation."""
+    lmp = lammps_instance
+    x, m, axis = _one_free_beam_fibre(tmp_path, lmp, monkeypatch, "auto")
+    c = (m[:, None] * x).sum(0) / m.sum()
+    w = 20.0 * np.cross(axis, [1.0, 0.0, 0.0]) / np.linalg.norm(np.cross(axis, [1.0, 0.0, 0.0]))
+    v = np.array([0.1, 0.0, 0.2]) + np.cross(w, x - c)
+    _set_velocities(lmp, v)
+    lmp.numpy.extract_atom("omega")[:] = w  # each sphere turns with its fibre
+    P0 = (m[:, None] * v).sum(0)
+    L0 = (m[:, None] * np.cross(x - c, v)).sum(0)
+    lmp.command("run 1000 post no")
+    xs, vs = lmp.numpy.extract_atom("x"), lmp.numpy.extract_atom("v")
+    cs = (m[:, None] * xs).sum(0) / m.sum()
+    P1 = (m[:, None] * vs).sum(0)
+    L1 = (m[:, None] * np.cross(xs - cs, vs)).sum(0)
+    assert np.allclose(P1, P0, rtol=1e-9, atol=1e-12 * np.abs(P0).max())
+    assert np.linalg.norm(L1 - L0) < 0.005 * np.linalg.norm(L0), (L0, L1)
+    # and it did turn, as far as 20 rad/s over 1000 steps takes it
+    ax1 = (xs[-1] - xs[0]) / np.linalg.norm(xs[-1] - xs[0])
+    turned = math.acos(min(1.0, abs(float(ax1 @ axis))))
+    assert turned == pytest.approx(20.0 * 1000 * lmp.extract_global("dt"), rel=0.01)

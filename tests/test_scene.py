@@ -44,6 +44,12 @@ BAD = [
      ["fibre.flex_mode = 'beam'", "allowed with engine = 'reference': 'joints'"]),
     ("warn bound out of range", GOOD + "[run]\nwarn_joint_bend_deg = 200\n", ["run.warn_joint_bend_deg = 200", "(0, 180]"]),
     ("negative seed", GOOD + "seed = -4\n", ["seed = -4", "out of range"]),
+    ("mode damping on a joints pour", 'name = "x"\n[fibre]\nmode_damping = 0.1\n',
+     ["fibre.mode_damping = 0.1", "only a beam chain's pour", "pour, joints", "'auto' or 0"]),
+    ("mode damping in a beam bend test", GOOD + '[fibre]\nflex_mode = "beam"\nmode_damping = 0.2\n',
+     ["fibre.mode_damping = 0.2", "here: bend, beam"]),
+    ("mode damping out of range", 'name = "x"\n[fibre]\nflex_mode = "beam"\nmode_damping = 1.5\n',
+     ["fibre.mode_damping = 1.5", '[0, 1] or "auto"']),
 ]
 
 
@@ -160,3 +166,14 @@ def test_init_refuses_a_missing_folder_and_derives_a_valid_name(tmp_path):
     r = _cli("init", str(p))
     assert r.returncode == 0
     assert _cli("validate", str(p)).returncode == 0
+
+
+def test_mode_damping_resolves_to_the_joint_damping_in_a_beam_pour_only():
+    from fibreflow.scene import mode_damping
+
+    beam = 'name = "x"\n[fibre]\nflex_mode = "beam"\njoint_damping = 0.3\n'
+    assert mode_damping(loads_scene(beam)) == 0.3
+    assert mode_damping(loads_scene(beam + "mode_damping = 0.05\n")) == 0.05
+    assert mode_damping(loads_scene(beam + "mode_damping = 0\n")) == 0.0
+    assert mode_damping(loads_scene('name = "x"\n')) == 0.0  # joints
+    assert mode_damping(loads_scene(GOOD + '[fibre]\nflex_mode = "beam"\n')) == 0.0  # the bend test

@@ -13,7 +13,7 @@ from ...plan.fill import layout, place
 from ...plan.fill import LOOSEST_BED
 from ...plan.pour import feed_plan, layer_fibres, pour_plan
 from ...plan.single import SAMPLES_PER_PERIOD, damping_theory
-from ...scene import Scene
+from ...scene import Scene, mode_damping
 from .model import FibreModel, bending_dashpot_ratio, bond_coeff_values, fibre_model
 from .system import System, place_fibres
 from .timestep import choose_timestep
@@ -30,6 +30,9 @@ CAP_FRACTION_ACROSS = 0.005
 # at the automatic step lasts about ten steps. Floor and wall every 2 steps, pairs every 4: about 2%
 # and a few % of the stepping (tests/test_stability_hard.py; measured beside other jobs)
 OVERLAP_PAIR_EVERY = 4
+# steps between a beam chain's deformation drags (fibre.mode_damping; pour_context), each then that
+# many steps' worth: the drag's chunk sums cost about two steps' work on a 3120-atom bed
+MODE_DRAG_EVERY = 10
 OVERLAP_WALL_EVERY = 2
 
 
@@ -312,10 +315,27 @@ def pour_context(scene: Scene) -> tuple[dict, System, dict]:
         "cap_gamma": CAP_FRACTION * i_axial / (per_body * dt),
         "cap_beta": CAP_FRACTION_ACROSS / dt,
     })
+    # a beam chain's slow bending modes: the bonds' dashpots damp a free fibre's first mode at about
+    # 8e-4 of critical (docs/model.md, "Modal damping"), so a wagging free end holds a bed off rest for
+    # many seconds. A drag on each sphere's velocity relative to its fibre's rigid motion damps that mode
+    # at scene.mode_damping of critical and leaves the fibre's translation and tumbling alone
+    zeta_mode = mode_damping(scene)
+    f = scene["fibre"]
+    omega_1 = (mech.free_beam_first_bending_omega(f["young_modulus"] * mech.second_moment(d),
+                                                  f["density"] * mech.area(d), lay.length)
+               if zeta_mode > 0 else 0.0)
+    gamma = mech.deformation_drag_rate(zeta_mode, omega_1)
+    # every MODE_DRAG_EVERY steps with that many steps' worth, unless that is no longer a small part
+    # of the mode's period or takes more than a small part of the relative velocity at once
+    every = MODE_DRAG_EVERY
+    while every > 1 and (omega_1 * every * dt > 0.05 or gamma * every * dt > 0.05):
+        every -= 1
+    ctx.update({"mode_drag": zeta_mode > 0, "mode_gamma": gamma, "mode_every": every})
     plan.update({
         "layers": layers, "model_kind": model.kind, "rigid_parked": "rigid_parked.txt",
         # the worker sets v_wlim to this when the fill ends (1e30: no limit)
         "omega_cap": cap, "wlim_settle": w_settle if w_settle > 0 else 1e30,
+        "mode_drag": {"zeta": zeta_mode, "gamma_per_s": gamma, "every": every, "omega_1": omega_1},
         "n_fibres": system.n_fibres, "bonds": bool(len(system.bonds)), "bond_length": lay.spacing,
         "steps": {name: f"pour_{name}.lmp" for name in STEPS},
         "feed": feed if feeding else None, "chain_s": lay.s.tolist(), "spheres": ns,

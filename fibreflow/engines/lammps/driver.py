@@ -194,5 +194,7 @@ def _run_pour(scene, out: Path, ranks: int, ctx: dict, system, meta: dict, summa
     text = omega_limit_text(scene["run"], "on each rigid body's spin")
     summary["omega_limit"] = text if plan["omega_cap"] or text == "off" else \
         "not applied: a beam chain has no rigid elements to limit"
+    drag = plan.get("mode_drag") or {"zeta": 0.0, "gamma_per_s": 0.0}
+    summary["mode_damping"], summary["mode_drag_per_s"] = drag["zeta"], drag["gamma_per_s"]
     rd.write_json(out / rd.SUMMARY, summary)
     return summary
