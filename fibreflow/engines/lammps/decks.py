@@ -31,7 +31,8 @@ CAP_FRACTION_ACROSS = 0.005
 # and a few % of the stepping (tests/test_stability_hard.py; measured beside other jobs)
 OVERLAP_PAIR_EVERY = 4
 # steps between a beam chain's deformation drags (fibre.mode_damping; pour_context), each then that
-# many steps' worth: the drag's chunk sums cost about two steps' work on a 3120-atom bed
+# many steps' worth: evaluated at every step (and with its formulas nested) it made an 80-fibre beam
+# pour's first 0.9 s take 64 s of wall time against 21 s without it; every 10 steps, 22 s
 MODE_DRAG_EVERY = 10
 OVERLAP_WALL_EVERY = 2
 
