@@ -372,6 +372,15 @@ def mode_damping(s: Scene) -> float:
     return float(f["joint_damping"] if md == "auto" else md)
 
 
+def omega_limits_applied(s: Scene) -> tuple[float, float]:
+    """(fill, settle) angular-velocity limits as the engines apply them, rad/s (0 = none): the limit
+    acts on rigid bodies, fibres or elements, so a beam chain, which has none, runs without it."""
+    f, r = s["fibre"], s["run"]
+    if f["model"] == "flexible" and f["flex_mode"] == "beam":
+        return 0.0, 0.0
+    return float(r["omega_limit_fill"]), float(r["omega_limit_settle"])
+
+
 def tilt_deg(pour: dict) -> float:
     """pour.tilt_deg with "auto" resolved: 90 (every direction) for a stream, 5 for a column or layers."""
     t = pour["tilt_deg"]

@@ -484,7 +484,8 @@ def test_a_bench_point_is_judged_against_the_finest_of_its_own_angular_velocity_
     """Two finest points, with the paper's limit and without: each point's error is taken against
     the finest with the same limit, so a point without the limit whose bed is the unlimited finest's
     has no error, though it differs from the limited finest by what the limit does; a point with a
-    limit no finest has falls back to the first finest of its fibre model."""
+    limit no finest has falls back to the first finest of its fibre model; a beam chain, on which no
+    limit acts, is judged against the finest without one."""
     from fibreflow import rundir as rd
     from fibreflow.studies.bench import points
     from fibreflow.studies.pool import prepare, run_dir
@@ -493,10 +494,12 @@ def test_a_bench_point_is_judged_against_the_finest_of_its_own_angular_velocity_
     sw = load_sweep(sweep_file(tmp_path, 'seeds = [1, 2, 3]\n[[case]]\nlabel = "finest"\n' + lim +
                                          '[[case]]\nlabel = "finest no limit"\n[[case]]\nlabel = "limited"\n' + lim +
                                          '[[case]]\nlabel = "no limit"\n[[case]]\nlabel = "other limit"\n'
-                                         '"run.omega_limit_fill" = 3.0\n'))
+                                         '"run.omega_limit_fill" = 3.0\n'
+                                         '[[case]]\nlabel = "beam"\nengine = "lammps"\n"fibre.flex_mode" = "beam"\n' + lim))
     out = tmp_path / "out"
     prepare(sw, out)
-    vf = {"finest": 0.50, "finest no limit": 0.53, "limited": 0.51, "no limit": 0.53, "other limit": 0.55}
+    vf = {"finest": 0.50, "finest no limit": 0.53, "limited": 0.51, "no limit": 0.53, "other limit": 0.55,
+          "beam": 0.52}
     for r in sw.runs:
         v = vf[r.case] + 0.01 * r.seed
         rd.write_json(run_dir(out, sw, r) / rd.SUMMARY, {
@@ -508,6 +511,8 @@ def test_a_bench_point_is_judged_against_the_finest_of_its_own_angular_velocity_
     assert rows["no limit"]["finest"] == "finest no limit" and rows["no limit"]["err_vf_sensor"] == pytest.approx(0.0)
     assert rows["finest no limit"]["finest"] == "finest no limit" and rows["no limit"]["within_scatter"]
     assert rows["other limit"]["finest"] == "finest" and rows["other limit"]["err_vf_sensor"] == pytest.approx(0.05)
+    # a beam chain has no rigid body for the limit to act on: it runs without one, whatever its scene says
+    assert rows["beam"]["finest"] == "finest no limit" and rows["beam"]["err_vf_sensor"] == pytest.approx(-0.01)
 
 
 def test_a_bench_runs_some_seeds_now_and_reports_on_what_has_finished(tmp_path, monkeypatch):

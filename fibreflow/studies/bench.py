@@ -16,6 +16,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from .. import rundir as rd
+from ..scene import omega_limits_applied
 from .compare import gather
 from .pool import run_dir, run_pool
 from .sweep import ci95_half, load_sweep
@@ -124,8 +125,9 @@ def points(bench_dir: Path, unit: float = math.nan, units: dict[str, float] | No
     if units is None:
         units = sitting_units(read_sittings(bench_dir))
     for c in cases:
-        run = next(r.scene for r in sw.runs if r.case == c["case"] and r.engine == c["engine"])["run"]
-        c["limits"] = (run["omega_limit_fill"], run["omega_limit_settle"])
+        # the limit as applied: a beam chain's scene may name one that acts on no body of it
+        c["limits"] = omega_limits_applied(next(r.scene for r in sw.runs if r.case == c["case"]
+                                                and r.engine == c["engine"]))
     rows = []
     for c in cases:
         pairs = [(Path(d).name, rd.read_summary(d)) for d in c["dirs"]]
