@@ -196,7 +196,7 @@ def test_angular_velocity_limit_caps_a_spinning_body(tmp_path, model, lammps_ins
 
 
 @pytest.mark.parametrize("model,fill", [("joints", "stream"), ("rigid", "stream"), ("joints", "layers"),
-                                        ("rigid", "layers")])
+                                        ("rigid", "layers"), ("beam", "stream")])
 def test_kill_minus_9_then_run_the_directory_resumes_and_ends_as_an_uninterrupted_run(tmp_path, model, fill):
     import os
     import signal
@@ -204,7 +204,7 @@ def test_kill_minus_9_then_run_the_directory_resumes_and_ends_as_an_uninterrupte
     import sys
     import time
 
-    raw = pour_scene(count=40, **({"model": "rigid"} if model == "rigid" else {})).to_dict()
+    raw = pour_scene(count=40, **({"model": "rigid"} if model == "rigid" else {"flex_mode": model})).to_dict()
     raw["pour"]["fill"] = fill
     raw["run"].update({"checkpoint_interval": 0.05, "dump_interval": 0.05})
     s = resolve(raw)
@@ -240,7 +240,9 @@ def test_kill_minus_9_then_run_the_directory_resumes_and_ends_as_an_uninterrupte
     else:
         # rigid bodies restart from LAMMPS's text body file, rounded in the last digit, and the pour
         # is chaotic: the trajectories part, the bed is the same within its run-to-run scatter (its
-        # orientation; at 40 fibres one fibre left leaning on the wall moves the bed height by half)
+        # orientation; at 40 fibres one fibre left leaning on the wall moves the bed height by half).
+        # A beam chain with its deformation drag parts the same way from the first drag after the
+        # resume (without the drag it repeats the run to the bit; the cause is not found, docs/files.md)
         out = json.loads((tmp_path / "k" / "summary.json").read_text())
         assert out["status"] == "settled" and len(a) == len(b)
         assert out["s2"] == pytest.approx(full["s2"], abs=0.1)
