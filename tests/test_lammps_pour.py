@@ -233,16 +233,14 @@ def test_kill_minus_9_then_run_the_directory_resumes_and_ends_as_an_uninterrupte
     assert "resumed from the checkpoint" in r.stdout
     a = read_dump_frame(tmp_path / "k" / "final.dump")[1]
     b = read_dump_frame(tmp_path / "full" / "final.dump")[1]
-    if model == "joints":
+    if model in ("joints", "beam"):
         # nothing lost, nothing twice: the same final state and the same dump frames as without the kill
         assert np.array_equal(a, b)
         assert (tmp_path / "k" / "dump.lammpstrj").read_bytes() == (tmp_path / "full" / "dump.lammpstrj").read_bytes()
     else:
         # rigid bodies restart from LAMMPS's text body file, rounded in the last digit, and the pour
         # is chaotic: the trajectories part, the bed is the same within its run-to-run scatter (its
-        # orientation; at 40 fibres one fibre left leaning on the wall moves the bed height by half).
-        # A beam chain with its deformation drag parts the same way from the first drag after the
-        # resume (without the drag it repeats the run to the bit; the cause is not found, docs/files.md)
+        # orientation; at 40 fibres one fibre left leaning on the wall moves the bed height by half)
         out = json.loads((tmp_path / "k" / "summary.json").read_text())
         assert out["status"] == "settled" and len(a) == len(b)
         assert out["s2"] == pytest.approx(full["s2"], abs=0.1)
