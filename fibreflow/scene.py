@@ -348,12 +348,11 @@ def check_consistency(s: Scene) -> None:
         if joints and f["n_elem"] < 3:
             raise SceneError(f"fibre.n_elem = {f['n_elem']}: the {s.kind} test in joints mode needs at least "
                              "two joints; allowed: odd n_elem >= 3")
-    if s.data[""]["engine"] == "reference" and f["model"] == "flexible" and f["flex_mode"] == "beam":
+    if s.data[""]["engine"] == "reference" and beam_chain(f):
         raise SceneError("fibre.flex_mode = 'beam': the reference engine models a flexible fibre as jointed "
                          "spherocylinders (the paper's Section 2.4); allowed with engine = 'reference': 'joints'")
     md = f["mode_damping"]
-    beam_pour = s.kind == "pour" and f["model"] == "flexible" and f["flex_mode"] == "beam"
-    if md != "auto" and md > 0 and not beam_pour:
+    if md != "auto" and md > 0 and not (s.kind == "pour" and beam_chain(f)):
         raise SceneError(f"fibre.mode_damping = {md!r}: only a beam chain's pour has this drag (here: "
                          f"{s.kind}, {f['model'] if f['model'] == 'rigid' else f['flex_mode']}); allowed here: 'auto' or 0")
     p = s["pour"]
@@ -362,11 +361,16 @@ def check_consistency(s: Scene) -> None:
                          "fit its hexagonal grid; allowed with fill = 'layers': [0, 30]")
 
 
+def beam_chain(fibre: dict) -> bool:
+    """Whether a [fibre] section is a beam chain: flexible, every sphere bonded, no rigid element."""
+    return fibre["model"] == "flexible" and fibre["flex_mode"] == "beam"
+
+
 def mode_damping(s: Scene) -> float:
     """fibre.mode_damping resolved: the fraction of critical at which a beam pour's drag on the fibres'
     deformation damps their first free bending mode; 0 where there is no such drag."""
     f = s["fibre"]
-    if not (s.kind == "pour" and f["model"] == "flexible" and f["flex_mode"] == "beam"):
+    if not (s.kind == "pour" and beam_chain(f)):
         return 0.0
     md = f["mode_damping"]
     return float(f["joint_damping"] if md == "auto" else md)
@@ -375,8 +379,8 @@ def mode_damping(s: Scene) -> float:
 def omega_limits_applied(s: Scene) -> tuple[float, float]:
     """(fill, settle) angular-velocity limits as the engines apply them, rad/s (0 = none): the limit
     acts on rigid bodies, fibres or elements, so a beam chain, which has none, runs without it."""
-    f, r = s["fibre"], s["run"]
-    if f["model"] == "flexible" and f["flex_mode"] == "beam":
+    r = s["run"]
+    if beam_chain(s["fibre"]):
         return 0.0, 0.0
     return float(r["omega_limit_fill"]), float(r["omega_limit_settle"])
 

@@ -13,7 +13,7 @@ from ...plan.fill import layout, place
 from ...plan.fill import LOOSEST_BED
 from ...plan.pour import feed_plan, layer_fibres, pour_plan
 from ...plan.single import SAMPLES_PER_PERIOD, damping_theory
-from ...scene import Scene, mode_damping
+from ...scene import Scene, mode_damping, omega_limits_applied
 from .model import FibreModel, bending_dashpot_ratio, bond_coeff_values, fibre_model
 from .system import System, place_fibres
 from .timestep import choose_timestep
@@ -30,11 +30,11 @@ CAP_FRACTION_ACROSS = 0.005
 # at the automatic step lasts about ten steps. Floor and wall every 2 steps, pairs every 4: about 2%
 # and a few % of the stepping (tests/test_stability_hard.py; measured beside other jobs)
 OVERLAP_PAIR_EVERY = 4
+OVERLAP_WALL_EVERY = 2
 # steps between a beam chain's deformation drags (fibre.mode_damping; pour_context), each then that
 # many steps' worth: evaluated at every step (and with its formulas nested) it made an 80-fibre beam
 # pour's first 0.9 s take 64 s of wall time against 21 s without it; every 10 steps, 22 s
 MODE_DRAG_EVERY = 10
-OVERLAP_WALL_EVERY = 2
 
 
 def _ids(mask: np.ndarray) -> str:
@@ -305,8 +305,8 @@ def pour_context(scene: Scene) -> tuple[dict, System, dict]:
                     "fall_speed": min(feed["fall_speed"], 1e6)})
         feed = dict(feed, map_cells=n_cells, R=R, ceiling=float(z0 - d))
     # the angular-velocity limit acts on rigid bodies (fibres or elements); a beam chain has none
-    w_fill, w_settle = run["omega_limit_fill"], run["omega_limit_settle"]
-    cap = ctx["rigid"] != "none" and (w_fill > 0 or w_settle > 0)
+    w_fill, w_settle = omega_limits_applied(scene)
+    cap = w_fill > 0 or w_settle > 0
     i_axial = model.body.i_axial if model.kind == "rigid" else 0.4 * model.element.mass * (d / 2) ** 2
     per_body = lay.n_spheres if model.kind == "rigid" else max(lay.per_elem, 1)
     ctx.update({
