@@ -9,6 +9,7 @@ from pathlib import Path
 
 from .errors import FibreflowError
 from .scene import SceneError, base_case_toml, load_scene
+from .studies.peers import KNOWN as KNOWN_PEERS
 
 
 def _cmd_init(a) -> int:
@@ -215,6 +216,7 @@ def _bench_command(a) -> str:
     """The command line that goes on with this bench (its resume line), seeds, workers and cores as chosen."""
     words = ["fibreflow", "bench"] + ([str(a.file)] if a.file else []) + (["--quick"] if a.quick else [])
     words += ["--out", str(a.out)] if a.out != "runs/out" else []
+    words += [w for p in (a.peer or []) for w in ("--peer", p)] + (["--no-peers"] if a.no_peers else [])
     return " ".join(words + _pool_words(a))
 
 
@@ -227,13 +229,15 @@ def _cmd_bench(a) -> int:
                          "repository's top, where runs/sweeps/bench.toml and bench_quick.toml are")
     if a.jobs < 1 or a.np < 1:
         raise SceneError(f"--jobs = {a.jobs}, --np = {a.np}: allowed: integers >= 1")
+    if a.peer and a.no_peers:
+        raise SceneError("--peer and --no-peers: allowed: one of them")
     try:
         seeds = [int(v) for v in a.seeds.split(",")] if a.seeds else None
     except ValueError:
         raise SceneError(f"--seeds = {a.seeds!r}: allowed: seeds of the bench file separated by commas, e.g. 1,2") from None
     try:
         path = bench(file, Path(a.out), jobs=a.jobs, ranks=a.np, seeds=seeds, run=not a.report_only,
-                     cases=a.case)
+                     cases=a.case, peers=[] if a.no_peers else a.peer)
     except KeyboardInterrupt:  # Ctrl-C or kill: as a sweep, its runs have stopped at their checkpoints
         print(f"\ninterrupted; the same command resumes the bench: `{_bench_command(a)}`", file=sys.stderr)
         return 130
@@ -319,6 +323,9 @@ def build_parser() -> argparse.ArgumentParser:
                                    "directory; the report covers every finished run)")
     q.add_argument("--case", action="append", help="only this point now, by its case label (repeatable; the report "
                                                    "covers every finished run)")
+    q.add_argument("--peer", action="append", choices=sorted(KNOWN_PEERS), help="only this of the bench file's "
+                   "peers now, if installed (repeatable; default: all of them, or none with --case)")
+    q.add_argument("--no-peers", action="store_true", help="run none of the bench file's peers")
     q.add_argument("--report-only", action="store_true", help="run nothing: calibrate and write the report over the "
                    "runs that have finished (a bench built over several sittings)")
     q.set_defaults(func=_cmd_bench)

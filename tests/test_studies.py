@@ -702,3 +702,132 @@ def test_a_killed_sweep_stops_its_runs_at_a_checkpoint_and_resumes(tmp_path):
     assert state_of(out / "sw" / "base_s3") == "new" or not (out / "sw" / "base_s3" / "checkpoint.json").exists()
     again = subprocess.run(cli + ["sweep", str(p), "--out", str(out)], capture_output=True, text=True, timeout=600)
     assert again.returncode == 0 and "runs: 3 done" in again.stdout, again.stdout + again.stderr
+
+
+def test_a_bench_files_peers_are_checked_before_anything_runs(tmp_path):
+    """[[peer]] names a peer the bench knows and a case of the file whose fibres it can pour; anything
+    else is refused with the key and what is allowed."""
+    from fibreflow.studies.sweep import SweepError
+
+    cases = '[[case]]\nlabel = "finest"\n[[case]]\nlabel = "rigid"\n"fibre.model" = "rigid"\n'
+    sw = load_sweep(sweep_file(tmp_path, cases + '[[peer]]\nname = "liggghts"\ncase = "rigid"\n'))
+    assert sw.peers == [{"name": "liggghts", "case": "rigid"}]
+    for peer, match in (('name = "ansys"\ncase = "rigid"', r"name = 'ansys': allowed: 'liggghts', 'yade'"),
+                        ('name = "liggghts"\ncase = "fine"', r"case = 'fine': allowed: a case label of the file \('finest', 'rigid'\)"),
+                        ('name = "liggghts"\ncase = "finest"', "case 'finest' has flexible fibres; allowed: a case of rigid"),
+                        ('name = "yade"\ncase = "rigid"', "case 'rigid' has rigid fibres; allowed: a case of flexible"),
+                        ('name = "yade"\ncase = "finest"\nseeds = [1]', "'seeds' is not a peer key; known: case, name")):
+        with pytest.raises(SweepError, match=match):
+            load_sweep(sweep_file(tmp_path, cases + "[[peer]]\n" + peer + "\n"))
+    with pytest.raises(SweepError, match="liggghts is given twice"):
+        load_sweep(sweep_file(tmp_path, cases + '[[peer]]\nname = "liggghts"\ncase = "rigid"\n' * 2))
+
+
+def _bench_with_a_peer(tmp_path):
+    """A bench directory of rigid points (finest with the paper's limit and without, one coarse point)
+    and a LIGGGHTS peer's three runs beside it (two settled, one stopped at max_time), known numbers."""
+    from fibreflow import rundir as rd
+    from fibreflow.studies.pool import prepare, run_dir
+
+    lim = '"run.omega_limit_fill" = 12.5\n"run.omega_limit_settle" = 0.6\n'
+    none = '"run.omega_limit_fill" = 0.0\n"run.omega_limit_settle" = 0.0\n'
+    sw = load_sweep(sweep_file(tmp_path, 'seeds = [1, 2, 3]\n"set" = {"fibre.model" = "rigid"}\n'
+                                         '[[case]]\nlabel = "finest rigid"\n' + lim +
+                                         '[[case]]\nlabel = "finest rigid no limit"\n' + none +
+                                         '[[case]]\nlabel = "coarse no limit"\n' + none +
+                                         '[[peer]]\nname = "liggghts"\ncase = "coarse no limit"\n'))
+    out = tmp_path / "out"
+    prepare(sw, out)
+    vf = {"finest rigid": 0.40, "finest rigid no limit": 0.30, "coarse no limit": 0.305}
+    for r in sw.runs:
+        v = vf[r.case] + 0.01 * r.seed
+        rd.write_json(run_dir(out, sw, r) / rd.SUMMARY, {
+            "status": "settled", "resolved_scene": r.scene.to_dict(), "vf_sensor": v, "vf_bed": v - 0.1,
+            "s2": -0.4, "wall_time_s": 10.0 if r.case == "coarse no limit" else 100.0, "steps": 100,
+            "timestep": 1e-5, "atom_steps_per_s": 1e6, "fibre_steps_per_s": 3e5, "peak_memory_mb": 200.0})
+    bench_dir = out / "sw"
+    from fibreflow.studies.bench import record_sitting
+    record_sitting(bench_dir, "2026-01-01T00:00:00Z", 1.0, 1.0, {r.dirname for r in sw.runs})
+    peer = bench_dir / "peers" / "liggghts"
+    for seed, status, v, wall in ((1, "settled", 0.35, 40.0), (2, "settled", 0.37, 60.0), (3, "max_time", 0.5, 500.0)):
+        d = peer / f"scene_n6_s{seed}"
+        rd.write_json(d / rd.SUMMARY, {"status": status, "engine": "liggghts", "vf_sensor": v, "vf_bed": v - 0.1,
+                                       "s2": -0.3, "wall_time_s": wall, "steps": 1000, "timestep": 2e-5,
+                                       "n_fibres": 6})
+        rd.write_json(d / "calibration.json", {"calibration_s": 2.0})
+        (d / "in.liggghts").write_text("deck\n")
+        (d / "results.h5").write_text("not kept\n")
+    (peer / "scene.toml").write_text("x\n")
+    return bench_dir
+
+
+def test_a_peer_is_judged_beside_the_bench_against_its_finest_without_the_limit(tmp_path):
+    """A peer's row: times over its runs that ended, packing over those that settled, its error a
+    difference of means against the finest without the angular-velocity limit (no peer has one) with
+    Welch's interval; beside each point of its fibre model, its time over the point's in calibrations."""
+    from scipy import stats
+
+    from fibreflow.studies.bench import points, report
+    from fibreflow.studies.collect import keep
+
+    bench_dir = _bench_with_a_peer(tmp_path)
+    text = report(bench_dir, (1.0, 1.0), "b.toml").read_text()
+    data = json.loads((bench_dir / "bench.json").read_text())
+    p = data["peers"][0]
+    assert (p["point"], p["engine"], p["model"], p["case"]) == ("LIGGGHTS", "liggghts", "rigid", "coarse no limit")
+    assert (p["runs"], p["settled"], p["seeds"]) == (3, 2, [1, 2])
+    assert p["wall_time_s"] == 60.0 and p["wall_calibrated"] == 30.0  # medians of 40, 60, 500 s over 2 s
+    assert p["finest"] == "finest rigid no limit"
+    # 0.36 - 0.32 over seeds (0.35, 0.37) and (0.31, 0.32, 0.33): Welch's t by hand
+    a, b = 0.0002 / 2, 0.0001 / 3
+    dof = (a + b) ** 2 / (a * a / 1 + b * b / 2)
+    assert p["err_vf_sensor"] == pytest.approx(0.04)
+    assert p["err_vf_sensor_ci95"] == pytest.approx(stats.t.ppf(0.975, dof) * math.sqrt(a + b))
+    assert not p["within_scatter"]  # 0.04 is four times the finest's sd of 0.01
+    v = {x["point"]: x for x in data["against_peers"]}
+    assert set(v) == {"finest rigid", "finest rigid no limit", "coarse no limit"}
+    assert v["coarse no limit"]["time_ratio_calibrated"] == pytest.approx(3.0)  # 30 over 10 calibrations
+    assert v["coarse no limit"]["no_larger_error"] == ["vf_sensor", "vf_bed", "s2"]
+    # each judged against its own finest: the limited finest has no error, the peer 0.10 in S
+    assert v["finest rigid"]["no_larger_error"] == ["vf_sensor", "vf_bed", "s2"]
+    assert "## Peers" in text and "| LIGGGHTS | liggghts | 2/3 |" in text
+    eng = v["coarse no limit"]["engine"]
+    assert f"| LIGGGHTS | coarse no limit | {eng} | 3.00 (6.00) | yes | vf sensor, vf bed, S |" in text
+    assert "1 of its 3 runs stopped at max_time" in text
+    assert points(bench_dir)[0]["limits"] == [12.5, 0.6]
+    # kept with the bench: the peer's scene and each run's summary, calibration and deck, not its HDF5
+    keep(bench_dir, tmp_path / "kept")
+    k = tmp_path / "kept" / "peers" / "liggghts"
+    assert (k / "scene.toml").is_file() and not (k / "scene_n6_s1" / "results.h5").exists()
+    assert {f.name for f in (k / "scene_n6_s1").iterdir()} == {"summary.json", "calibration.json", "in.liggghts"}
+
+
+def test_the_bench_runs_its_peers_after_the_points_when_installed(tmp_path, monkeypatch):
+    """A bench runs each peer of its file on the scene of the case named and the bench's seeds, after
+    the points; a peer not installed is said and skipped; `--case` alone runs none, `--peer` only
+    those named, and a peer the file does not declare is refused before anything runs."""
+    from fibreflow.studies import bench as B
+    from fibreflow.studies import peers as P
+    from fibreflow.studies.sweep import SweepError
+
+    f = sweep_file(tmp_path, 'seeds = [1, 2]\n[[case]]\nlabel = "finest"\n[[case]]\nlabel = "rigid"\n'
+                             '"fibre.model" = "rigid"\n"pour.count" = 5\n[[peer]]\nname = "liggghts"\ncase = "rigid"\n'
+                             '[[peer]]\nname = "yade"\ncase = "finest"\n')
+    ran, said = [], []
+    monkeypatch.setattr(B, "calibrate", lambda: 1.0)
+    monkeypatch.setattr(B, "run_pool", lambda sw, out, **kw: ran.append("points"))
+    monkeypatch.setattr(B, "report", lambda d, calib, file: d)
+    monkeypatch.setattr(P, "missing", lambda peer: None if peer.name == "liggghts" else "not installed (`apt`)")
+    monkeypatch.setattr(P, "run_peer", lambda peer, scene, seeds, bench_dir, jobs, log: ran.append(
+        (peer.name, scene["fibre"]["model"], scene["pour"]["count"], list(seeds))))
+    B.bench(f, tmp_path / "out", log=said.append)
+    assert ran == ["points", ("liggghts", "rigid", 5, [1, 2])]
+    assert "peer yade: not run: not installed (`apt`)" in said
+    ran.clear()
+    B.bench(f, tmp_path / "out", cases=["finest"], seeds=[2], log=said.append)
+    assert ran == ["points"]
+    ran.clear()
+    B.bench(f, tmp_path / "out", cases=["finest"], seeds=[2], peers=["liggghts"], log=said.append)
+    assert ran == ["points", ("liggghts", "rigid", 5, [2])]
+    with pytest.raises(SweepError, match=r"--peer lammps: allowed: the bench file's peers \(liggghts, yade\)"):
+        B.bench(f, tmp_path / "out", peers=["lammps"], log=said.append)

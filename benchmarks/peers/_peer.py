@@ -6,9 +6,7 @@ import statistics
 from pathlib import Path
 
 from fibreflow import rundir as rd
-
-
-CALIBRATION = "calibration.json"  # a peer run's sitting: the calibration scene's time when it ran
+from fibreflow.studies.peers import CALIBRATION  # a peer run's sitting: the calibration scene's time when it ran
 
 
 def _mtime(p: Path) -> float | None:

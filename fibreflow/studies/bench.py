@@ -18,7 +18,7 @@ from pathlib import Path
 from .. import rundir as rd
 from ..scene import omega_limits_applied
 from .compare import gather
-from .pool import run_dir, run_pool
+from .pool import run_dir, run_pool, write_sweep_copy
 from .sweep import ci95_half, load_sweep
 
 MEASURES = ("vf_sensor", "vf_bed", "s2")
@@ -114,13 +114,13 @@ def _median(xs):
     return statistics.median(xs) if xs else math.nan
 
 
-def points(bench_dir: Path, unit: float = math.nan, units: dict[str, float] | None = None) -> list[dict]:
+def points(bench_dir: Path, unit: float = math.nan, units: dict[str, float] | None = None, sw=None) -> list[dict]:
     """One row per point: cost (medians over its finished runs) and accuracy against its finest.
     ``wall_calibrated``: the median of each run's wall time over the calibration of the sitting that
     ran it (``units``, by run name; by default from sittings.json), or over ``unit`` for a run no
     sitting recorded (``runs_calibrated_now``)."""
     bench_dir = Path(bench_dir)
-    sw = load_sweep(bench_dir / "sweep.toml")
+    sw = sw or load_sweep(bench_dir / "sweep.toml")
     cases = gather(bench_dir)
     if units is None:
         units = sitting_units(read_sittings(bench_dir))
@@ -145,7 +145,8 @@ def points(bench_dir: Path, unit: float = math.nan, units: dict[str, float] | No
                "atom_steps_per_s": _median([s.get("atom_steps_per_s") for s in done]),
                "fibre_steps_per_s": _median([s.get("fibre_steps_per_s") for s in done]),
                "peak_memory_mb": _median([s.get("peak_memory_mb") for s in done]),
-               "count": scene["pour"]["count"]}
+               "count": scene["pour"]["count"], "limits": list(c["limits"]), "seeds": list(c["seeds"]),
+               "values": {k: list(c["values"][k]) for k in MEASURES}}
         for k in MEASURES:
             v = c["values"][k]
             row[k] = statistics.mean(v) if v else math.nan
@@ -177,8 +178,146 @@ def cheapest(rows: list[dict], engine: str, model: str = "flexible") -> dict | N
     return min(ok, key=lambda r: r["wall_time_s"]) if ok else None
 
 
+def welch_error(values: list[float], ref: list[float]) -> tuple[float, float]:
+    """Mean and 95% half-width (Welch's t) of mean(values) - mean(ref): a peer's error, its seeds
+    placing fibres its own way (not paired with fibreflow's)."""
+    from scipy import stats
+
+    if not values or not ref:
+        return math.nan, math.nan
+    e = statistics.mean(values) - statistics.mean(ref)
+    if len(values) < 2 or len(ref) < 2:
+        return e, math.nan
+    a, b = statistics.variance(values) / len(values), statistics.variance(ref) / len(ref)
+    if a + b == 0.0:
+        return e, 0.0
+    dof = (a + b) ** 2 / (a * a / (len(values) - 1) + b * b / (len(ref) - 1))
+    return e, float(stats.t.ppf(0.975, dof) * math.sqrt(a + b))
+
+
+def peer_points(bench_dir: Path, rows: list[dict], declared: list[dict]) -> list[dict]:
+    """One row per peer that has runs in the bench directory (peers/<name>/), with bench.md's columns:
+    cost over its runs that ended with a bed, packing and S over those that settled, and the error
+    against the finest point of its fibre model without an angular-velocity limit (no peer has one)."""
+    from .peers import KNOWN, peer_runs
+
+    out = []
+    for name, runs in peer_runs(bench_dir).items():
+        peer = KNOWN[name]
+        settled = [(n, s) for n, s, _ in runs if s["status"] == "settled"]
+        cal = [s["wall_time_s"] / c for _, s, c in runs
+               if math.isfinite(c) and isinstance(s.get("wall_time_s"), (int, float))]
+        row = {"point": peer.title, "engine": name, "model": peer.model,
+               "case": next((p["case"] for p in declared if p["name"] == name), None),
+               "runs": len(runs), "settled": len(settled), "finished": len(runs),
+               # as a point's: the seeds that settled (the peer's run directories end _s<seed>)
+               "seeds": [int(n.rsplit("_s", 1)[1]) if n.rsplit("_s", 1)[-1].isdigit() else None for n, _ in settled],
+               "timestep_s": _median([s.get("timestep") for _, s, _ in runs]),
+               "wall_time_s": _median([s.get("wall_time_s") for _, s, _ in runs]),
+               "wall_calibrated": _median(cal), "runs_calibrated_now": len(runs) - len(cal),
+               "steps": _median([s.get("steps") for _, s, _ in runs]),
+               "atom_steps_per_s": _median([s.get("atom_steps_per_s") for _, s, _ in runs]),
+               "fibre_steps_per_s": _median([s.get("fibre_steps_per_s") for _, s, _ in runs]),
+               "peak_memory_mb": _median([s.get("peak_memory_mb") for _, s, _ in runs]),
+               "count": _median([s.get("n_fibres") for _, s, _ in runs]), "limits": [0.0, 0.0],
+               "values": {k: [s[k] for _, s in settled] for k in MEASURES}}
+        for k in MEASURES:
+            v = row["values"][k]
+            row[k] = statistics.mean(v) if v else math.nan
+            row[k + "_ci95"] = ci95_half(v)
+            row[k + "_sd"] = statistics.stdev(v) if len(v) > 1 else math.nan
+        refs = [r for r in rows if r["point"] == r["finest"] and r["model"] == peer.model]
+        ref = next((r for r in refs if r["limits"] == [0.0, 0.0]), refs[0] if refs else None)
+        row["finest"], row["paired_seeds"] = (ref["point"] if ref else None), 0
+        for k in MEASURES:
+            row[f"err_{k}"], row[f"err_{k}_ci95"] = welch_error(row["values"][k], ref["values"][k] if ref else [])
+        row["within_scatter"] = bool(ref and settled and all(
+            math.isfinite(row[f"err_{k}"]) and abs(row[f"err_{k}"]) <= ref[k + "_sd"] for k in MEASURES))
+        row["differs"] = [k for k in MEASURES if math.isfinite(row[f"err_{k}"]) and math.isfinite(row[f"err_{k}_ci95"])
+                          and abs(row[f"err_{k}"]) > row[f"err_{k}_ci95"]]
+        out.append(row)
+    return out
+
+
+def against_peers(rows: list[dict], peers: list[dict]) -> list[dict]:
+    """Each peer beside each fibreflow point of its fibre model: the peer's time to rest over the point's
+    (above 1: fibreflow is faster), in calibrations of each run's own sitting where both have them, and
+    on which measures the point's mean error is no larger than the peer's (the issue's "at equal or
+    better accuracy")."""
+    out = []
+    for p in peers:
+        for r in rows:
+            if r["model"] != p["model"]:
+                continue
+            ratio = (p["wall_calibrated"] / r["wall_calibrated"]
+                     if math.isfinite(p["wall_calibrated"]) and math.isfinite(r["wall_calibrated"]) else math.nan)
+            out.append({"peer": p["point"], "point": r["point"], "engine": r["engine"], "time_ratio_calibrated": ratio,
+                        "time_ratio_s": p["wall_time_s"] / r["wall_time_s"], "point_within_scatter": r["within_scatter"],
+                        "peer_within_scatter": p["within_scatter"],
+                        "no_larger_error": [k for k in MEASURES if math.isfinite(r[f"err_{k}"])
+                                            and math.isfinite(p[f"err_{k}"]) and abs(r[f"err_{k}"]) <= abs(p[f"err_{k}"])]})
+    return out
+
+
 def _f(v, digits=3):
     return f"{v:.{digits}f}" if isinstance(v, (int, float)) and math.isfinite(v) else "-"
+
+
+def _g(v) -> str:
+    return f"{v:.3g}" if isinstance(v, (int, float)) and math.isfinite(v) else "-"
+
+
+def _line(r: dict) -> str:
+    """A point's (or a peer's) row of bench.md's table."""
+    return (f"| {r['point']} | {r['engine']} | {r['settled']}/{r['runs']} | {_g(r['timestep_s'])} | "
+            f"{_f(r['wall_time_s'], 1)} | {_f(r['wall_calibrated'], 1)} | {_f(r['steps'], 0)} | "
+            f"{_g(r['atom_steps_per_s'])} | {_f(r['peak_memory_mb'], 0)} | "
+            f"{_f(r['vf_sensor'])} ± {_f(r['vf_sensor_ci95'])} | {_f(r['vf_bed'])} ± {_f(r['vf_bed_ci95'])} | "
+            f"{_f(r['s2'], 2)} ± {_f(r['s2_ci95'], 2)} | {r['finest'] or '-'} | "
+            f"{_f(r['err_vf_sensor'])} ± {_f(r['err_vf_sensor_ci95'])} | "
+            f"{_f(r['err_vf_bed'])} ± {_f(r['err_vf_bed_ci95'])} | "
+            f"{_f(r['err_s2'], 2)} ± {_f(r['err_s2_ci95'], 2)} | {'yes' if r['within_scatter'] else 'no'} | "
+            f"{', '.join(NAMES[k] for k in r['differs']) or '-'} |")
+
+
+TABLE_HEAD = ["| point | engine | settled | step (s) | wall (s) | wall / calibration | steps | atom-steps/s | "
+              "peak MB | vf sensor | vf bed | S | against | error vf sensor | error vf bed | error S | within scatter | "
+              "error resolved (95%) |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+
+
+def _peer_lines(peers: list[dict], versus: list[dict], declared: list[dict]) -> list[str]:
+    """bench.md's section on the peers: their rows, the wall-time ratios beside fibreflow's points,
+    and the declared peers that have no runs here and why."""
+    from .peers import KNOWN, missing
+
+    lines = ["", "## Peers", ""]
+    absent = [(p, missing(KNOWN[p["name"]])) for p in declared if p["name"] not in {q["engine"] for q in peers}]
+    if peers:
+        lines += ["Each peer pours the scene of the point named (`[[peer]]` in the bench file; its deck under "
+                  "`benchmarks/peers/`, what it cannot express in `peers/<name>/report.md`), on the bench's seeds; "
+                  "its final state is analysed by fibreflow. Its seeds place fibres its own way, so its error is a "
+                  "difference of means against its finest (Welch's 95% interval), not paired; packing and S are over "
+                  "its runs that settled, times over all that ended.", "", *TABLE_HEAD,
+                  *[_line(p) for p in peers], "",
+                  "Beside fibreflow's points of the same fibre model: the peer's time to rest over the point's (above 1, "
+                  "fibreflow is faster), in calibrations of each run's own sitting (in seconds in brackets), and the "
+                  "measures on which the point's mean error is no larger than the peer's.", "",
+                  "| peer | point | engine | peer time / point time | point within scatter | point's error no larger on |",
+                  "|---|---|---|---|---|---|"]
+        for v in versus:
+            lines.append(f"| {v['peer']} | {v['point']} | {v['engine']} | {_f(v['time_ratio_calibrated'], 2)} "
+                         f"({_f(v['time_ratio_s'], 2)}) | {'yes' if v['point_within_scatter'] else 'no'} | "
+                         f"{', '.join(NAMES[k] for k in v['no_larger_error']) or 'none'} |")
+        for p in peers:
+            if p["settled"] < p["runs"]:
+                lines += ["", f"{p['point']}: {p['runs'] - p['settled']} of its {p['runs']} runs stopped at max_time "
+                             "before rest (their beds are left out of its packing and S)."]
+    lines += [""] if absent else []
+    for p, why in absent:
+        lines.append(f"- {KNOWN[p['name']].title} (given the scene of {p['case']!r}): no runs here"
+                     + (f"; {why}" if why else f"; run `fibreflow bench` without `--case`, or with `--peer {p['name']}`"))
+    return lines
 
 
 def report(bench_dir: Path, calib: tuple[float, float] | None, file: str) -> Path:
@@ -192,7 +331,8 @@ def report(bench_dir: Path, calib: tuple[float, float] | None, file: str) -> Pat
     unit = statistics.mean(now) if now else math.nan
     sittings = read_sittings(bench_dir)
     units = sitting_units(sittings)
-    rows = points(bench_dir, unit, units)
+    sw = load_sweep(bench_dir / "sweep.toml")
+    rows = points(bench_dir, unit, units, sw)
     cal = sorted(units.values())
     unrecorded = sum(r["runs_calibrated_now"] for r in rows)
     how = (f"{len(sittings)} sitting(s) ran the points; each run's time is also given in units of the calibration "
@@ -206,21 +346,8 @@ def report(bench_dir: Path, calib: tuple[float, float] | None, file: str) -> Pat
              f"`fibreflow bench {file}`; each point's runs on the same seeds; error = the seed-by-seed "
              "difference from the finest point of the same fibre model and angular-velocity limit (column `against`; the first finest of the model where none has the point's limit) (mean ± 95%); times are medians over "
              f"the point's runs; {how}.", "",
-             "| point | engine | settled | step (s) | wall (s) | wall / calibration | steps | atom-steps/s | "
-             "peak MB | vf sensor | vf bed | S | against | error vf sensor | error vf bed | error S | within scatter | "
-             "error resolved (95%) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        lines.append(
-            f"| {r['point']} | {r['engine']} | {r['settled']}/{r['runs']} | {r['timestep_s']:.3g} | "
-            f"{_f(r['wall_time_s'], 1)} | {_f(r['wall_calibrated'], 1)} | {_f(r['steps'], 0)} | "
-            f"{r['atom_steps_per_s']:.3g} | {_f(r['peak_memory_mb'], 0)} | "
-            f"{_f(r['vf_sensor'])} ± {_f(r['vf_sensor_ci95'])} | {_f(r['vf_bed'])} ± {_f(r['vf_bed_ci95'])} | "
-            f"{_f(r['s2'], 2)} ± {_f(r['s2_ci95'], 2)} | {r['finest'] or '-'} | "
-            f"{_f(r['err_vf_sensor'])} ± {_f(r['err_vf_sensor_ci95'])} | "
-            f"{_f(r['err_vf_bed'])} ± {_f(r['err_vf_bed_ci95'])} | "
-            f"{_f(r['err_s2'], 2)} ± {_f(r['err_s2_ci95'], 2)} | {'yes' if r['within_scatter'] else 'no'} | "
-            f"{', '.join(NAMES[k] for k in r['differs']) or '-'} |")
+             *TABLE_HEAD]
+    lines += [_line(r) for r in rows]
     lines += ["", "Within scatter: the mean errors of the sensor-cell packing, the whole bed's packing and S "
               "each no larger than its finest point's run-to-run standard deviation of that measure over its seeds. "
               "Error resolved: the measures whose seed-by-seed error has a 95% interval that excludes zero.", ""]
@@ -229,16 +356,22 @@ def report(bench_dir: Path, calib: tuple[float, float] | None, file: str) -> Pat
             best = cheapest(rows, eng, model)
             lines.append(f"- Cheapest {eng} point within the scatter ({model}): "
                          + (f"**{best['point']}**, {_f(best['wall_time_s'], 1)} s" if best else "none"))
-    fig = _plot(bench_dir, rows)
+    declared = sw.peers
+    peers = peer_points(bench_dir, rows, declared)
+    versus = against_peers(rows, peers)
+    if peers or declared:
+        lines += _peer_lines(peers, versus, declared)
+    fig = _plot(bench_dir, rows, peers)
     lines += ["", f"![speed against error]({fig.name})"]
     rd.atomic_write(bench_dir / "bench.md", "\n".join(lines) + "\n")
     rd.atomic_write(bench_dir / "bench.json", json.dumps(
-        {"calibration_s": {"before": before, "after": after}, "sittings": sittings, "points": rows},
+        {"calibration_s": {"before": before, "after": after}, "sittings": sittings, "points": rows,
+         "peers": peers, "against_peers": versus},
         indent=1, default=str) + "\n")
     return bench_dir / "bench.md"
 
 
-def _plot(bench_dir: Path, rows: list[dict]) -> Path:
+def _plot(bench_dir: Path, rows: list[dict], peers: list[dict] = ()) -> Path:
     """Wall time against the signed sensor-cell packing error (mean ± 95%), one panel per fibre
     model, each finest point's run-to-run standard deviation shaded; a marker filled when its point is
     within the scatter of its own finest on all three measures (bench.md's rule), hollow otherwise;
@@ -249,7 +382,7 @@ def _plot(bench_dir: Path, rows: list[dict]) -> Path:
     import matplotlib.pyplot as plt
     from matplotlib.ticker import LogLocator, ScalarFormatter
 
-    shown = [r for r in rows if math.isfinite(r["wall_time_s"])]
+    shown = [r for r in [*rows, *peers] if math.isfinite(r["wall_time_s"])]
     models = sorted({r["model"] for r in shown}) or ["flexible"]
     fig, axes = plt.subplots(1, len(models), figsize=(5.2 * len(models) + 2.6, 5.4), squeeze=False)
     names = []
@@ -262,8 +395,10 @@ def _plot(bench_dir: Path, rows: list[dict]) -> Path:
                                      ("", "//", "\\\\")):
             ax.axhspan(-ref["vf_sensor_sd"], ref["vf_sensor_sd"], facecolor=shade, edgecolor="0.6", hatch=hatch,
                        lw=0, label=f"{ref['point']}: run-to-run s.d.")
-        for eng, marker, colour in (("lammps", "o", "tab:blue"), ("reference", "s", "tab:orange")):
-            er = [r for r in rs if r["engine"] == eng]
+        for eng, marker, colour in (("lammps", "o", "tab:blue"), ("reference", "s", "tab:orange"),
+                                    ("liggghts", "^", "tab:green"), ("yade", "D", "tab:purple")):
+            # a peer none of whose runs settled has no error to place
+            er = [r for r in rs if r["engine"] == eng and (eng in ("lammps", "reference") or math.isfinite(r["err_vf_sensor"]))]
             if not er:
                 continue
             x = [r["wall_time_s"] for r in er]
@@ -299,27 +434,44 @@ def _plot(bench_dir: Path, rows: list[dict]) -> Path:
 
 
 def bench(file: Path, out: Path, jobs: int = 1, ranks: int = 1, log=print, seeds: list[int] | None = None,
-          run: bool = True, cases: list[str] | None = None) -> Path:
-    """Calibrate, run every point (resumable: finished runs are kept), calibrate again, report.
-    ``seeds``, ``cases``: only these of the bench's seeds and points (case labels) now (the others
-    later, into the same directory); the report covers every run that has finished. ``run=False``: run nothing, only calibrate and write
-    the report over the runs that have finished (a bench built over several sittings)."""
+          run: bool = True, cases: list[str] | None = None, peers: list[str] | None = None) -> Path:
+    """Calibrate, run every point (resumable: finished runs are kept), then the peers, calibrate again,
+    report. ``seeds``, ``cases``: only these of the bench's seeds and points (case labels) now (the
+    others later, into the same directory); the report covers every run that has finished.
+    ``peers``: the bench file's peers to run now, those installed (None: all of them, or none when
+    ``cases`` is given; [] none). ``run=False``: run nothing, only calibrate and write the report over
+    the runs that have finished (a bench built over several sittings)."""
+    from .peers import KNOWN, missing, run_peer
     from .sweep import SweepError, subset
 
     sw = load_sweep(file)
     if not any(c.startswith(FINEST) for c in sw.cases):
         raise SweepError(f"{file}: a bench file needs a case labelled {FINEST!r} (the reference of the error)")
     todo = subset(sw, None, seeds, cases)  # all of it when neither is given
+    declared = {p["name"]: p for p in sw.peers}
+    bad = [p for p in peers or [] if p not in declared]
+    if bad:
+        raise SweepError(f"{file}: --peer {', '.join(bad)}: allowed: the bench file's peers "
+                         f"({', '.join(declared) or 'it declares none: [[peer]]'})")
+    chosen = [declared[p] for p in (peers if peers is not None else ([] if cases else list(declared)))]
     before = calibrate()
     log(f"calibration scene: {before:.2f} s")
     bench_dir = run_dir(out, sw, sw.runs[0]).parent
     if not run:
         if not (bench_dir / "sweep.toml").exists():  # the copy the first sitting's runs left
             raise SweepError(f"{bench_dir}: no bench directory to report on; run `fibreflow bench {file}` first")
+        write_sweep_copy(sw, out)  # the file as given now: points or peers added since the last sitting
         return report(bench_dir, (before, math.nan), str(file))
     started, done_before, after = _now(), finished_runs(bench_dir), math.nan
     try:
         run_pool(todo, out, jobs=jobs, ranks=ranks, log=log)
+        for p in chosen:  # after the points: each peer on the scene of its case, the bench's seeds
+            why = missing(KNOWN[p["name"]])
+            if why:
+                log(f"peer {p['name']}: not run: {why}")
+                continue
+            scene = next(r.scene for r in sw.runs if r.case == p["case"])
+            run_peer(KNOWN[p["name"]], scene, seeds or sw.seeds, bench_dir, jobs=jobs, log=log)
         after = calibrate()
     finally:  # interrupted too: the runs it finished keep this sitting's calibration
         record_sitting(bench_dir, started, before, after, finished_runs(bench_dir) - done_before)

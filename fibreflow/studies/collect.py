@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import rundir as rd
+from .peers import CALIBRATION, PEERS_DIR
 from .pool import SWEEP_FILE, run_dir, state_of
 from .sweep import ci95_half, load_sweep
 
@@ -203,6 +204,10 @@ def write_csv(path: Path, rows: list[dict]) -> None:
 KEEP_TOP = ("sweep.toml", "base_scene.toml", "runs.csv", "cases.csv", "pairs.csv", "report.md",
             "bench.md", "bench.json", "sittings.json")  # a bench directory: a sweep directory with its own report
 KEEP_RUN = ("scene.toml", "summary.json")
+#: of a bench's peer (peers/<name>/): its scene and report; of each of its runs, also its sitting's
+#: calibration and the deck's inputs by which the peer's script knows a finished run
+KEEP_PEER = ("scene.toml", "report.md")
+KEEP_PEER_RUN = (*KEEP_RUN, CALIBRATION, "in.liggghts", "params.json")
 #: a kept run's orientation histogram (from results.h5, which is not kept): what compare's plots need
 KEPT_HISTOGRAM = "orientation.csv"
 
@@ -225,18 +230,37 @@ def keep(sweep_dir: Path, dest: Path) -> int:
         n += 1
     # the runs that ended (a summary: done or failed); one not run or cut short has nothing to read
     for d in sorted(p for p in sweep_dir.iterdir() if p.is_dir() and (p / rd.SUMMARY).is_file()):
-        for name in KEEP_RUN:
-            if (d / name).is_file():
-                (dest / d.name).mkdir(exist_ok=True)
-                shutil.copyfile(d / name, dest / d.name / name)
+        n += _keep_run(d, dest / d.name, KEEP_RUN)
+    # a bench's peers (studies/peers.py): each one's scene and report, and its runs with the files by
+    # which its deck knows a finished run (so that a bench put back from dest does not rerun them)
+    for pd in sorted(p for p in (sweep_dir / PEERS_DIR).glob("*") if p.is_dir()):
+        for name in KEEP_PEER:
+            if (pd / name).is_file():
+                (dest / PEERS_DIR / pd.name).mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(pd / name, dest / PEERS_DIR / pd.name / name)
                 n += 1
-        hist = read_histogram(d)
-        if hist is not None and (dest / d.name).is_dir():
-            edges, density = hist
-            rows = ["lower_deg,upper_deg,density_per_deg"] + [f"{a:.6g},{b:.6g},{h:.8g}" for a, b, h in
-                                                                zip(edges[:-1], edges[1:], density)]
-            rd.atomic_write(dest / d.name / KEPT_HISTOGRAM, "\n".join(rows) + "\n")
+        for d in sorted(p for p in pd.iterdir() if p.is_dir() and (p / rd.SUMMARY).is_file()):
+            n += _keep_run(d, dest / PEERS_DIR / pd.name / d.name, KEEP_PEER_RUN)
+    return n
+
+
+def _keep_run(d: Path, dest: Path, names: tuple[str, ...]) -> int:
+    """Copy a run's files ``names`` (those it has) and its orientation histogram into ``dest``."""
+    import shutil
+
+    n = 0
+    for name in names:
+        if (d / name).is_file():
+            dest.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(d / name, dest / name)
             n += 1
+    hist = read_histogram(d)
+    if hist is not None and dest.is_dir():
+        edges, density = hist
+        rows = ["lower_deg,upper_deg,density_per_deg"] + [f"{a:.6g},{b:.6g},{h:.8g}" for a, b, h in
+                                                            zip(edges[:-1], edges[1:], density)]
+        rd.atomic_write(dest / KEPT_HISTOGRAM, "\n".join(rows) + "\n")
+        n += 1
     return n
 
 

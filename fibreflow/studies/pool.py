@@ -69,17 +69,23 @@ def run_order(sweep: Sweep, todo: list) -> list:
     return sorted(todo, key=key)
 
 
-def prepare(sweep: Sweep, out: Path) -> list[tuple[object, Path]]:
-    """Each run's directory with its resolved scene (a directory already holding another scene is
-    refused by ``fibreflow run``, which names it)."""
-    base = Path(out) / sweep.name
-    base.mkdir(parents=True, exist_ok=True)
+def write_sweep_copy(sweep: Sweep, out: Path) -> Path:
+    """The sweep file as run, its base scene beside it, in the sweep's directory: the directory is a
+    study of its own. Returns the directory."""
     import re
 
-    # the sweep file as run, its base scene beside it: the directory is a study of its own
+    base = Path(out) / sweep.name
+    base.mkdir(parents=True, exist_ok=True)
     text = re.sub(r'(?m)^base\s*=.*$', 'base = "base_scene.toml"', Path(sweep.path).read_text())
     rd.atomic_write(base / SWEEP_FILE, text)
     shutil.copyfile(sweep.base, base / "base_scene.toml")
+    return base
+
+
+def prepare(sweep: Sweep, out: Path) -> list[tuple[object, Path]]:
+    """Each run's directory with its resolved scene (a directory already holding another scene is
+    refused by ``fibreflow run``, which names it)."""
+    write_sweep_copy(sweep, out)
     dirs = []
     for r in sweep.runs:
         d = run_dir(out, sweep, r)

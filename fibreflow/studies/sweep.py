@@ -39,7 +39,7 @@ class SweepError(FibreflowError):
     """A sweep file's key or value is wrong; the message names it and what is allowed."""
 
 
-TOP_KEYS = {"name", "base", "seeds", "engines", "set", "grid", "zip", "case", "description"}
+TOP_KEYS = {"name", "base", "seeds", "engines", "set", "grid", "zip", "case", "description", "peer"}
 
 
 @dataclass
@@ -64,6 +64,8 @@ class Sweep:
     engines: list[str]
     description: str
     runs: list[Run]
+    #: a bench file's peers (``[[peer]]``: name, the case whose scene it pours); a sweep ignores them
+    peers: list[dict] = field(default_factory=list)
 
     @property
     def cases(self) -> list[str]:
@@ -205,7 +207,37 @@ def load_sweep(path: str | Path) -> Sweep:
         dup = sorted({d for d in dirs if dirs.count(d) > 1})[:3]
         raise SweepError(f"{path}: cases whose directory names coincide ({', '.join(dup)}); allowed: labels that "
                          "differ in their first 48 characters")
-    return Sweep(name, path, base, seeds, all_engines, str(raw.get("description", "")), runs)
+    peers = _peers(path, raw.get("peer", []), runs)
+    return Sweep(name, path, base, seeds, all_engines, str(raw.get("description", "")), runs, peers)
+
+
+def _peers(path: Path, raw, runs: list[Run]) -> list[dict]:
+    """A bench file's ``[[peer]]`` tables, checked: a peer the bench knows (studies/peers.py), given the
+    scene of one of the file's cases, of the fibre model the peer pours."""
+    from .peers import KNOWN
+
+    if not isinstance(raw, list) or not all(isinstance(p, dict) for p in raw):
+        raise SweepError(f"{path}: peer must be an array of tables ([[peer]] with name and case)")
+    labels = list(dict.fromkeys(r.case for r in runs))
+    out = []
+    for p in raw:
+        extra = sorted(set(p) - {"name", "case"})
+        if extra:
+            raise SweepError(f"{path}: [[peer]] {shown(extra[0])!r} is not a peer key; known: case, name")
+        name, case = p.get("name"), p.get("case")
+        if name not in KNOWN:
+            raise SweepError(f"{path}: [[peer]] name = {shown(repr(name))}: allowed: " + ", ".join(map(repr, KNOWN)))
+        if case not in labels:
+            raise SweepError(f"{path}: [[peer]] {name}: case = {shown(repr(case))}: allowed: a case label of the "
+                             "file (" + ", ".join(map(repr, labels)) + ")")
+        model = next(r.scene for r in runs if r.case == case)["fibre"]["model"]
+        if model != KNOWN[name].model:
+            raise SweepError(f"{path}: [[peer]] {name}: case {case!r} has {model} fibres; allowed: a case of "
+                             f"{KNOWN[name].model} fibres (the model {name} pours)")
+        if any(q["name"] == name for q in out):
+            raise SweepError(f"{path}: [[peer]] {name} is given twice; allowed: each peer once")
+        out.append({"name": name, "case": case})
+    return out
 
 
 def ci95_half(values: list[float]) -> float:
@@ -234,4 +266,5 @@ def subset(sweep: Sweep, engines: list[str] | None = None, seeds: list[int] | No
                              f"the sweep's {names} ({', '.join(map(str, allowed))})")
     runs = [r for r in sweep.runs if (not engines or r.engine in engines) and (not seeds or r.seed in seeds)
             and (not cases or r.case in cases)]
-    return Sweep(sweep.name, sweep.path, sweep.base, sweep.seeds, sweep.engines, sweep.description, runs)
+    return Sweep(sweep.name, sweep.path, sweep.base, sweep.seeds, sweep.engines, sweep.description, runs,
+                 sweep.peers)
