@@ -823,6 +823,8 @@ def test_the_bench_runs_its_peers_after_the_points_when_installed(tmp_path, monk
     B.bench(f, tmp_path / "out", log=said.append)
     assert ran == ["points", ("liggghts", "rigid", 5, [1, 2])]
     assert "peer yade: not run: not installed (`apt`)" in said
+    # no point finished in that sitting: none is recorded (its calibration would time nothing of the table)
+    assert B.read_sittings(tmp_path / "out" / "sw") == []
     ran.clear()
     B.bench(f, tmp_path / "out", cases=["finest"], seeds=[2], log=said.append)
     assert ran == ["points"]

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import re
+import resource
 import shutil
 import subprocess
 import sys
@@ -101,8 +102,12 @@ def to_fibreflow(out: Path, scene, values: dict, steps: int, wall: float, status
     nf = len(xyz)
     R, d = values["R"], scene["fibre"]["diameter"]
     box = [[-R - d, R + d], [-R - d, R + d], [-2 * d, values["top"]]]
+    # LIGGGHTS integrates the clumps' spheres: its atom-steps, as fibreflow's LAMMPS chain counts them
+    extra = {"atom_steps_per_s": nf * n * steps / wall}
+    if (out / "peak_memory_mb").exists():  # measured when the run was made (not for runs made before)
+        extra["peak_memory_mb"] = float((out / "peak_memory_mb").read_text())
     return as_run_dir(out, scene, "liggghts", steps, box, np.arange(1, nf + 1), np.ones(nf), xyz.mean(axis=1),
-                      ends_a, ends_b, vel.mean(axis=1), values["dt"], steps * values["dt"], wall, status)
+                      ends_a, ends_b, vel.mean(axis=1), values["dt"], steps * values["dt"], wall, status, extra)
 
 
 def run(scene, out: Path, seed: int, count: int) -> dict:
@@ -126,6 +131,9 @@ def run(scene, out: Path, seed: int, count: int) -> dict:
                        capture_output=True, text=True)
     wall = time.perf_counter() - t0
     (out / "wall_time_s").write_text(f"{wall!r}\n")
+    # LIGGGHTS's peak resident memory (Linux reports KiB): this process's only child when it runs one
+    # seed, as the bench runs it (with several seeds, the largest of them so far)
+    (out / "peak_memory_mb").write_text(f"{resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0!r}\n")
     m = re.search(r"FIBREFLOW_END step (\d+) atoms (\d+) vmax (\S+) ke_per_fibre (\S+) quiet (\d+)", p.stdout)
     if p.returncode or not m:
         raise RuntimeError(f"liggghts failed (exit {p.returncode}): {p.stdout[-800:]}{p.stderr[-400:]}")

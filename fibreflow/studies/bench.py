@@ -474,5 +474,7 @@ def bench(file: Path, out: Path, jobs: int = 1, ranks: int = 1, log=print, seeds
             run_peer(KNOWN[p["name"]], scene, seeds or sw.seeds, bench_dir, jobs=jobs, log=log)
         after = calibrate()
     finally:  # interrupted too: the runs it finished keep this sitting's calibration
-        record_sitting(bench_dir, started, before, after, finished_runs(bench_dir) - done_before)
+        finished = finished_runs(bench_dir) - done_before
+        if finished:  # a sitting that finished no point (only peers, or cut short) times nothing of the table
+            record_sitting(bench_dir, started, before, after, finished)
     return report(bench_dir, (before, after), str(file))
