@@ -709,14 +709,17 @@ def test_a_bench_files_peers_are_checked_before_anything_runs(tmp_path):
     else is refused with the key and what is allowed."""
     from fibreflow.studies.sweep import SweepError
 
-    cases = '[[case]]\nlabel = "finest"\n[[case]]\nlabel = "rigid"\n"fibre.model" = "rigid"\n'
+    cases = ('[set]\n"pour.fill" = "stream"\n[[case]]\nlabel = "finest"\n[[case]]\nlabel = "rigid"\n"fibre.model" = "rigid"\n'
+             '[[case]]\nlabel = "rigid layers"\n"fibre.model" = "rigid"\n"pour.fill" = "layers"\n')
     sw = load_sweep(sweep_file(tmp_path, cases + '[[peer]]\nname = "liggghts"\ncase = "rigid"\n'))
     assert sw.peers == [{"name": "liggghts", "case": "rigid"}]
     for peer, match in (('name = "ansys"\ncase = "rigid"', r"name = 'ansys': allowed: 'liggghts', 'yade'"),
-                        ('name = "liggghts"\ncase = "fine"', r"case = 'fine': allowed: a case label of the file \('finest', 'rigid'\)"),
+                        ('name = "liggghts"\ncase = "fine"', r"case = 'fine': allowed: a case label of the file \('finest', 'rigid', 'rigid layers'\)"),
                         ('name = "liggghts"\ncase = "finest"', "case 'finest' has flexible fibres; allowed: a case of rigid"),
                         ('name = "yade"\ncase = "rigid"', "case 'rigid' has rigid fibres; allowed: a case of flexible"),
-                        ('name = "yade"\ncase = "finest"\nseeds = [1]', "'seeds' is not a peer key; known: case, name")):
+                        ('name = "yade"\ncase = "finest"\nseeds = [1]', "'seeds' is not a peer key; known: case, name"),
+                        ('name = "liggghts"\ncase = "rigid layers"', "case 'rigid layers' has pour.fill = 'layers'; "
+                                                                       "allowed: a case of pour.fill = 'stream'")):
         with pytest.raises(SweepError, match=match):
             load_sweep(sweep_file(tmp_path, cases + "[[peer]]\n" + peer + "\n"))
     with pytest.raises(SweepError, match="liggghts is given twice"):
@@ -731,7 +734,7 @@ def _bench_with_a_peer(tmp_path):
 
     lim = '"run.omega_limit_fill" = 12.5\n"run.omega_limit_settle" = 0.6\n'
     none = '"run.omega_limit_fill" = 0.0\n"run.omega_limit_settle" = 0.0\n'
-    sw = load_sweep(sweep_file(tmp_path, 'seeds = [1, 2, 3]\n"set" = {"fibre.model" = "rigid"}\n'
+    sw = load_sweep(sweep_file(tmp_path, 'seeds = [1, 2, 3]\n"set" = {"fibre.model" = "rigid", "pour.fill" = "stream"}\n'
                                          '[[case]]\nlabel = "finest rigid"\n' + lim +
                                          '[[case]]\nlabel = "finest rigid no limit"\n' + none +
                                          '[[case]]\nlabel = "coarse no limit"\n' + none +
@@ -810,7 +813,7 @@ def test_the_bench_runs_its_peers_after_the_points_when_installed(tmp_path, monk
     from fibreflow.studies import peers as P
     from fibreflow.studies.sweep import SweepError
 
-    f = sweep_file(tmp_path, 'seeds = [1, 2]\n[[case]]\nlabel = "finest"\n[[case]]\nlabel = "rigid"\n'
+    f = sweep_file(tmp_path, 'seeds = [1, 2]\n[set]\n"pour.fill" = "stream"\n[[case]]\nlabel = "finest"\n[[case]]\nlabel = "rigid"\n'
                              '"fibre.model" = "rigid"\n"pour.count" = 5\n[[peer]]\nname = "liggghts"\ncase = "rigid"\n'
                              '[[peer]]\nname = "yade"\ncase = "finest"\n')
     ran, said = [], []

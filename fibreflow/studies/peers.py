@@ -30,6 +30,7 @@ class Peer:
     script: str       # its deck's driver, relative to a source checkout's top
     model: str        # the fibre model it can pour ("rigid" or "flexible")
     install: str      # how to install it on Debian
+    fill: str = "stream"  # the fill its deck follows (LIGGGHTS inserts at the stream's rate, Yade follows its plan)
 
 
 KNOWN = {

@@ -230,10 +230,14 @@ def _peers(path: Path, raw, runs: list[Run]) -> list[dict]:
         if case not in labels:
             raise SweepError(f"{path}: [[peer]] {name}: case = {shown(repr(case))}: allowed: a case label of the "
                              "file (" + ", ".join(map(repr, labels)) + ")")
-        model = next(r.scene for r in runs if r.case == case)["fibre"]["model"]
+        scene = next(r.scene for r in runs if r.case == case)
+        model, fill = scene["fibre"]["model"], scene["pour"]["fill"]
         if model != KNOWN[name].model:
             raise SweepError(f"{path}: [[peer]] {name}: case {case!r} has {model} fibres; allowed: a case of "
                              f"{KNOWN[name].model} fibres (the model {name} pours)")
+        if fill != KNOWN[name].fill:
+            raise SweepError(f"{path}: [[peer]] {name}: case {case!r} has pour.fill = {fill!r}; allowed: a case "
+                             f"of pour.fill = {KNOWN[name].fill!r} (the fill {name}'s deck follows)")
         if any(q["name"] == name for q in out):
             raise SweepError(f"{path}: [[peer]] {name} is given twice; allowed: each peer once")
         out.append({"name": name, "case": case})
