@@ -73,3 +73,10 @@ def emit(text: str, report: str | None) -> None:
     print(text)
     if report:
         Path(report).write_text(text + "\n")
+
+
+def write_figures(path: str | Path, figures: dict) -> None:
+    """A script's figures as JSON (``--json``), for ``fibreflow bench`` to put in its own report."""
+    from fibreflow import rundir as rd
+
+    rd.write_json(Path(path), figures)

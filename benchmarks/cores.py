@@ -6,7 +6,7 @@ reference engine's two runs must give the same final state to the bit (docs/refe
 "Threads"); LAMMPS's differ with the rank count (its sums run in another order).
 
     .venv/bin/python benchmarks/cores.py [--engine reference|lammps ...] [--scene FILE] [--count N]
-        [--max-time T] [--repeats N] [--out DIR] [--report FILE]
+        [--max-time T] [--repeats N] [--out DIR] [--report FILE] [--json FILE]
 
 --max-time cuts each run at T simulated seconds (the fill may be partial): a speed-up over the
 first T seconds of the pour, stated as such. Without it every run goes to rest.
@@ -18,7 +18,7 @@ import hashlib
 import statistics
 from pathlib import Path
 
-from _study import emit
+from _study import emit, write_figures
 
 from fibreflow.run import run_scene
 from fibreflow.scene import load_scene, resolve
@@ -37,6 +37,7 @@ def main() -> None:
     a.add_argument("--repeats", type=int, default=1)
     a.add_argument("--out", default="runs/out/bench_cores")
     a.add_argument("--report")
+    a.add_argument("--json", help="also write the figures here (fibreflow bench reads them: docs/bench.md)")
     args = a.parse_args()
     engines = args.engine or ["reference"]
     base = load_scene(args.scene).to_dict()
@@ -66,6 +67,7 @@ def main() -> None:
            "alternating 1 and 2; wall time of `fibreflow run` (the pour, its fill and the analysis).", "",
            "| engine | cores as | median wall time on 1 (s) | on 2 (s) | speed-up | steps (1 / 2) | same final state |",
            "|---|---|---|---|---|---|---|"]
+    figures = {"scene": what, "repeats": args.repeats, "engines": {}}
     for eng in engines:
         one, two = rows[(eng, 1)], rows[(eng, 2)]
         m1 = statistics.median(s["wall_time_s"] for s in one)
@@ -74,8 +76,14 @@ def main() -> None:
                 for r in range(args.repeats)}
         out.append(f"| {eng} | {'MPI ranks' if eng == 'lammps' else 'threads'} | {m1:.1f} | {m2:.1f} | "
                    f"{m1 / m2:.2f}x | {one[0]['steps']} / {two[0]['steps']} | {'yes' if len(same) == 1 else 'no'} |")
+        figures["engines"][eng] = {"cores_as": "MPI ranks" if eng == "lammps" else "threads",
+                                   "wall_1_s": [s["wall_time_s"] for s in one], "wall_2_s": [s["wall_time_s"] for s in two],
+                                   "median_1_s": m1, "median_2_s": m2, "speedup": m1 / m2,
+                                   "steps": [one[0]["steps"], two[0]["steps"]], "same_final_state": len(same) == 1}
     out += ["", "Runs:", "", *lines]
     emit("\n".join(out), args.report)
+    if args.json:
+        write_figures(args.json, figures)
 
 
 if __name__ == "__main__":

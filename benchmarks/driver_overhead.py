@@ -8,7 +8,7 @@ the same ranks, so start-up and the restart read are in both. The overhead is (a
 driver's parts (its steps, checkpoints) are printed beside it.
 
     .venv/bin/python benchmarks/driver_overhead.py [--count 300] [--settle 1.0] [--repeats 3] [--np 1]
-        [--out DIR] [--report FILE]
+        [--out DIR] [--report FILE] [--json FILE]
 """
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ import shutil
 import statistics
 from pathlib import Path
 
-from _study import emit
+from _study import emit, write_figures
 
 from fibreflow import rundir as rd
 from fibreflow.engines.lammps import driver
@@ -37,6 +37,7 @@ def main() -> None:
     a.add_argument("--np", type=int, default=1)
     a.add_argument("--out", default="runs/out/bench_driver_overhead")
     a.add_argument("--report")
+    a.add_argument("--json", help="also write the figures here (fibreflow bench reads them: docs/bench.md)")
     args = a.parse_args()
     raw = load_scene(args.scene).to_dict()
     raw.update(engine="lammps", name="driver_overhead")
@@ -103,6 +104,11 @@ def main() -> None:
            "Driver's parts (s, median): " + ", ".join(
                f"{k} {statistics.median(p.get(k, 0.0) for p in parts):.2f}" for k in sorted({k for p in parts for k in p}))]
     emit("\n".join(out), args.report)
+    if args.json:
+        write_figures(args.json, {"count": args.count, "ranks": args.np, "from_step": state["step"], "steps": steps,
+                                  "settle_s": args.settle, "driven_s": times["driven"],
+                                  "uninterrupted_s": times["uninterrupted"], "median_driven_s": md,
+                                  "median_uninterrupted_s": mu, "overhead": md / mu - 1.0})
 
 
 if __name__ == "__main__":

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from .errors import FibreflowError
 from .scene import SceneError, base_case_toml, load_scene
+from .studies.beside import KNOWN as KNOWN_BESIDE
 from .studies.peers import KNOWN as KNOWN_PEERS
 
 
@@ -217,6 +218,7 @@ def _bench_command(a) -> str:
     words = ["fibreflow", "bench"] + ([str(a.file)] if a.file else []) + (["--quick"] if a.quick else [])
     words += ["--out", str(a.out)] if a.out != "runs/out" else []
     words += [w for p in (a.peer or []) for w in ("--peer", p)] + (["--no-peers"] if a.no_peers else [])
+    words += [w for b in (a.beside or []) for w in ("--beside", b)] + (["--no-beside"] if a.no_beside else [])
     return " ".join(words + _pool_words(a))
 
 
@@ -231,13 +233,15 @@ def _cmd_bench(a) -> int:
         raise SceneError(f"--jobs = {a.jobs}, --np = {a.np}: allowed: integers >= 1")
     if a.peer and a.no_peers:
         raise SceneError("--peer and --no-peers: allowed: one of them")
+    if a.beside and a.no_beside:
+        raise SceneError("--beside and --no-beside: allowed: one of them")
     try:
         seeds = [int(v) for v in a.seeds.split(",")] if a.seeds else None
     except ValueError:
         raise SceneError(f"--seeds = {a.seeds!r}: allowed: seeds of the bench file separated by commas, e.g. 1,2") from None
     try:
         path = bench(file, Path(a.out), jobs=a.jobs, ranks=a.np, seeds=seeds, run=not a.report_only,
-                     cases=a.case, peers=[] if a.no_peers else a.peer)
+                     cases=a.case, peers=[] if a.no_peers else a.peer, beside=[] if a.no_beside else a.beside)
     except KeyboardInterrupt:  # Ctrl-C or kill: as a sweep, its runs have stopped at their checkpoints
         print(f"\ninterrupted; the same command resumes the bench: `{_bench_command(a)}`", file=sys.stderr)
         return 130
@@ -326,6 +330,9 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--peer", action="append", choices=sorted(KNOWN_PEERS), help="only this of the bench file's "
                    "peers now, if installed (repeatable; default: all of them, or none with --case)")
     q.add_argument("--no-peers", action="store_true", help="run none of the bench file's peers")
+    q.add_argument("--beside", action="append", choices=sorted(KNOWN_BESIDE), help="only this of the bench file's "
+                   "measurements beside the points now (repeatable; default: all of them, or none with --case)")
+    q.add_argument("--no-beside", action="store_true", help="make none of the bench file's measurements beside the points")
     q.add_argument("--report-only", action="store_true", help="run nothing: calibrate and write the report over the "
                    "runs that have finished (a bench built over several sittings)")
     q.set_defaults(func=_cmd_bench)

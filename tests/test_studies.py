@@ -737,7 +737,7 @@ def _bench_with_a_peer(tmp_path):
     sw = load_sweep(sweep_file(tmp_path, 'seeds = [1, 2, 3]\n"set" = {"fibre.model" = "rigid", "pour.fill" = "stream"}\n'
                                          '[[case]]\nlabel = "finest rigid"\n' + lim +
                                          '[[case]]\nlabel = "finest rigid no limit"\n' + none +
-                                         '[[case]]\nlabel = "coarse no limit"\n' + none +
+                                         '[[case]]\nlabel = "coarse no limit"\nengine = "lammps"\n' + none +
                                          '[[peer]]\nname = "liggghts"\ncase = "coarse no limit"\n'))
     out = tmp_path / "out"
     prepare(sw, out)
@@ -836,3 +836,103 @@ def test_the_bench_runs_its_peers_after_the_points_when_installed(tmp_path, monk
     assert ran == ["points", ("liggghts", "rigid", 5, [2])]
     with pytest.raises(SweepError, match=r"--peer lammps: allowed: the bench file's peers \(liggghts, yade\)"):
         B.bench(f, tmp_path / "out", peers=["lammps"], log=said.append)
+
+
+def test_a_bench_files_measurements_beside_its_points_are_checked_before_anything_runs(tmp_path):
+    """[[beside]] names a measurement the bench knows, a case of the file on an engine it can take, and
+    only its own options, typed and in range: a bench file runs only these scripts with these options."""
+    from fibreflow.studies.sweep import SweepError
+
+    cases = ('[[case]]\nlabel = "finest"\nengine = "reference"\n[[case]]\nlabel = "chain"\nengine = "lammps"\n')
+    sw = load_sweep(sweep_file(tmp_path, cases + '[[beside]]\nname = "cores"\ncase = "chain"\ncount = 40\n'
+                                                  'max_time = 1\n[[beside]]\nname = "driver_overhead"\ncase = "chain"\n'))
+    assert sw.beside == [{"name": "cores", "case": "chain", "options": {"count": 40, "max_time": 1.0}},
+                         {"name": "driver_overhead", "case": "chain", "options": {}}]
+    for body, match in (('name = "bash"\ncase = "chain"', "name = 'bash': allowed: 'cores', 'driver_overhead'"),
+                        ('name = "cores"\ncase = "x"', r"case = 'x': allowed: a case label of the file \('finest', 'chain'\)"),
+                        ('name = "driver_overhead"\ncase = "finest"', "case 'finest' runs on reference; allowed: a case on lammps"),
+                        ('name = "cores"\ncase = "chain"\nargs = ["-c"]', "'args' is not one of its keys; known: case, name, count"),
+                        ('name = "cores"\ncase = "chain"\ncount = 0', r"count = 0: allowed: an integer in \[1, 100000\]"),
+                        ('name = "cores"\ncase = "chain"\ncount = 2.5', r"count = 2.5: allowed: an integer"),
+                        ('name = "cores"\ncase = "chain"\nmax_time = "1"', "max_time = '1': allowed: a number")):
+        with pytest.raises(SweepError, match=match):
+            load_sweep(sweep_file(tmp_path, cases + "[[beside]]\n" + body + "\n"))
+    with pytest.raises(SweepError, match="cores is given twice"):
+        load_sweep(sweep_file(tmp_path, cases + '[[beside]]\nname = "cores"\ncase = "chain"\n' * 2))
+
+
+def test_a_measurement_beside_the_bench_runs_its_script_with_its_options_and_is_kept(tmp_path, monkeypatch):
+    """run_measure gives the script the case's scene and the typed options (cores: the case's engine
+    too), keeps beside/<name>/ with the script's figures, and does not make it again for the same
+    command; another option makes it anew; a script that fails names its log."""
+    from fibreflow.studies import beside as S
+    from fibreflow.scene import resolve
+
+    script = tmp_path / "top" / "benchmarks" / "cores.py"
+    script.parent.mkdir(parents=True)
+    script.write_text("import json, sys\nargs = sys.argv[1:]\n"
+                      "open(args[args.index('--json') + 1], 'w').write(json.dumps({'argv': args}))\n"
+                      "open(%r, 'a').write('ran\\n')\n" % str(tmp_path / "ran.txt"))
+    monkeypatch.setattr(S, "checkout_file", lambda rel: script if rel == "benchmarks/cores.py" else None)
+    scene = resolve({"name": "b", "scene": "pour", "engine": "lammps", "pour": {"count": 6}})
+    spec = {"name": "cores", "case": "chain", "options": {"count": 40, "max_time": 1.0}}
+    S.run_measure(S.KNOWN["cores"], spec, scene, tmp_path / "bench", log=lambda *a: None)
+    got = S.results(tmp_path / "bench")["cores"]["argv"]
+    assert got[got.index("--count") + 1] == "40" and got[got.index("--max-time") + 1] == "1.0"
+    assert got[got.index("--engine") + 1] == "lammps"
+    assert (tmp_path / "bench" / "beside" / "cores" / "scene.toml").read_text() == scene.to_toml()
+    S.run_measure(S.KNOWN["cores"], spec, scene, tmp_path / "bench", log=lambda *a: None)  # the same: kept
+    assert (tmp_path / "ran.txt").read_text() == "ran\n"
+    S.run_measure(S.KNOWN["cores"], {**spec, "options": {"count": 41}}, scene, tmp_path / "bench", log=lambda *a: None)
+    assert (tmp_path / "ran.txt").read_text() == "ran\nran\n"
+    script.write_text("import sys\nsys.exit(3)\n")
+    with pytest.raises(RuntimeError, match="beside cores: exit 3; see .*beside/cores/log"):
+        S.run_measure(S.KNOWN["cores"], {**spec, "options": {}}, scene, tmp_path / "bench", log=lambda *a: None)
+    assert "cores" not in S.results(tmp_path / "bench")  # no figures left from an older command
+
+
+def test_the_bench_reports_its_measurements_beside_the_points_and_keeps_them(tmp_path, monkeypatch):
+    """The bench makes its [[beside]] measurements after the points and peers (none with --case alone,
+    only those of --beside), and bench.md and bench.json carry their figures; collect --keep keeps them."""
+    from fibreflow.studies import bench as B
+    from fibreflow.studies import beside as S
+    from fibreflow.studies.collect import keep
+    from fibreflow.studies.sweep import SweepError
+
+    bench_dir = _bench_with_a_peer(tmp_path)
+    f = tmp_path / "s.toml"
+    f.write_text(f.read_text() + '[[beside]]\nname = "cores"\ncase = "coarse no limit"\ncount = 12\n'
+                                 '[[beside]]\nname = "driver_overhead"\ncase = "coarse no limit"\n')
+    made = []
+    monkeypatch.setattr(B, "calibrate", lambda: 1.0)
+    monkeypatch.setattr(B, "run_pool", lambda sw, out, **kw: made.append("points"))
+    monkeypatch.setattr(B, "report", lambda d, calib, file: d)
+    monkeypatch.setattr("fibreflow.studies.peers.missing", lambda peer: None)
+    monkeypatch.setattr("fibreflow.studies.peers.run_peer", lambda *a, **k: made.append("peer"))
+    monkeypatch.setattr(S, "missing", lambda m: None)
+    monkeypatch.setattr(S, "run_measure", lambda m, spec, scene, d, log: made.append((m.name, spec["options"])))
+    B.bench(f, tmp_path / "out", log=lambda *a: None)
+    assert made == ["points", "peer", ("cores", {"count": 12}), ("driver_overhead", {})]
+    made.clear()
+    B.bench(f, tmp_path / "out", cases=["coarse no limit"], log=lambda *a: None)
+    assert made == ["points"]
+    made.clear()
+    B.bench(f, tmp_path / "out", cases=["coarse no limit"], beside=["driver_overhead"], log=lambda *a: None)
+    assert made == ["points", ("driver_overhead", {})]
+    with pytest.raises(SweepError, match=r"--beside cores2: allowed: the bench file's measurements"):
+        B.bench(f, tmp_path / "out", beside=["cores2"], log=lambda *a: None)
+    monkeypatch.undo()
+    # figures as the scripts write them (--json)
+    d = bench_dir / "beside"
+    (d / "cores").mkdir(parents=True)
+    (d / "cores" / "result.json").write_text(json.dumps({"scene": "12 flexible fibres", "repeats": 1, "engines": {
+        "lammps": {"cores_as": "MPI ranks", "median_1_s": 90.0, "median_2_s": 60.0, "speedup": 1.5, "steps": [7, 7],
+                   "same_final_state": False, "wall_1_s": [90.0], "wall_2_s": [60.0]}}}))
+    (d / "cores" / "report.md").write_text("# cores\n")
+    (tmp_path / "out" / "sw" / "sweep.toml").write_text(f.read_text().replace('base = "base.toml"', 'base = "base_scene.toml"'))
+    text = B.report(bench_dir, (1.0, 1.0), "s.toml").read_text()
+    assert "## Beside the points" in text and "| lammps | MPI ranks | 90.0 | 60.0 | 1.50x | 7 / 7 | no |" in text
+    assert "- the Python driver's overhead (`driver_overhead`, the scene of 'coarse no limit'): not made here" in text
+    assert json.loads((bench_dir / "bench.json").read_text())["beside"]["cores"]["engines"]["lammps"]["speedup"] == 1.5
+    keep(bench_dir, tmp_path / "kept")
+    assert {p.name for p in (tmp_path / "kept" / "beside" / "cores").iterdir()} == {"result.json", "report.md"}

@@ -320,6 +320,41 @@ def _peer_lines(peers: list[dict], versus: list[dict], declared: list[dict]) -> 
     return lines
 
 
+def _beside_lines(made: dict[str, dict], declared: list[dict]) -> list[str]:
+    """bench.md's section on the measurements beside the points (studies/beside.py): each one's
+    figures as its script measured them in one run, and those declared but not made here."""
+    from .beside import KNOWN, missing
+
+    lines = ["", "## Beside the points", ""]
+    case = {b["name"]: b["case"] for b in declared}
+    c = made.get("cores")
+    if c:
+        lines += [f"One core against two (`benchmarks/cores.py`, `beside/cores/report.md`), the scene of "
+                  f"{case.get('cores', '?')!r}: {c['scene']}; {c['repeats']} repeat(s), 1 and 2 alternating; wall time of "
+                  "`fibreflow run`.", "",
+                  "| engine | cores as | median on 1 (s) | median on 2 (s) | speed-up | steps (1 / 2) | same final state |",
+                  "|---|---|---|---|---|---|---|"]
+        for eng, e in c["engines"].items():
+            lines.append(f"| {eng} | {e['cores_as']} | {_f(e['median_1_s'], 1)} | {_f(e['median_2_s'], 1)} | "
+                         f"{_f(e['speedup'], 2)}x | {e['steps'][0]} / {e['steps'][1]} | "
+                         f"{'yes' if e['same_final_state'] else 'no'} |")
+        lines.append("")
+    o = made.get("driver_overhead")
+    if o:
+        lines += [f"The Python driver's overhead (`benchmarks/driver_overhead.py`, `beside/driver_overhead/report.md`), "
+                  f"the scene of {case.get('driver_overhead', '?')!r} with {o['count']} fibres on {o['ranks']} rank(s): "
+                  f"from the checkpoint at step {o['from_step']} (the fill over), {o['steps']} steps, driven by fibreflow "
+                  f"(median {_f(o['median_driven_s'], 2)} s) against one uninterrupted LAMMPS `run` (median "
+                  f"{_f(o['median_uninterrupted_s'], 2)} s), {len(o['driven_s'])} repeats alternating: "
+                  f"**{100 * o['overhead']:+.1f}%**.", ""]
+    for b in declared:
+        if b["name"] not in made:
+            why = missing(KNOWN[b["name"]])
+            lines.append(f"- {KNOWN[b['name']].title} (`{b['name']}`, the scene of {b['case']!r}): not made here"
+                         + (f"; {why}" if why else f"; run `fibreflow bench` without `--case`, or with `--beside {b['name']}`"))
+    return lines
+
+
 def report(bench_dir: Path, calib: tuple[float, float] | None, file: str) -> Path:
     """bench.md, bench.json and bench.png in the bench directory. ``calib``: this invocation's
     calibration times (before, after; after NaN for ``--report-only``); each run's own time is taken
@@ -361,12 +396,17 @@ def report(bench_dir: Path, calib: tuple[float, float] | None, file: str) -> Pat
     versus = against_peers(rows, peers)
     if peers or declared:
         lines += _peer_lines(peers, versus, declared)
+    from .beside import results as beside_results
+
+    made = beside_results(bench_dir)
+    if made or sw.beside:
+        lines += _beside_lines(made, sw.beside)
     fig = _plot(bench_dir, rows, peers)
     lines += ["", f"![speed against error]({fig.name})"]
     rd.atomic_write(bench_dir / "bench.md", "\n".join(lines) + "\n")
     rd.atomic_write(bench_dir / "bench.json", json.dumps(
         {"calibration_s": {"before": before, "after": after}, "sittings": sittings, "points": rows,
-         "peers": peers, "against_peers": versus},
+         "peers": peers, "against_peers": versus, "beside": made},
         indent=1, default=str) + "\n")
     return bench_dir / "bench.md"
 
@@ -434,13 +474,16 @@ def _plot(bench_dir: Path, rows: list[dict], peers: list[dict] = ()) -> Path:
 
 
 def bench(file: Path, out: Path, jobs: int = 1, ranks: int = 1, log=print, seeds: list[int] | None = None,
-          run: bool = True, cases: list[str] | None = None, peers: list[str] | None = None) -> Path:
+          run: bool = True, cases: list[str] | None = None, peers: list[str] | None = None,
+          beside: list[str] | None = None) -> Path:
     """Calibrate, run every point (resumable: finished runs are kept), then the peers, calibrate again,
     report. ``seeds``, ``cases``: only these of the bench's seeds and points (case labels) now (the
     others later, into the same directory); the report covers every run that has finished.
     ``peers``: the bench file's peers to run now, those installed (None: all of them, or none when
-    ``cases`` is given; [] none). ``run=False``: run nothing, only calibrate and write the report over
-    the runs that have finished (a bench built over several sittings)."""
+    ``cases`` is given; [] none); ``beside``: the same for its measurements beside the points
+    (studies/beside.py), made last. ``run=False``: run nothing, only calibrate and write the report
+    over the runs that have finished (a bench built over several sittings)."""
+    from . import beside as B
     from .peers import KNOWN, missing, run_peer
     from .sweep import SweepError, subset
 
@@ -454,6 +497,12 @@ def bench(file: Path, out: Path, jobs: int = 1, ranks: int = 1, log=print, seeds
         raise SweepError(f"{file}: --peer {', '.join(bad)}: allowed: the bench file's peers "
                          f"({', '.join(declared) or 'it declares none: [[peer]]'})")
     chosen = [declared[p] for p in (peers if peers is not None else ([] if cases else list(declared)))]
+    measures = {b["name"]: b for b in sw.beside}
+    bad = [b for b in beside or [] if b not in measures]
+    if bad:
+        raise SweepError(f"{file}: --beside {', '.join(bad)}: allowed: the bench file's measurements beside its "
+                         f"points ({', '.join(measures) or 'it declares none: [[beside]]'})")
+    to_measure = [measures[b] for b in (beside if beside is not None else ([] if cases else list(measures)))]
     before = calibrate()
     log(f"calibration scene: {before:.2f} s")
     bench_dir = run_dir(out, sw, sw.runs[0]).parent
@@ -472,6 +521,13 @@ def bench(file: Path, out: Path, jobs: int = 1, ranks: int = 1, log=print, seeds
                 continue
             scene = next(r.scene for r in sw.runs if r.case == p["case"])
             run_peer(KNOWN[p["name"]], scene, seeds or sw.seeds, bench_dir, jobs=jobs, log=log)
+        for b in to_measure:  # last: each alone on the machine (they time 1 core against 2)
+            why = B.missing(B.KNOWN[b["name"]])
+            if why:
+                log(f"beside {b['name']}: not made: {why}")
+                continue
+            scene = next(r.scene for r in sw.runs if r.case == b["case"])
+            B.run_measure(B.KNOWN[b["name"]], b, scene, bench_dir, log=log)
         after = calibrate()
     finally:  # interrupted too: the runs it finished keep this sitting's calibration
         finished = finished_runs(bench_dir) - done_before

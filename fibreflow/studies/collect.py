@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import rundir as rd
+from .beside import BESIDE_DIR, COMMAND, RESULT
 from .peers import CALIBRATION, PEERS_DIR
 from .pool import SWEEP_FILE, run_dir, state_of
 from .sweep import ci95_half, load_sweep
@@ -208,6 +209,8 @@ KEEP_RUN = ("scene.toml", "summary.json")
 #: calibration and the deck's inputs by which the peer's script knows a finished run
 KEEP_PEER = ("scene.toml", "report.md")
 KEEP_PEER_RUN = (*KEEP_RUN, CALIBRATION, "in.liggghts", "params.json")
+#: of a measurement beside a bench's points (beside/<name>/): all but its runs
+KEEP_BESIDE = ("scene.toml", "report.md", RESULT, COMMAND, "log")
 #: a kept run's orientation histogram (from results.h5, which is not kept): what compare's plots need
 KEPT_HISTOGRAM = "orientation.csv"
 
@@ -241,6 +244,13 @@ def keep(sweep_dir: Path, dest: Path) -> int:
                 n += 1
         for d in sorted(p for p in pd.iterdir() if p.is_dir() and (p / rd.SUMMARY).is_file()):
             n += _keep_run(d, dest / PEERS_DIR / pd.name / d.name, KEEP_PEER_RUN)
+    # a bench's measurements beside its points (studies/beside.py): scene, report, figures, command
+    for md in sorted(p for p in (sweep_dir / BESIDE_DIR).glob("*") if p.is_dir()):
+        for name in KEEP_BESIDE:
+            if (md / name).is_file():
+                (dest / BESIDE_DIR / md.name).mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(md / name, dest / BESIDE_DIR / md.name / name)
+                n += 1
     return n
 
 

@@ -40,13 +40,18 @@ KNOWN = {
 }
 
 
-def script_path(peer: Peer) -> Path | None:
-    """The peer's script in the source checkout under the working directory, else beside the package
-    (an editable install); None in a wheel install without a checkout."""
+def checkout_file(rel: str) -> Path | None:
+    """A file of the source checkout (``benchmarks/...``) under the working directory, else beside the
+    package (an editable install); None in a wheel install without a checkout."""
     for top in (Path.cwd(), Path(__file__).resolve().parents[2]):
-        if (top / peer.script).is_file():
-            return top / peer.script
+        if (top / rel).is_file():
+            return top / rel
     return None
+
+
+def script_path(peer: Peer) -> Path | None:
+    """The peer's script in the source checkout (``checkout_file``)."""
+    return checkout_file(peer.script)
 
 
 def missing(peer: Peer) -> str | None:

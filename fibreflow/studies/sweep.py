@@ -39,7 +39,7 @@ class SweepError(FibreflowError):
     """A sweep file's key or value is wrong; the message names it and what is allowed."""
 
 
-TOP_KEYS = {"name", "base", "seeds", "engines", "set", "grid", "zip", "case", "description", "peer"}
+TOP_KEYS = {"name", "base", "seeds", "engines", "set", "grid", "zip", "case", "description", "peer", "beside"}
 
 
 @dataclass
@@ -66,6 +66,8 @@ class Sweep:
     runs: list[Run]
     #: a bench file's peers (``[[peer]]``: name, the case whose scene it pours); a sweep ignores them
     peers: list[dict] = field(default_factory=list)
+    #: a bench file's measurements beside its points (``[[beside]]``: studies/beside.py); a sweep ignores them
+    beside: list[dict] = field(default_factory=list)
 
     @property
     def cases(self) -> list[str]:
@@ -208,7 +210,30 @@ def load_sweep(path: str | Path) -> Sweep:
         raise SweepError(f"{path}: cases whose directory names coincide ({', '.join(dup)}); allowed: labels that "
                          "differ in their first 48 characters")
     peers = _peers(path, raw.get("peer", []), runs)
-    return Sweep(name, path, base, seeds, all_engines, str(raw.get("description", "")), runs, peers)
+    return Sweep(name, path, base, seeds, all_engines, str(raw.get("description", "")), runs, peers,
+                 _beside(path, raw.get("beside", []), runs))
+
+
+def _beside(path: Path, raw, runs: list[Run]) -> list[dict]:
+    """A bench file's ``[[beside]]`` tables, checked (studies/beside.py: a measurement the bench knows,
+    the scene of one of the file's cases, its options typed and in range)."""
+    from .beside import check
+
+    if not isinstance(raw, list) or not all(isinstance(b, dict) for b in raw):
+        raise SweepError(f"{path}: beside must be an array of tables ([[beside]] with name and case)")
+    engine_of = {}
+    for r in runs:  # a case on several engines is measured on its first, as its scene is taken
+        engine_of.setdefault(r.case, r.engine)
+    out = []
+    for b in raw:
+        try:
+            spec = check(f"{path}: [[beside]]", b, engine_of)
+        except ValueError as e:
+            raise SweepError(str(e)) from None
+        if any(o["name"] == spec["name"] for o in out):
+            raise SweepError(f"{path}: [[beside]] {spec['name']} is given twice; allowed: each once")
+        out.append(spec)
+    return out
 
 
 def _peers(path: Path, raw, runs: list[Run]) -> list[dict]:
@@ -271,4 +296,4 @@ def subset(sweep: Sweep, engines: list[str] | None = None, seeds: list[int] | No
     runs = [r for r in sweep.runs if (not engines or r.engine in engines) and (not seeds or r.seed in seeds)
             and (not cases or r.case in cases)]
     return Sweep(sweep.name, sweep.path, sweep.base, sweep.seeds, sweep.engines, sweep.description, runs,
-                 sweep.peers)
+                 sweep.peers, sweep.beside)
