@@ -491,18 +491,18 @@ def bench(file: Path, out: Path, jobs: int = 1, ranks: int = 1, log=print, seeds
     if not any(c.startswith(FINEST) for c in sw.cases):
         raise SweepError(f"{file}: a bench file needs a case labelled {FINEST!r} (the reference of the error)")
     todo = subset(sw, None, seeds, cases)  # all of it when neither is given
-    declared = {p["name"]: p for p in sw.peers}
-    bad = [p for p in peers or [] if p not in declared]
-    if bad:
-        raise SweepError(f"{file}: --peer {', '.join(bad)}: allowed: the bench file's peers "
-                         f"({', '.join(declared) or 'it declares none: [[peer]]'})")
-    chosen = [declared[p] for p in (peers if peers is not None else ([] if cases else list(declared)))]
-    measures = {b["name"]: b for b in sw.beside}
-    bad = [b for b in beside or [] if b not in measures]
-    if bad:
-        raise SweepError(f"{file}: --beside {', '.join(bad)}: allowed: the bench file's measurements beside its "
-                         f"points ({', '.join(measures) or 'it declares none: [[beside]]'})")
-    to_measure = [measures[b] for b in (beside if beside is not None else ([] if cases else list(measures)))]
+
+    def pick(flag: str, what: str, table: str, declared: list[dict], asked: list[str] | None) -> list[dict]:
+        """The declared entries asked for (None: all, or none when only some cases run now)."""
+        by = {d["name"]: d for d in declared}
+        bad = [a for a in asked or [] if a not in by]
+        if bad:
+            raise SweepError(f"{file}: {flag} {', '.join(bad)}: allowed: the bench file's {what} "
+                             f"({', '.join(by) or f'it declares none: [[{table}]]'})")
+        return [by[a] for a in (asked if asked is not None else ([] if cases else list(by)))]
+
+    chosen = pick("--peer", "peers", "peer", sw.peers, peers)
+    to_measure = pick("--beside", "measurements beside its points", "beside", sw.beside, beside)
     before = calibrate()
     log(f"calibration scene: {before:.2f} s")
     bench_dir = run_dir(out, sw, sw.runs[0]).parent

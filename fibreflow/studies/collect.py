@@ -237,33 +237,31 @@ def keep(sweep_dir: Path, dest: Path) -> int:
     # a bench's peers (studies/peers.py): each one's scene and report, and its runs with the files by
     # which its deck knows a finished run (so that a bench put back from dest does not rerun them)
     for pd in sorted(p for p in (sweep_dir / PEERS_DIR).glob("*") if p.is_dir()):
-        for name in KEEP_PEER:
-            if (pd / name).is_file():
-                (dest / PEERS_DIR / pd.name).mkdir(parents=True, exist_ok=True)
-                shutil.copyfile(pd / name, dest / PEERS_DIR / pd.name / name)
-                n += 1
+        n += _keep_files(pd, dest / PEERS_DIR / pd.name, KEEP_PEER)
         for d in sorted(p for p in pd.iterdir() if p.is_dir() and (p / rd.SUMMARY).is_file()):
             n += _keep_run(d, dest / PEERS_DIR / pd.name / d.name, KEEP_PEER_RUN)
     # a bench's measurements beside its points (studies/beside.py): scene, report, figures, command
     for md in sorted(p for p in (sweep_dir / BESIDE_DIR).glob("*") if p.is_dir()):
-        for name in KEEP_BESIDE:
-            if (md / name).is_file():
-                (dest / BESIDE_DIR / md.name).mkdir(parents=True, exist_ok=True)
-                shutil.copyfile(md / name, dest / BESIDE_DIR / md.name / name)
-                n += 1
+        n += _keep_files(md, dest / BESIDE_DIR / md.name, KEEP_BESIDE)
+    return n
+
+
+def _keep_files(src: Path, dest: Path, names: tuple[str, ...]) -> int:
+    """Copy the files ``names`` that ``src`` has into ``dest``; how many."""
+    import shutil
+
+    n = 0
+    for name in names:
+        if (src / name).is_file():
+            dest.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(src / name, dest / name)
+            n += 1
     return n
 
 
 def _keep_run(d: Path, dest: Path, names: tuple[str, ...]) -> int:
     """Copy a run's files ``names`` (those it has) and its orientation histogram into ``dest``."""
-    import shutil
-
-    n = 0
-    for name in names:
-        if (d / name).is_file():
-            dest.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(d / name, dest / name)
-            n += 1
+    n = _keep_files(d, dest, names)
     hist = read_histogram(d)
     if hist is not None and dest.is_dir():
         edges, density = hist
