@@ -92,9 +92,12 @@ def run_peer(peer: Peer, scene, seeds: list[int], bench_dir: Path, jobs: int = 1
     with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
         for f in [pool.submit(one, s) for s in seeds]:
             f.result()
-    # every seed kept now: this call only analyses nothing anew and writes the peer's report
-    subprocess.run(base + ["--seeds", *map(str, seeds), "--report", str((out / "report.md").resolve())], cwd=cwd,
-                   check=True, stdout=subprocess.DEVNULL)
+    # every seed kept now: this call runs nothing anew and writes the peer's report over all of them
+    with open(out / "report.log", "w") as f:
+        p = subprocess.run(base + ["--seeds", *map(str, seeds), "--report", str((out / "report.md").resolve())],
+                           cwd=cwd, stdout=f, stderr=subprocess.STDOUT)
+    if p.returncode:
+        raise RuntimeError(f"peer {peer.name}, its report: exit {p.returncode}; see {out / 'report.log'}")
 
 
 def peer_runs(bench_dir: Path) -> dict[str, list[tuple[str, dict, float]]]:
