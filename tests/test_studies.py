@@ -936,3 +936,40 @@ def test_the_bench_reports_its_measurements_beside_the_points_and_keeps_them(tmp
     assert json.loads((bench_dir / "bench.json").read_text())["beside"]["cores"]["engines"]["lammps"]["speedup"] == 1.5
     keep(bench_dir, tmp_path / "kept")
     assert {p.name for p in (tmp_path / "kept" / "beside" / "cores").iterdir()} == {"result.json", "report.md"}
+
+
+def test_kept_runs_made_before_a_scene_key_was_added_count_as_done(tmp_path):
+    """A bench or sweep put back from runs/results (scene.toml and summary.json only) whose scenes were
+    written before a key was added (here fibre.mode_damping, added 2026-12-23) counts as finished:
+    read by this fibreflow it is the sweep's scene. One whose scene differs in a value is still refused,
+    and a run under way with an older scene is claimed as before."""
+    import re
+
+    from fibreflow import rundir as rd
+    from fibreflow.errors import RunFileError
+    from fibreflow.studies.pool import prepare, run_dir, state_of
+
+    sw = load_sweep(sweep_file(tmp_path, 'seeds = [1, 2, 3]\n[[case]]\nlabel = "a"\n'))
+    out = tmp_path / "out"
+    for r in sw.runs:
+        d = run_dir(out, sw, r)
+        d.mkdir(parents=True)
+        old = re.sub(r"(?m)^mode_damping = .*\n", "", r.scene.to_toml())
+        assert old != r.scene.to_toml()
+        (d / rd.SCENE).write_text(old)
+        if r.seed != 3:
+            rd.write_json(d / rd.SUMMARY, {"status": "settled", "vf_sensor": 0.5})
+        else:  # under way: a checkpoint, no summary
+            rd.write_json(d / rd.CHECKPOINT, {"step": 10})
+    dirs = {r.seed: run_dir(out, sw, r) for r in sw.runs}
+    with pytest.raises(RunFileError, match="holds files fibreflow did not write for this scene"):
+        prepare(sw, out)  # seed 3: not finished, its older scene is not taken as this one
+    assert not (dirs[1] / rd.OWNER).exists()  # the finished ones were left as they are
+    for name in (rd.SCENE, rd.CHECKPOINT):
+        (dirs[3] / name).unlink()
+    got = prepare(sw, out)
+    assert [state_of(d) for _, d in got] == ["done", "done", "new"]
+    text = (dirs[2] / rd.SCENE).read_text()
+    (dirs[2] / rd.SCENE).write_text(text.replace("friction = 0.2\n", "friction = 0.3\n", 1))
+    with pytest.raises(RunFileError, match=str(dirs[2].name)):
+        prepare(sw, out)

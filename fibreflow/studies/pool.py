@@ -69,6 +69,26 @@ def run_order(sweep: Sweep, todo: list) -> list:
     return sorted(todo, key=key)
 
 
+def finished_as_is(d: Path, scene) -> bool:
+    """A finished run (done or failed) whose scene, as recorded (run.json, else scene.toml: a run kept
+    by ``collect --keep`` and put back), read by this fibreflow is ``scene``: a run made before a scene
+    key was added differs only by that key's default, and counts as the sweep's run. (A run under way
+    is claimed as before: resuming it under another scene's keys is refused.)"""
+    from ..scene import SceneError, load_scene, resolve
+
+    if not d.is_dir() or state_of(d) not in ("done", "failed"):
+        return False
+    try:
+        if (d / rd.OWNER).is_file():
+            owner = rd.read_json(d / rd.OWNER)
+            stored = resolve(owner["scene"]) if isinstance(owner, dict) and isinstance(owner.get("scene"), dict) else None
+        else:
+            stored = load_scene(d / rd.SCENE) if (d / rd.SCENE).is_file() else None
+    except (SceneError, rd.RunFileError):
+        return False
+    return stored is not None and stored.to_dict() == scene.to_dict()
+
+
 def write_sweep_copy(sweep: Sweep, out: Path) -> Path:
     """The sweep file as run, its base scene beside it, in the sweep's directory: the directory is a
     study of its own. Returns the directory."""
@@ -89,6 +109,9 @@ def prepare(sweep: Sweep, out: Path) -> list[tuple[object, Path]]:
     dirs = []
     for r in sweep.runs:
         d = run_dir(out, sweep, r)
+        if finished_as_is(d, r.scene):  # nothing will be written there: not claimed anew
+            dirs.append((r, d))
+            continue
         if d.exists() and not (d / rd.OWNER).exists() and state_of(d) == "new":
             (d / rd.SCENE).unlink(missing_ok=True)  # prepared but never run (before run.json): prepared anew
         held = rd.claim(d, r.scene)  # refuses a directory holding another scene's run, naming it
