@@ -519,15 +519,13 @@ def bench(file: Path, out: Path, jobs: int = 1, ranks: int = 1, log=print, seeds
             if why:
                 log(f"peer {p['name']}: not run: {why}")
                 continue
-            scene = next(r.scene for r in sw.runs if r.case == p["case"])
-            run_peer(KNOWN[p["name"]], scene, seeds or sw.seeds, bench_dir, jobs=jobs, log=log)
+            run_peer(KNOWN[p["name"]], sw.scene_of(p["case"]), seeds or sw.seeds, bench_dir, jobs=jobs, log=log)
         for b in to_measure:  # last: each alone on the machine (they time 1 core against 2)
             why = B.missing(B.KNOWN[b["name"]])
             if why:
                 log(f"beside {b['name']}: not made: {why}")
                 continue
-            scene = next(r.scene for r in sw.runs if r.case == b["case"])
-            B.run_measure(B.KNOWN[b["name"]], b, scene, bench_dir, log=log)
+            B.run_measure(B.KNOWN[b["name"]], b, sw.scene_of(b["case"]), bench_dir, log=log)
         after = calibrate()
     finally:  # interrupted too: the runs it finished keep this sitting's calibration
         finished = finished_runs(bench_dir) - done_before

@@ -8,7 +8,6 @@ same steps on the same deck (benchmarks/driver_overhead.py). A bench file names 
 bench file runs only these scripts with these options."""
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -51,19 +50,20 @@ KNOWN = {
 }
 
 
-def check(where: str, spec: dict, engine_of: dict) -> dict:
+def check(where: str, spec: dict, scenes: dict) -> dict:
     """A ``[[beside]]`` table checked (name, case, options; ValueError names the key and what is
-    allowed); returns {name, case, options}. ``engine_of``: each case label's engine."""
+    allowed); returns {name, case, options}. ``scenes``: each case label's scene."""
     name = spec.get("name")
     if name not in KNOWN:
         raise ValueError(f"{where}: name = {name!r}: allowed: " + ", ".join(map(repr, KNOWN)))
     m = KNOWN[name]
     case = spec.get("case")
-    if case not in engine_of:
+    if case not in scenes:
         raise ValueError(f"{where} {name}: case = {case!r}: allowed: a case label of the file ("
-                         + ", ".join(map(repr, engine_of)) + ")")
-    if engine_of[case] not in m.engines:
-        raise ValueError(f"{where} {name}: case {case!r} runs on {engine_of[case]}; allowed: a case on "
+                         + ", ".join(map(repr, scenes)) + ")")
+    engine = scenes[case].data[""]["engine"]
+    if engine not in m.engines:
+        raise ValueError(f"{where} {name}: case {case!r} runs on {engine}; allowed: a case on "
                          + " or ".join(m.engines))
     opts = {}
     for k, v in spec.items():
@@ -122,5 +122,5 @@ def results(bench_dir: Path) -> dict[str, dict]:
     for name in KNOWN:
         f = measure_dir(bench_dir, name) / RESULT
         if f.is_file():
-            found[name] = json.loads(f.read_text())
+            found[name] = rd.read_json(f)
     return found

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .. import rundir as rd
+from ..errors import shown
 
 #: the peers' directory inside a bench directory: peers/<name>/ holds its scene, its runs and its report
 PEERS_DIR = "peers"
@@ -40,6 +41,29 @@ KNOWN = {
 }
 
 
+def check(where: str, spec: dict, scenes: dict) -> dict:
+    """A ``[[peer]]`` table checked (ValueError names the key and what is allowed): a peer the bench
+    knows, given the scene of one of the file's cases (``scenes``: label -> scene), of the fibre model
+    and fill the peer's deck follows; returns {name, case}."""
+    extra = sorted(set(spec) - {"name", "case"})
+    if extra:
+        raise ValueError(f"{where} {shown(extra[0])!r} is not a peer key; known: case, name")
+    name, case = spec.get("name"), spec.get("case")
+    if name not in KNOWN:
+        raise ValueError(f"{where} name = {shown(repr(name))}: allowed: " + ", ".join(map(repr, KNOWN)))
+    if case not in scenes:
+        raise ValueError(f"{where} {name}: case = {shown(repr(case))}: allowed: a case label of the "
+                         "file (" + ", ".join(map(repr, scenes)) + ")")
+    model, fill = scenes[case]["fibre"]["model"], scenes[case]["pour"]["fill"]
+    if model != KNOWN[name].model:
+        raise ValueError(f"{where} {name}: case {case!r} has {model} fibres; allowed: a case of "
+                         f"{KNOWN[name].model} fibres (the model {name} pours)")
+    if fill != KNOWN[name].fill:
+        raise ValueError(f"{where} {name}: case {case!r} has pour.fill = {fill!r}; allowed: a case "
+                         f"of pour.fill = {KNOWN[name].fill!r} (the fill {name}'s deck follows)")
+    return {"name": name, "case": case}
+
+
 def checkout_file(rel: str) -> Path | None:
     """A file of the source checkout (``benchmarks/...``) under the working directory, else beside the
     package (an editable install); None in a wheel install without a checkout."""
@@ -49,16 +73,12 @@ def checkout_file(rel: str) -> Path | None:
     return None
 
 
-def script_path(peer: Peer) -> Path | None:
-    """The peer's script in the source checkout (``checkout_file``)."""
-    return checkout_file(peer.script)
-
 
 def missing(peer: Peer) -> str | None:
     """Why the bench cannot run the peer here, or None when it can."""
     if shutil.which(peer.executable) is None:
         return f"not installed (`{peer.install}`)"
-    if script_path(peer) is None:
+    if checkout_file(peer.script) is None:
         return f"its deck {peer.script} is not here (a source checkout has it)"
     return None
 
@@ -71,7 +91,7 @@ def run_peer(peer: Peer, scene, seeds: list[int], bench_dir: Path, jobs: int = 1
     """Pour ``scene`` (a resolved Scene: the bench point's scene the peer is given) on the peer for each
     seed, ``jobs`` seeds side by side, then write its own report (``report.md``) over all of them. The
     peer's script keeps a finished run, so this resumes; a run cut short starts again."""
-    script = script_path(peer)
+    script = checkout_file(peer.script)
     out = peer_dir(bench_dir, peer.name)
     out.mkdir(parents=True, exist_ok=True)
     scene_file = out / rd.SCENE

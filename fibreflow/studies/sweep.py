@@ -69,6 +69,10 @@ class Sweep:
     #: a bench file's measurements beside its points (``[[beside]]``: studies/beside.py); a sweep ignores them
     beside: list[dict] = field(default_factory=list)
 
+    def scene_of(self, case: str):
+        """The scene of a case's first run (a case on several engines: its first engine's)."""
+        return next(r.scene for r in self.runs if r.case == case)
+
     @property
     def cases(self) -> list[str]:
         return list(dict.fromkeys(r.case for r in self.runs))
@@ -209,63 +213,31 @@ def load_sweep(path: str | Path) -> Sweep:
         dup = sorted({d for d in dirs if dirs.count(d) > 1})[:3]
         raise SweepError(f"{path}: cases whose directory names coincide ({', '.join(dup)}); allowed: labels that "
                          "differ in their first 48 characters")
-    peers = _peers(path, raw.get("peer", []), runs)
-    return Sweep(name, path, base, seeds, all_engines, str(raw.get("description", "")), runs, peers,
-                 _beside(path, raw.get("beside", []), runs))
+    from . import beside, peers
+
+    return Sweep(name, path, base, seeds, all_engines, str(raw.get("description", "")), runs,
+                 _bench_tables(path, raw.get("peer", []), "peer", runs, peers.check),
+                 _bench_tables(path, raw.get("beside", []), "beside", runs, beside.check))
 
 
-def _beside(path: Path, raw, runs: list[Run]) -> list[dict]:
-    """A bench file's ``[[beside]]`` tables, checked (studies/beside.py: a measurement the bench knows,
-    the scene of one of the file's cases, its options typed and in range)."""
-    from .beside import check
-
-    if not isinstance(raw, list) or not all(isinstance(b, dict) for b in raw):
-        raise SweepError(f"{path}: beside must be an array of tables ([[beside]] with name and case)")
-    engine_of = {}
-    for r in runs:  # a case on several engines is measured on its first, as its scene is taken
-        engine_of.setdefault(r.case, r.engine)
+def _bench_tables(path: Path, raw, table: str, runs: list[Run], check) -> list[dict]:
+    """A bench file's ``[[peer]]`` or ``[[beside]]`` tables, each checked by its module's ``check(where,
+    table, scenes)`` (studies/peers.py, studies/beside.py; ``scenes``: each case label's scene, a case on
+    several engines by its first run, as the bench gives it), each name once."""
+    if not isinstance(raw, list) or not all(isinstance(t, dict) for t in raw):
+        raise SweepError(f"{path}: {table} must be an array of tables ([[{table}]] with name and case)")
+    scenes = {}
+    for r in runs:
+        scenes.setdefault(r.case, r.scene)
     out = []
-    for b in raw:
+    for t in raw:
         try:
-            spec = check(f"{path}: [[beside]]", b, engine_of)
+            spec = check(f"{path}: [[{table}]]", t, scenes)
         except ValueError as e:
             raise SweepError(str(e)) from None
         if any(o["name"] == spec["name"] for o in out):
-            raise SweepError(f"{path}: [[beside]] {spec['name']} is given twice; allowed: each once")
+            raise SweepError(f"{path}: [[{table}]] {spec['name']} is given twice; allowed: each once")
         out.append(spec)
-    return out
-
-
-def _peers(path: Path, raw, runs: list[Run]) -> list[dict]:
-    """A bench file's ``[[peer]]`` tables, checked: a peer the bench knows (studies/peers.py), given the
-    scene of one of the file's cases, of the fibre model the peer pours."""
-    from .peers import KNOWN
-
-    if not isinstance(raw, list) or not all(isinstance(p, dict) for p in raw):
-        raise SweepError(f"{path}: peer must be an array of tables ([[peer]] with name and case)")
-    labels = list(dict.fromkeys(r.case for r in runs))
-    out = []
-    for p in raw:
-        extra = sorted(set(p) - {"name", "case"})
-        if extra:
-            raise SweepError(f"{path}: [[peer]] {shown(extra[0])!r} is not a peer key; known: case, name")
-        name, case = p.get("name"), p.get("case")
-        if name not in KNOWN:
-            raise SweepError(f"{path}: [[peer]] name = {shown(repr(name))}: allowed: " + ", ".join(map(repr, KNOWN)))
-        if case not in labels:
-            raise SweepError(f"{path}: [[peer]] {name}: case = {shown(repr(case))}: allowed: a case label of the "
-                             "file (" + ", ".join(map(repr, labels)) + ")")
-        scene = next(r.scene for r in runs if r.case == case)
-        model, fill = scene["fibre"]["model"], scene["pour"]["fill"]
-        if model != KNOWN[name].model:
-            raise SweepError(f"{path}: [[peer]] {name}: case {case!r} has {model} fibres; allowed: a case of "
-                             f"{KNOWN[name].model} fibres (the model {name} pours)")
-        if fill != KNOWN[name].fill:
-            raise SweepError(f"{path}: [[peer]] {name}: case {case!r} has pour.fill = {fill!r}; allowed: a case "
-                             f"of pour.fill = {KNOWN[name].fill!r} (the fill {name}'s deck follows)")
-        if any(q["name"] == name for q in out):
-            raise SweepError(f"{path}: [[peer]] {name} is given twice; allowed: each peer once")
-        out.append({"name": name, "case": case})
     return out
 
 
