@@ -13,6 +13,7 @@ driver's parts (its steps, checkpoints) are printed beside it.
 from __future__ import annotations
 
 import argparse
+import resource
 import shutil
 import statistics
 from pathlib import Path
@@ -26,6 +27,19 @@ from fibreflow.plan.rules import check_checkpoint
 from fibreflow.render import render
 from fibreflow.run import run_scene
 from fibreflow.scene import load_scene, resolve
+
+
+def _usage() -> dict:
+    """The finished children's CPU use so far: seconds in user and kernel mode, context switches
+    (voluntary: waited; involuntary: preempted) and page faults."""
+    u = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return {"user_s": u.ru_utime, "sys_s": u.ru_stime, "voluntary_switches": u.ru_nvcsw,
+            "involuntary_switches": u.ru_nivcsw, "minor_faults": u.ru_minflt}
+
+
+def _since(before: dict) -> dict:
+    now = _usage()
+    return {k: now[k] - before[k] for k in now}
 
 
 def main() -> None:
@@ -42,6 +56,9 @@ def main() -> None:
     raw = load_scene(args.scene).to_dict()
     raw.update(engine="lammps", name="driver_overhead")
     raw["pour"]["count"] = args.count
+    # the closest pair watched at every 4th step in both: one uninterrupted run cannot switch the
+    # watch at checks as the driver does (run.overlap_watch = "auto"), and the watch is not the driver
+    raw["run"]["overlap_watch"] = "always"
     # the first pour: past the last fibre's arrival and two checkpoints more (run.max_time cut)
     from fibreflow.engines.lammps.decks import pour_context
 
@@ -62,6 +79,8 @@ def main() -> None:
     raw["run"]["max_time"] = state["step"] * plan["timestep"] + args.settle
     scene = resolve(raw)
     times = {"driven": [], "uninterrupted": []}
+    # wall time alone does not say where an extra second went: each run's CPU use beside it
+    usage = {"driven": [], "uninterrupted": []}
     parts, steps = [], None
     for rep in range(args.repeats):
         # (a) driven from the checkpoint, in a copy of the first pour's directory
@@ -69,7 +88,9 @@ def main() -> None:
         shutil.rmtree(d, ignore_errors=True)
         shutil.copytree(first, d)
         (d / rd.SUMMARY).unlink(missing_ok=True)
+        before = _usage()
         r = driver._resume_pour(scene, d, args.np, state)
+        usage["driven"].append(_since(before))
         n = r["steps"] - state["step"]
         if steps is not None and n != steps:
             raise SystemExit(f"the driven runs made {steps} and {n} steps: not comparable")
@@ -88,7 +109,9 @@ def main() -> None:
                  f"variable        wlim equal {pl['wlim_settle']!r}" if pl.get("omega_cap") else "",
                  f"run             {n}", ""]
         rd.atomic_write(u / "uninterrupted.lammps", "\n".join(lines))
+        before = _usage()
         res = run_deck(u, "uninterrupted.lammps", "log.uninterrupted.lammps", ranks=args.np, timeout=3600.0)
+        usage["uninterrupted"].append(_since(before))
         times["uninterrupted"].append(res.wall_time_s)
         print(f"  uninterrupted r{rep}: {n} steps, {res.wall_time_s:.2f} s", flush=True)
     md, mu = statistics.median(times["driven"]), statistics.median(times["uninterrupted"])
@@ -101,6 +124,13 @@ def main() -> None:
            + ", ".join(f"{t:.2f}" for t in times["driven"]) + " |",
            f"| one uninterrupted `run` | {mu:.2f} | " + ", ".join(f"{t:.2f}" for t in times["uninterrupted"]) + " |",
            "", f"Overhead of the driver: {100 * (md / mu - 1):+.1f}% (target: at most 3%).", "",
+           "CPU use of the worker processes (medians; the ranks' sum): ", "",
+           "| | user (s) | kernel (s) | voluntary switches | involuntary switches | minor page faults |",
+           "|---|---|---|---|---|---|",
+           *(f"| {k} | " + " | ".join(f"{statistics.median(u[f] for u in usage[k]):.{2 if f.endswith('_s') else 0}f}"
+                                       for f in ("user_s", "sys_s", "voluntary_switches", "involuntary_switches",
+                                                 "minor_faults")) + " |" for k in ("driven", "uninterrupted")),
+           "",
            "Driver's parts (s, median): " + ", ".join(
                f"{k} {statistics.median(p.get(k, 0.0) for p in parts):.2f}" for k in sorted({k for p in parts for k in p}))]
     emit("\n".join(out), args.report)
@@ -108,7 +138,7 @@ def main() -> None:
         write_figures(args.json, {"count": args.count, "ranks": args.np, "from_step": state["step"], "steps": steps,
                                   "settle_s": args.settle, "driven_s": times["driven"],
                                   "uninterrupted_s": times["uninterrupted"], "median_driven_s": md,
-                                  "median_uninterrupted_s": mu, "overhead": md / mu - 1.0})
+                                  "median_uninterrupted_s": mu, "overhead": md / mu - 1.0, "usage": usage})
 
 
 if __name__ == "__main__":

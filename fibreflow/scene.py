@@ -93,6 +93,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                   "(refused otherwise, before the run)"),
         "max_time": _f(15.0, 0.0, 1e4, "simulated-time limit, s", lo_open=True),
         "max_overlap": _f(0.25, 0.0, 1.0, "stop when an overlap exceeds this fraction of d (the paper designs for 0.05 d; an end-on impact of a whole fibre reaches 0.13 d at the paper's stiffness)", lo_open=True),
+        "overlap_watch": Key("str", "auto", choices=("auto", "always"),
+                             doc="pour on LAMMPS: between checks the floor and wall are watched for run.max_overlap every "
+                                 "2 steps and the closest sphere pair every 4; auto: the pair only while the fibres' "
+                                 "kinetic energy could overlap a contact that far (docs/model.md, \"Overlap watch\"); "
+                                 "always: at every 4th step (the same beds, slower)"),
         "max_bond_strain": _f(0.5, 0.0, 1.0, "stop when a bond length changes by more than this fraction (a joint's stretch stiffness is the contact stiffness: it opens as far as contacts overlap, 0.13 d = 0.26 of a d/2 bond in the base case); the reference engine's joints have no length: there, the opening of a joint over d/2", lo_open=True),
         "warn_joint_bend_deg": _f(60.0, 0.0, 180.0, "reference engine: warn (the paper's user-set bound) when a joint bends past this, deg", lo_open=True),
         "warn_joint_twist_deg": _f(60.0, 0.0, 180.0, "reference engine: warn when a joint twists past this, deg", lo_open=True),

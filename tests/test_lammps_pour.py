@@ -138,6 +138,24 @@ def test_same_seed_same_bed(tmp_path):
 
 
 @pytest.mark.parametrize("model", ["rigid", "joints"])
+def test_the_pair_watch_left_off_while_no_contact_can_reach_the_limit_leaves_the_bed_the_same(tmp_path, model):
+    """run.overlap_watch = "auto" watches the closest pair between checks only while the fibres'
+    energies could overlap a contact to run.max_overlap: the watch reads and never acts, so the bed is
+    the same to the bit as with the pair watched at every 4th step, watched over part of the run."""
+    raw = pour_scene(count=20, **({"model": "rigid"} if model == "rigid" else {"flex_mode": "joints"})).to_dict()
+    out = {}
+    for mode in ("always", "auto"):
+        raw["run"]["overlap_watch"] = mode
+        out[mode] = run_scene(resolve(raw), tmp_path / mode)
+        assert out[mode]["status"] == "settled", out[mode].get("reason")
+    assert out["always"]["pair_watch_fraction"] == 1.0
+    assert 0.0 < out["auto"]["pair_watch_fraction"] < 1.0
+    assert out["auto"]["steps"] == out["always"]["steps"]
+    a, b = (read_dump_frame(tmp_path / m / "final.dump")[1] for m in ("always", "auto"))
+    assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("model", ["rigid", "joints"])
 def test_angular_velocity_limit_caps_a_spinning_body(tmp_path, model, lammps_instance, monkeypatch):
     """One fibre in free flight, spun at about 57 rad/s across and along its axis, is brought down to
     the fill limit (4 pi) within 1000 steps, without being stopped, and then to the settle limit once

@@ -7,7 +7,7 @@ import pytest
 
 from fibreflow import rundir as rd
 from fibreflow.errors import RunFileError
-from fibreflow.plan.rules import PourMonitor, add_wall_time, check_checkpoint
+from fibreflow.plan.rules import WATCH_FIBRES, WATCH_SAFETY, PourMonitor, add_wall_time, check_checkpoint, pair_watch_needed
 
 
 def _plan(**over):
@@ -112,3 +112,25 @@ def test_a_quiet_bed_is_at_rest_whatever_one_rocking_pair_does():
     m = PourMonitor(_plan(quiet_ke=1e-9, hold_steps=20, layers=[{"n_fibres": 10}]))
     assert not m.settled(10, 5e-8, 0.05, False)  # below the energy bound, but a point too fast
     assert not m.settled(10, 5e-10, 0.05, False) and m.settled(10, 5e-10, 0.05, False)
+
+
+def test_the_pair_watch_is_on_while_the_largest_fibre_energies_could_fill_a_contact_to_the_limit():
+    """run.overlap_watch = "auto": watched while WATCH_SAFETY x (the WATCH_FIBRES largest fibre
+    energies + gravity's work on that many fibres over a chunk) reaches a contact's spring energy at
+    run.max_overlap; "always": at every check."""
+    g = 9.81
+    plan = {"chunk_steps": 100, "timestep": 1e-4,
+            "pair_watch": {"mode": "auto", "energy": 1.0, "fibre_mass": 0.01}}
+    t = 100 * 1e-4
+    gain = WATCH_FIBRES * 0.01 * g * (2.0 * t + 0.5 * g * t * t)  # at vmax 2 m/s: 0.0080 J
+    just_below = 0.999 / WATCH_SAFETY - gain
+    # only the largest WATCH_FIBRES count, whatever their order
+    few = [just_below / WATCH_FIBRES] * WATCH_FIBRES
+    assert not pair_watch_needed(plan, [1e-9] * 50 + few[::-1], 2.0)
+    assert pair_watch_needed(plan, [1e-9] * 50 + few[:-1] + [few[-1] * 1.01], 2.0)
+    # a faster bed: gravity adds more before the next check
+    assert pair_watch_needed(plan, few, 3.0)
+    # one fibre alone with half the spring's energy
+    assert pair_watch_needed(plan, [0.5 + 1e-9], 0.0) and not pair_watch_needed(plan, [0.5 - 1e-3], 0.0)
+    assert pair_watch_needed(plan, [float("nan")], 0.0)  # a blown-up bed is watched
+    assert pair_watch_needed(dict(plan, pair_watch=dict(plan["pair_watch"], mode="always")), [0.0], 0.0)

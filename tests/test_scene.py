@@ -44,6 +44,7 @@ BAD = [
      ["fibre.flex_mode = 'beam'", "allowed with engine = 'reference': 'joints'"]),
     ("warn bound out of range", GOOD + "[run]\nwarn_joint_bend_deg = 200\n", ["run.warn_joint_bend_deg = 200", "(0, 180]"]),
     ("negative seed", GOOD + "seed = -4\n", ["seed = -4", "out of range"]),
+    ("unknown overlap watch", GOOD + '[run]\noverlap_watch = "never"\n', ["run.overlap_watch = 'never'", "always"]),
     ("mode damping on a joints pour", 'name = "x"\n[fibre]\nmode_damping = 0.1\n',
      ["fibre.mode_damping = 0.1", "only a beam chain's pour", "pour, joints", "'auto' or 0"]),
     ("mode damping in a beam bend test", GOOD + '[fibre]\nflex_mode = "beam"\nmode_damping = 0.2\n',

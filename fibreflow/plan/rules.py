@@ -7,7 +7,30 @@ import math
 import time
 from dataclasses import asdict, dataclass, field, fields
 
+from .. import mechanics as mech
 from ..errors import RunFileError, shown
+
+# The closest-pair watch between checks (LAMMPS, run.overlap_watch = "auto"; docs/model.md, "Overlap
+# watch"): a contact's spring can only reach run.max_overlap if the energy that meets in it reaches
+# its 1/2 k (max_overlap d)^2. What meets there is bounded by the kinetic energies of the fibres
+# involved and what gravity adds to them before the next check: the largest WATCH_FIBRES of them (two
+# in the contact, others pushing), taken WATCH_SAFETY times over
+WATCH_FIBRES = 4
+WATCH_SAFETY = 2.0
+
+
+def pair_watch_needed(plan: dict, fibre_ke, vmax: float) -> bool:
+    """Whether the closest pair must be watched until the next check: always with
+    run.overlap_watch = "always"; with "auto" while the largest fibre energies (``fibre_ke``, J, one
+    per fibre) plus gravity's work on those fibres over a chunk at ``vmax`` could fill a contact's
+    spring to run.max_overlap (``plan["pair_watch"]["energy"]``)."""
+    w = plan["pair_watch"]
+    if w["mode"] == "always":
+        return True
+    top = sorted((float(e) for e in fibre_ke), reverse=True)[:WATCH_FIBRES]
+    t = plan["chunk_steps"] * plan["timestep"]
+    gain = WATCH_FIBRES * w["fibre_mass"] * mech.G_ACCEL * (max(vmax, 0.0) * t + 0.5 * mech.G_ACCEL * t * t)
+    return not math.isfinite(sum(top)) or WATCH_SAFETY * (sum(top) + gain) >= w["energy"]
 
 
 @dataclass
@@ -179,7 +202,8 @@ def add_wall_time(summary: dict, wall: float) -> None:
 class WallParts:
     """Wall time of a run's process by part (summary.json ``wall_parts_s``): ``steps`` (the engine's
     time stepping), ``fill`` (fibres entering or released: finding their places, letting them in),
-    ``checkpoints``, ``dumps``. What it leaves out (start-up, the analysis) is the rest of
+    ``checkpoints``, ``dumps``, ``watch`` (LAMMPS: deciding whether the closest pair is watched until
+    the next check, docs/model.md "Overlap watch"). What it leaves out (start-up, the analysis) is the rest of
     ``wall_time_s``. Use: ``with parts("steps"): ...``."""
 
     def __init__(self):
@@ -209,7 +233,7 @@ _COUNTERS = {"held": "count", "worst": "number", "worst_strain": "number", "warn
              "extra": "extra", "wall_s": "number|null", "sittings": "count|null"}
 # counters a checkpoint of an earlier fibreflow may lack: None (not known) when missing
 _OPTIONAL = ("wall_s", "sittings")
-_EXTRA = {"worst_bend": "number", "worst_twist": "number", "warned_joint": "bool"}
+_EXTRA = {"worst_bend": "number", "worst_twist": "number", "warned_joint": "bool", "pair_watch_steps": "count"}
 assert set(_COUNTERS) == {f.name for f in fields(PourMonitor)} - {"plan"}
 
 

@@ -341,6 +341,10 @@ def pour_context(scene: Scene) -> tuple[dict, System, dict]:
         "steps": {name: f"pour_{name}.lmp" for name in STEPS},
         "feed": feed if feeding else None, "chain_s": lay.s.tolist(), "spheres": ns,
         "body": {"mass": model.body.mass, "i_axial": model.body.i_axial, "i_transverse": model.body.i_transverse},
+        # the closest pair watched between checks only while a contact could reach run.max_overlap
+        # (plan.rules.pair_watch_needed): the energy of a contact's spring there, 1/2 k (max_overlap d)^2
+        "pair_watch": {"mode": run["overlap_watch"], "energy": 0.5 * model.contact_k * (run["max_overlap"] * d) ** 2,
+                       "fibre_mass": model.body.mass},
     })
     meta = {"model": model, "timestep_governs": governs, "timestep_limits": limits, "plan": plan}
     return ctx, system, meta

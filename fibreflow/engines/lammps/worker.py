@@ -104,13 +104,20 @@ def feed(lmp, plan: dict, feeder, mon, vmax: float, chunk_time: float, step: int
     return True
 
 
+def fibre_energies(lmp):
+    """Each fibre's kinetic energy now (the deck's compute wkefibre, one value per fibre, J)."""
+    from lammps import LMP_STYLE_GLOBAL, LMP_TYPE_VECTOR
+
+    return lmp.numpy.extract_compute("wkefibre", LMP_STYLE_GLOBAL, LMP_TYPE_VECTOR)
+
+
 def drive(lmp, plan: dict, rank: int) -> dict:
     """Run in chunks until settled, failed or max_steps. Every ``checkpoint_chunks`` chunks a
     restart file is written, alternately restart.a and restart.b, and only then checkpoint.json
     (atomically) names it: a kill at any moment leaves one good checkpoint. The chunk after a
     checkpoint starts with a full setup, as a resumed run does, so a resumed run repeats the
     uninterrupted one."""
-    from fibreflow.plan.rules import PourMonitor, WallParts
+    from fibreflow.plan.rules import PourMonitor, WallParts, pair_watch_needed
     from fibreflow.rundir import CHECKPOINT, rotate_checkpoint, write_json
 
     d, R = plan["d"], plan["R"]
@@ -137,16 +144,21 @@ def drive(lmp, plan: dict, rank: int) -> dict:
             lmp.command(f"include {plan['steps']['chunk']}")
             with parts("fill"):
                 feed(lmp, plan, feeder, mon, 0.0, 0.0, step, rank)
+    watching = True  # the deck starts with the closest pair watched (pour.lmp.j2: v_ovpair)
+    mon.extra.setdefault("pair_watch_steps", 0)  # steps it was watched, kept in checkpoints
     while step < plan["max_steps"]:
         n = min(plan["chunk_steps"], plan["max_steps"] - step)
         lmp.command(f"variable ff_steps string {n}")
         lmp.command(f"variable ff_pre string {'yes' if setup else 'no'}")
+        start = step
         with parts("steps"):  # the dump frames are written inside the chunks: dumps count here
             lmp.command(f"include {plan['steps']['chunk']}")
         setup = False
         # where the chunk ended: the deck's overlap watch may have stopped it early (fix halt,
         # templates/pour.lmp.j2); the checks below then measure the overlap at that step
         step = int(lmp.extract_global("ntimestep"))
+        if watching:
+            mon.extra["pair_watch_steps"] += step - start
         n_rel = mon.n_released
         ke = lmp.extract_compute("ke", 0, 0) / n_rel if n_rel else 0.0
         vmax = lmp.extract_compute("vmax", 0, 0)
@@ -196,8 +208,17 @@ def drive(lmp, plan: dict, rank: int) -> dict:
                 if rank == 0:
                     write_json(Path(CHECKPOINT), ck)
             setup = True
+        # the closest pair watched until the next check only where a contact could reach
+        # run.max_overlap, decided after this check's entries and releases (the same on every rank:
+        # the energies are summed over the ranks)
+        with parts("watch"):
+            need = pair_watch_needed(plan, fibre_energies(lmp), vmax) if "pair_watch" in plan else True
+        if need != watching:
+            lmp.command(f"variable ovpair equal {'v_ovpair_on' if need else '0.0'}")
+            watching = need
     res = mon.result(status, reason, step)
     res.pop("warnings")  # the LAMMPS engine's warnings reach summary.json from its output lines
+    res["pair_watch_fraction"] = mon.extra["pair_watch_steps"] / step if step else 1.0
     res["wall_parts_s"] = parts.rounded()
     return res
 
