@@ -838,6 +838,33 @@ def test_the_bench_runs_its_peers_after_the_points_when_installed(tmp_path, monk
         B.bench(f, tmp_path / "out", peers=["lammps"], log=said.append)
 
 
+def test_a_sittings_second_calibration_is_timed_when_its_points_end(tmp_path, monkeypatch):
+    """The points' times are given in units of the calibration timed before and after them: the
+    second is timed when the points end, before the peers and the measurements beside, which can
+    outlast the points (a LIGGGHTS seed to max_time; 1 core against 2 on the base case)."""
+    from fibreflow.studies import bench as B
+    from fibreflow.studies import peers as P
+
+    f = sweep_file(tmp_path, 'seeds = [1]\n[set]\n"pour.fill" = "stream"\n[[case]]\nlabel = "finest"\n[[case]]\n'
+                             'label = "rigid"\n"fibre.model" = "rigid"\n[[peer]]\nname = "liggghts"\ncase = "rigid"\n')
+    events, times = [], iter([1.0, 2.0, 3.0])
+
+    def points(sw, out, **kw):
+        (tmp_path / "out" / "sw").mkdir(parents=True, exist_ok=True)
+        events.append("points")
+
+    monkeypatch.setattr(B, "calibrate", lambda: (events.append("calibrate"), next(times))[1])
+    monkeypatch.setattr(B, "run_pool", points)
+    monkeypatch.setattr(B, "finished_runs", lambda d: {"finest_reference_s1"} if "points" in events else set())
+    monkeypatch.setattr(B, "report", lambda d, calib, file: events.append(("report", calib)))
+    monkeypatch.setattr(P, "missing", lambda peer: None)
+    monkeypatch.setattr(P, "run_peer", lambda *a, **kw: events.append("peer"))
+    B.bench(f, tmp_path / "out", log=lambda m: None)
+    assert events == ["calibrate", "points", "calibrate", "peer", ("report", (1.0, 2.0))]
+    (sitting,) = B.read_sittings(tmp_path / "out" / "sw")
+    assert sitting["calibration_s"] == {"before": 1.0, "after": 2.0} and sitting["runs"] == ["finest_reference_s1"]
+
+
 def test_a_bench_files_measurements_beside_its_points_are_checked_before_anything_runs(tmp_path):
     """[[beside]] names a measurement the bench knows, a case of the file on an engine it can take, and
     only its own options, typed and in range: a bench file runs only these scripts with these options."""

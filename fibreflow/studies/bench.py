@@ -476,7 +476,7 @@ def _plot(bench_dir: Path, rows: list[dict], peers: list[dict] = ()) -> Path:
 def bench(file: Path, out: Path, jobs: int = 1, ranks: int = 1, log=print, seeds: list[int] | None = None,
           run: bool = True, cases: list[str] | None = None, peers: list[str] | None = None,
           beside: list[str] | None = None) -> Path:
-    """Calibrate, run every point (resumable: finished runs are kept), then the peers, calibrate again,
+    """Calibrate, run every point (resumable: finished runs are kept), calibrate again, then the peers,
     report. ``seeds``, ``cases``: only these of the bench's seeds and points (case labels) now (the
     others later, into the same directory); the report covers every run that has finished.
     ``peers``: the bench file's peers to run now, those installed (None: all of them, or none when
@@ -514,6 +514,11 @@ def bench(file: Path, out: Path, jobs: int = 1, ranks: int = 1, log=print, seeds
     started, done_before, after = _now(), finished_runs(bench_dir), math.nan
     try:
         run_pool(todo, out, jobs=jobs, ranks=ranks, log=log)
+        # the points' times are in units of the calibration before and after them: timed when they
+        # end, not after the peers and the measurements beside (which can outlast the points, each
+        # peer seed timing its own calibration)
+        after = calibrate()
+        log(f"calibration scene: {after:.2f} s")
         for p in chosen:  # after the points: each peer on the scene of its case, the bench's seeds
             why = missing(KNOWN[p["name"]])
             if why:
@@ -526,7 +531,6 @@ def bench(file: Path, out: Path, jobs: int = 1, ranks: int = 1, log=print, seeds
                 log(f"beside {b['name']}: not made: {why}")
                 continue
             B.run_measure(B.KNOWN[b["name"]], b, sw.scene_of(b["case"]), bench_dir, log=log)
-        after = calibrate()
     finally:  # interrupted too: the runs it finished keep this sitting's calibration
         finished = finished_runs(bench_dir) - done_before
         if finished:  # a sitting that finished no point (only peers, or cut short) times nothing of the table
