@@ -210,12 +210,13 @@ def drive(lmp, plan: dict, rank: int) -> dict:
             setup = True
         # the closest pair watched until the next check only where a contact could reach
         # run.max_overlap, decided after this check's entries and releases (the same on every rank:
-        # the energies are summed over the ranks)
-        with parts("watch"):
-            need = pair_watch_needed(plan, fibre_energies(lmp), vmax) if "pair_watch" in plan else True
-        if need != watching:
-            lmp.command(f"variable ovpair equal {'v_ovpair_on' if need else '0.0'}")
-            watching = need
+        # the energies are summed over the ranks); with "always" the energies are not read
+        if plan["pair_watch"]["mode"] == "auto":
+            with parts("watch"):
+                need = pair_watch_needed(plan, fibre_energies(lmp), vmax)
+            if need != watching:
+                lmp.command(f"variable ovpair equal {'v_ovpair_on' if need else '0.0'}")
+                watching = need
     res = mon.result(status, reason, step)
     res.pop("warnings")  # the LAMMPS engine's warnings reach summary.json from its output lines
     res["pair_watch_fraction"] = mon.extra["pair_watch_steps"] / step if step else 1.0
