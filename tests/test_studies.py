@@ -1000,3 +1000,36 @@ def test_kept_runs_made_before_a_scene_key_was_added_count_as_done(tmp_path):
     (dirs[2] / rd.SCENE).write_text(text.replace("friction = 0.2\n", "friction = 0.3\n", 1))
     with pytest.raises(RunFileError, match=str(dirs[2].name)):
         prepare(sw, out)
+
+
+def test_benchmark_scripts_are_given_paths_under_the_checkout_relative_to_it(tmp_path, monkeypatch):
+    """The bench runs its scripts in the checkout's top, and their reports name their inputs as given:
+    a path under that top goes relative (a committed report reads the same on any machine), any
+    other stays absolute."""
+    from fibreflow.studies import beside as S
+    from fibreflow.studies.peers import script_arg
+    from fibreflow.scene import resolve
+
+    top = tmp_path / "top"
+    (top / "runs" / "out").mkdir(parents=True)
+    assert script_arg(top / "runs" / "out" / "scene.toml", top) == "runs/out/scene.toml"
+    assert script_arg(tmp_path / "elsewhere" / "scene.toml", top) == str((tmp_path / "elsewhere" / "scene.toml").resolve())
+    # run_measure hands the script its files that way, with the checkout's top as its working directory
+    script = top / "benchmarks" / "cores.py"
+    script.parent.mkdir()
+    script.write_text("")
+    seen = {}
+
+    def fake_run(argv, cwd, **kw):
+        seen.update(argv=argv, cwd=cwd)
+        S.rd.write_json(top / "runs" / "out" / "bench" / S.BESIDE_DIR / "cores" / S.RESULT, {})
+        return subprocess.CompletedProcess(argv, 0)
+
+    monkeypatch.setattr(S, "checkout_file", lambda rel: script)
+    monkeypatch.setattr(S.subprocess, "run", fake_run)
+    m = S.KNOWN["cores"]
+    S.run_measure(m, {"name": "cores", "case": "c", "options": {}}, resolve({"name": "c"}), top / "runs" / "out" / "bench",
+                  log=lambda *a: None)
+    assert seen["cwd"] == top
+    assert seen["argv"][2:4] == ["--scene", "runs/out/bench/beside/cores/scene.toml"]
+    assert "--report" in seen["argv"] and seen["argv"][seen["argv"].index("--report") + 1] == "runs/out/bench/beside/cores/report.md"

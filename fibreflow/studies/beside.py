@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .. import rundir as rd
-from .peers import checkout_file
+from .peers import checkout_file, script_arg
 
 #: inside a bench directory: beside/<name>/ holds the scene, the script's runs, report.md and result.json
 BESIDE_DIR = "beside"
@@ -106,11 +106,12 @@ def run_measure(m: Measure, spec: dict, scene, bench_dir: Path, log=print) -> No
     (out / RESULT).unlink(missing_ok=True)
     rd.atomic_write(out / rd.SCENE, text)
     script = checkout_file(m.script)
-    argv = [sys.executable, str(script), "--scene", str((out / rd.SCENE).resolve()), "--out", str((out / "runs").resolve()),
-            "--report", str((out / "report.md").resolve()), "--json", str((out / RESULT).resolve()), *opts]
+    cwd = script.parents[1]
+    argv = [sys.executable, str(script), "--scene", script_arg(out / rd.SCENE, cwd), "--out", script_arg(out / "runs", cwd),
+            "--report", script_arg(out / "report.md", cwd), "--json", script_arg(out / RESULT, cwd), *opts]
     log(f"beside {m.name}: {m.title}, {' '.join(opts)}; output in {out / 'log'}")
     with open(out / "log", "w") as f:
-        p = subprocess.run(argv, cwd=script.parents[1], stdout=f, stderr=subprocess.STDOUT)
+        p = subprocess.run(argv, cwd=cwd, stdout=f, stderr=subprocess.STDOUT)
     if p.returncode or not (out / RESULT).is_file():
         raise RuntimeError(f"beside {m.name}: exit {p.returncode}; see {out / 'log'}")
     rd.write_json(out / COMMAND, command)

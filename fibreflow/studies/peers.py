@@ -73,6 +73,16 @@ def checkout_file(rel: str) -> Path | None:
     return None
 
 
+def script_arg(path: Path, cwd: Path) -> str:
+    """``path`` as an argument of a benchmark script run in ``cwd``: relative to ``cwd`` when inside
+    it, else absolute. The scripts' reports name their inputs as given, so a report of a run under
+    the checkout reads the same on any machine."""
+    p = Path(path).resolve()
+    try:
+        return str(p.relative_to(Path(cwd).resolve()))
+    except ValueError:
+        return str(p)
+
 
 def missing(peer: Peer) -> str | None:
     """Why the bench cannot run the peer here, or None when it can."""
@@ -96,13 +106,13 @@ def run_peer(peer: Peer, scene, seeds: list[int], bench_dir: Path, jobs: int = 1
     out.mkdir(parents=True, exist_ok=True)
     scene_file = out / rd.SCENE
     rd.atomic_write(scene_file, scene.to_toml())
-    base = [sys.executable, str(script), str(scene_file.resolve()), "--count", str(scene["pour"]["count"]),
-            "--out", str(out.resolve())]
     cwd = script.parents[2]  # the checkout's top: the scripts import fibreflow and benchmarks/_study from there
+    base = [sys.executable, str(script), script_arg(scene_file, cwd), "--count", str(scene["pour"]["count"]),
+            "--out", script_arg(out, cwd)]
 
     def one(seed: int) -> None:
         with open(out / f"seed{seed}.log", "w") as f:
-            p = subprocess.run(base + ["--seeds", str(seed), "--report", str((out / f"seed{seed}.md").resolve())],
+            p = subprocess.run(base + ["--seeds", str(seed), "--report", script_arg(out / f"seed{seed}.md", cwd)],
                                cwd=cwd, stdout=f, stderr=subprocess.STDOUT)
         if p.returncode:
             raise RuntimeError(f"peer {peer.name}, seed {seed}: exit {p.returncode}; see {out / f'seed{seed}.log'}")
@@ -114,7 +124,7 @@ def run_peer(peer: Peer, scene, seeds: list[int], bench_dir: Path, jobs: int = 1
             f.result()
     # every seed kept now: this call runs nothing anew and writes the peer's report over all of them
     with open(out / "report.log", "w") as f:
-        p = subprocess.run(base + ["--seeds", *map(str, seeds), "--report", str((out / "report.md").resolve())],
+        p = subprocess.run(base + ["--seeds", *map(str, seeds), "--report", script_arg(out / "report.md", cwd)],
                            cwd=cwd, stdout=f, stderr=subprocess.STDOUT)
     if p.returncode:
         raise RuntimeError(f"peer {peer.name}, its report: exit {p.returncode}; see {out / 'report.log'}")
