@@ -69,6 +69,17 @@ def ci95(xs: list[float]) -> str:
     return f"{statistics.mean(xs):.3f} ± {half:.3f}"
 
 
+def two_cores(flag: str) -> list[int]:
+    """The first two cores this process may run on, for a script that pins one arm to each (``flag``
+    names the option that asks for it); SystemExit when there are fewer."""
+    import os
+
+    cores = sorted(os.sched_getaffinity(0))[:2]
+    if len(cores) < 2:
+        raise SystemExit(f"{flag} pins one run to each of two cores; this process may use only core {cores[0]}")
+    return cores
+
+
 def emit(text: str, report: str | None) -> None:
     print(text)
     if report:

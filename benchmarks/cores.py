@@ -26,7 +26,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from _study import emit, write_figures
+from _study import emit, two_cores, write_figures
 
 from fibreflow import rundir as rd
 from fibreflow.run import run_scene
@@ -37,8 +37,9 @@ def _digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()[:16] if path.exists() else "-"
 
 
-def _together(scene, outs: list[Path], cores: list[int]) -> list[dict]:
-    """The same one-core run in two processes at once, each pinned to its core; their summaries."""
+def _copies(scene, outs: list[Path], cores: list[int]) -> list[dict]:
+    """Copies of the one-core run, all at once, each a `fibreflow run` process pinned to its core
+    (one copy alone, or two together); their summaries."""
     procs = []
     for out, core in zip(outs, cores):
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -56,18 +57,20 @@ def _together(scene, outs: list[Path], cores: list[int]) -> list[dict]:
     return [rd.read_summary(o) for o in outs]
 
 
-def _ceiling(args, eng: str, rows: dict, names: list[str]) -> tuple[float, float, float, bool]:
-    """Median time of one copy alone, of one copy when two run at once (the pair's mean), the
-    ceiling 2 t_1 / t_together, and whether every copy (and the runs named) ended in one state."""
-    tog = [statistics.mean(s["wall_time_s"] for s in both) for both in rows[(eng, "together")]]
-    mt = statistics.median(tog)
-    ma = statistics.median(s["wall_time_s"] for s in rows[(eng, "alone")])
+def _ceiling(args, eng: str, rows: dict, names: list[str]) -> dict:
+    """The copies' figures: each one's time alone and together, the median of one copy alone and of
+    one copy when two run at once (the pair's mean), the ceiling 2 t_1 / t_together, and whether
+    every copy (and the runs named) ended in one state."""
+    alone = [s["wall_time_s"] for s in rows[(eng, "alone")]]
+    together = [[s["wall_time_s"] for s in both] for both in rows[(eng, "together")]]
+    ma, mt = statistics.median(alone), statistics.median(statistics.mean(t) for t in together)
     copies = {_digest(Path(args.out) / n / "final.dump") for r in range(args.repeats)
               for n in (*(f"{x}_r{r}" for x in names), f"{eng}_alone_r{r}", f"{eng}_together0_r{r}",
                         f"{eng}_together1_r{r}")}
     if len(copies) != 1:
         print(f"  {eng}: the copies' final states differ", flush=True)
-    return ma, mt, 2.0 * ma / mt, len(copies) == 1
+    return {"alone_s": alone, "median_alone_s": ma, "together_s": together, "median_together_s": mt,
+            "ceiling": 2.0 * ma / mt, "copies_same": len(copies) == 1}
 
 
 CEILING_NOTE = ("The ceiling: two copies of the one-core run at once do twice its work in t_together (the median "
@@ -83,11 +86,9 @@ def _ceiling_report(args, what: str, engines: list[str], rows: dict) -> tuple[li
            "| copies' final states the same |", "|---|---|---|---|---|"]
     figures = {"scene": what, "repeats": args.repeats, "engines": {}}
     for eng in engines:
-        ma, mt, ceiling, same = _ceiling(args, eng, rows, [])
-        out.append(f"| {eng} | {ma:.1f} | {mt:.1f} | {ceiling:.2f}x | {'yes' if same else 'no'} |")
-        figures["engines"][eng] = {"alone_s": [s["wall_time_s"] for s in rows[(eng, "alone")]], "median_alone_s": ma,
-                                   "together_s": [[s["wall_time_s"] for s in b] for b in rows[(eng, "together")]],
-                                   "median_together_s": mt, "ceiling": ceiling, "copies_same": same}
+        c = figures["engines"][eng] = _ceiling(args, eng, rows, [])
+        out.append(f"| {eng} | {c['median_alone_s']:.1f} | {c['median_together_s']:.1f} | {c['ceiling']:.2f}x | "
+                   f"{'yes' if c['copies_same'] else 'no'} |")
     return out + ["", CEILING_NOTE], figures
 
 
@@ -113,19 +114,16 @@ def _speedup_report(args, what: str, engines: list[str], rows: dict) -> tuple[li
                "median_1_s": m1, "median_2_s": m2, "speedup": m1 / m2,
                "steps": [one[0]["steps"], two[0]["steps"]], "same_final_state": len(same) == 1}
         if args.together:
-            # the copies must have done the one-core run's very work
-            ma, mt, ceiling, copies_same = _ceiling(args, eng, rows, [f"{eng}_np1"])
-            row += f" {ma:.1f} | {mt:.1f} | {ceiling:.2f}x | {m1 / m2 / ceiling:.2f} |"
-            fig["copies_same_as_one_core"] = copies_same
-            fig.update(alone_s=[s["wall_time_s"] for s in rows[(eng, "alone")]], median_alone_s=ma,
-                       together_s=[[s["wall_time_s"] for s in both] for both in rows[(eng, "together")]],
-                       median_together_s=mt, ceiling=ceiling, speedup_over_ceiling=m1 / m2 / ceiling)
+            c = _ceiling(args, eng, rows, [f"{eng}_np1"])  # the copies did the one-core run's very work
+            fig.update(c, speedup_over_ceiling=m1 / m2 / c["ceiling"])
+            row += (f" {c['median_alone_s']:.1f} | {c['median_together_s']:.1f} | {c['ceiling']:.2f}x | "
+                    f"{fig['speedup_over_ceiling']:.2f} |")
         out.append(row)
         figures["engines"][eng] = fig
     if args.together:
         out += ["", CEILING_NOTE + " The speed-up's own runs are in this process. The copies' final states "
                 "against the one-core run's: "
-                + ", ".join(f"{e} {'the same' if figures['engines'][e]['copies_same_as_one_core'] else 'not the same'}"
+                + ", ".join(f"{e} {'the same' if figures['engines'][e]['copies_same'] else 'not the same'}"
                             for e in engines) + "."]
     return out, figures
 
@@ -147,6 +145,7 @@ def main() -> None:
     args = a.parse_args()
     engines = args.engine or ["reference"]
     args.together = args.together or args.ceiling_only
+    cores = two_cores("--together" if not args.ceiling_only else "--ceiling-only") if args.together else []
     base = load_scene(args.scene).to_dict()
     if args.count:
         base["pour"]["count"] = args.count
@@ -167,16 +166,13 @@ def main() -> None:
                              + f", final state {_digest(out / 'final.dump')}")
                 print(lines[-1], flush=True)
             if args.together:
-                if len(os.sched_getaffinity(0)) < 2:
-                    raise SystemExit("--together needs two cores")
-                cores = sorted(os.sched_getaffinity(0))[:2]
                 raw = {**base, "engine": eng, "name": f"cores_{eng}"}
                 # the copy alone first, in a process of its own as the two together are (the
                 # reference engine's first run in a process loads its compiled kernels)
-                alone = _together(resolve(raw), [Path(args.out) / f"{eng}_alone_r{rep}"], cores[:1])[0]
+                alone = _copies(resolve(raw), [Path(args.out) / f"{eng}_alone_r{rep}"], cores[:1])[0]
                 rows.setdefault((eng, "alone"), []).append(alone)
                 outs = [Path(args.out) / f"{eng}_together{k}_r{rep}" for k in (0, 1)]
-                both = _together(resolve(raw), outs, cores)
+                both = _copies(resolve(raw), outs, cores)
                 rows.setdefault((eng, "together"), []).append(both)
                 lines.append(f"  {eng} one one-core copy alone, repeat {rep}: {alone['wall_time_s']:.1f} s (core {cores[0]})")
                 print(lines[-1], flush=True)

@@ -24,7 +24,7 @@ import statistics
 import threading
 from pathlib import Path
 
-from _study import ci95, emit, write_figures
+from _study import ci95, emit, two_cores, write_figures
 
 from fibreflow import rundir as rd
 from fibreflow.engines.lammps import driver
@@ -61,6 +61,9 @@ def main() -> None:
     a.add_argument("--report")
     a.add_argument("--json", help="also write the figures here (fibreflow bench reads them: docs/bench.md)")
     args = a.parse_args()
+    if args.side_by_side and args.np != 1:
+        raise SystemExit(f"--side-by-side runs each arm on one core of its own: it needs --np 1, not {args.np}")
+    cores = two_cores("--side-by-side") if args.side_by_side else []
     raw = load_scene(args.scene).to_dict()
     raw.update(engine="lammps", name="driver_overhead")
     raw["pour"]["count"] = args.count
@@ -125,9 +128,6 @@ def main() -> None:
         return res.wall_time_s
 
     if args.side_by_side:
-        if args.np != 1 or len(os.sched_getaffinity(0)) < 2:
-            raise SystemExit("--side-by-side runs each arm on one core of its own: it needs --np 1 and two cores")
-        cores = sorted(os.sched_getaffinity(0))[:2]
         # the steps an uninterrupted run must make are the driven run's, known only once one has
         # run: one driven run alone first, not counted
         print("  a driven run alone first, to count its steps (not counted):", flush=True)
