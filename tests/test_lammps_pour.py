@@ -57,6 +57,16 @@ def test_small_pour_settles_in_the_vessel(tmp_path, fibre):
         assert len(h5["series/vf_sensor"]) == len(h5["series/time"]) >= 2
         assert h5["orientation/angles_deg"].shape == (30,)
         assert h5["profiles/vf_z"].shape == (s["analysis"]["profile_bins"],)
+        # every joint's bend, from the dump's element column: n_elem - 1 a fibre, none when rigid
+        joints = 0 if raw["fibre"]["model"] == "rigid" else s["fibre"]["n_elem"] - 1
+        bends = h5["flexure/bend_deg"][()]
+        assert bends.shape == (30, joints) and h5["flexure"].attrs["n_joints"] == 30 * joints
+    if joints:
+        assert out["joint_bend_mean_deg"] == pytest.approx(bends.mean()) and 0.0 <= bends.min()
+        assert out["joint_bent_share"] == pytest.approx(np.mean(bends > 5.0))
+    else:
+        written = json.loads((tmp_path / "summary.json").read_text())  # no joints: null, and said so
+        assert written["joint_bend_mean_deg"] is None and "joint_bent_share" in written["null_keys"]
     from fibreflow.plots import plot
 
     names = sorted(p.name for p in plot(tmp_path))

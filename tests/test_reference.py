@@ -672,6 +672,8 @@ def test_reference_pour_settles_and_is_analysed(tmp_path):
     import h5py
     with h5py.File(tmp_path / "results.h5") as h5:  # one sitting: its wall time is the run's
         perf = dict(h5["performance"].attrs)
+        bends = h5["flexure/bend_deg"][()]  # the element rows' axes: two joints a fibre
+    assert bends.shape == (60, 2) and s["joint_bend_mean_deg"] == pytest.approx(bends.mean())
     assert perf["sittings"] == 1 and perf["wall_time_total_s"] == perf["wall_time_s"] == s["wall_time_s"]
     parts = s["wall_parts_s"]  # where the wall time went, within it, most of it stepping
     assert {"steps", "fill", "dumps"} <= set(parts) and sum(parts.values()) <= s["wall_time_s"]

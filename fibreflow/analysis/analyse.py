@@ -12,6 +12,7 @@ from .. import __version__, dumps, rundir as rd
 from ..plan.fibre import fibre_spec
 from ..scene import load_scene
 from .fibres import FibreFrame
+from .flexure import BENT_DEG, flexure
 from .orientation import contacts_per_fibre, orientation
 from .packing import PackingFraction, bed_height, box_lower, frame_fibres, profiles
 
@@ -74,6 +75,7 @@ def analyse(rundir: Path, every_frame: bool = True, workers: int = 1) -> dict:
     H = bed_height(ff)
     prof = profiles(ff, R, H, 2 * opts["spacing"], an["profile_bins"], last.offsets[0])
     ori = orientation(ff)
+    flex = flexure(ff)
     cpf = contacts_per_fibre(ff, an["contact_gap"])
 
     series = None
@@ -117,6 +119,11 @@ def analyse(rundir: Path, every_frame: bool = True, workers: int = 1) -> dict:
         o.attrs.update({"s2": ori["s2"], "mean_angle_deg": ori["mean_angle_deg"],
                         "share_within_30_deg": ori["share_within_30_deg"],
                         "contacts_per_fibre": cpf})
+        fx = h5.create_group("flexure")
+        for k, unit in (("bend_deg", "deg"), ("hist_edges_deg", "deg"), ("hist_density", "1/deg")):
+            fx.create_dataset(k, data=flex[k]).attrs["unit"] = unit
+        fx.attrs.update({"mean_bend_deg": flex["mean_bend_deg"], "share_bent": flex["share_bent"],
+                         "bent_deg": BENT_DEG, "n_joints": flex["n_joints"]})
         perf = h5.create_group("performance")
         for k in ("wall_time_s", "wall_time_total_s", "sittings", "atom_steps_per_s", "steps", "timestep",
                   "simulated_time", "ranks", "n_atoms", "n_fibres", "status"):
@@ -128,7 +135,8 @@ def analyse(rundir: Path, every_frame: bool = True, workers: int = 1) -> dict:
                 "vf_bed": float(last.results.vf_bed[0]), "vf_larger": float(larger.results.vf_sensor[0]),
                 "bed_height": H, "s2": ori["s2"],
                 "mean_angle_deg": ori["mean_angle_deg"], "share_within_30_deg": ori["share_within_30_deg"],
-                "contacts_per_fibre": cpf}
+                "contacts_per_fibre": cpf,
+                "joint_bend_mean_deg": flex["mean_bend_deg"], "joint_bent_share": flex["share_bent"]}
     if summary:
         summary.update(headline)
         rd.write_json(rundir / rd.SUMMARY, summary)
