@@ -41,7 +41,8 @@ def _cmd_validate(a) -> int:
             s = load_scene(p)
             check(s)
         except FibreflowError as e:
-            print(f"error: {e}", file=sys.stderr)
+            text = str(e)  # each error names its file, whichever check made it
+            print(f"error: {text if text.startswith(str(p)) else f'{p}: {text}'}", file=sys.stderr)
             bad += 1
             continue
         print(f"{p}: ok ({s.kind}, {s['fibre']['model']}"
@@ -63,6 +64,11 @@ def _cmd_run(a) -> int:
     from .run import run_scene
 
     target = Path(a.scene)
+    if not target.exists():
+        raise SceneError(f"{target}: no such scene file or run directory")
+    if target.is_dir() and not (target / "scene.toml").exists():
+        raise SceneError(f"{target}: not a run directory (it has no scene.toml); allowed: a scene file, "
+                         "or a directory a run was made in")
     if target.is_dir():  # a run directory: finish (or resume) the run it holds
         scene = load_scene(target / "scene.toml")
         out = Path(a.out) if a.out else target
@@ -82,10 +88,7 @@ def _cmd_run(a) -> int:
         print(f"{out}: resumed from the checkpoint at step {s['resumed_from_step']}")
     if s.get("_skipped"):
         print(f"{out}: already finished ({s['status']}); use --force to run again")
-    if s.get("timestep_warning"):
-        print(f"warning: {s['timestep_warning']}", file=sys.stderr)
-    for w in (s.get("lammps_warnings") or {}).get("messages", []):
-        print(f"LAMMPS warning: {w}", file=sys.stderr)
+    _print_warnings(s)
     if s["status"] == "failed":
         print(f"run failed: {s.get('reason')}\nresults so far: {out}", file=sys.stderr)
         return 1
@@ -110,12 +113,32 @@ def _cmd_run(a) -> int:
               f"{s['simulated_time']:.3g} s simulated; worst overlap {s['max_overlap_over_d']:.3g} d")
     if "vf_sensor" in s:
         _print_packing(s)
-    print(f"status {s['status']}, {s['steps']} steps in {s['wall_time_s']:.1f} s; results in {out}/summary.json")
+    print(f"status {s['status']}, {_steps_and_time(s)}; results in {out}/summary.json")
     if s["status"] == "incomplete":
         print(f"the fill did not finish: {s.get('reason')} (run.allow_partial_fill = true accepts it)",
               file=sys.stderr)
         return 1
     return 0
+
+
+def _print_warnings(s: dict) -> None:
+    """Every warning a run's summary holds, to stderr: the time step's, LAMMPS's, the run's own (an
+    overlap past its design value, a joint bent past its bound) and the analysis's."""
+    if s.get("timestep_warning"):
+        print(f"warning: {s['timestep_warning']}", file=sys.stderr)
+    for w in (s.get("lammps_warnings") or {}).get("messages", []):
+        print(f"LAMMPS warning: {w}", file=sys.stderr)
+    for w in (s.get("warnings") or []) + (s.get("analysis_warnings") or []):
+        print(f"warning: {w}", file=sys.stderr)
+
+
+def _steps_and_time(s: dict) -> str:
+    """The run's steps and wall time over all its sittings (a resumed run's own total)."""
+    total, n = s.get("wall_time_total_s"), s.get("sittings") or 1
+    if n > 1 and total is not None:
+        return (f"{s['steps']} steps in {total:.1f} s over {n} sittings "
+                f"(this one {s['wall_time_s']:.1f} s from step {s.get('resumed_from_step', 0)})")
+    return f"{s['steps']} steps in {(total if total is not None else s['wall_time_s']):.1f} s"
 
 
 def _print_packing(s: dict) -> None:
@@ -135,20 +158,31 @@ def _cmd_analyse(a) -> int:
     if a.jobs < 1:
         raise SceneError(f"--jobs = {a.jobs}: allowed: integers >= 1")
     for d in a.dirs:
+        _run_dir(d)
         try:
             s = analyse(Path(d), every_frame=not a.last, workers=a.jobs)
         except (OSError, ValueError) as e:
             raise SceneError(str(e)) from None
         print(f"{d}:")
         _print_packing(s)
+        _print_warnings({"analysis_warnings": s.get("analysis_warnings")})
         print(f"results in {Path(d) / 'results.h5'}")
     return 0
+
+
+def _run_dir(d) -> None:
+    """A run directory a command reads: one that exists and holds a run."""
+    if not Path(d).is_dir():
+        raise SceneError(f"{d}: no such run directory")
+    if not (Path(d) / "scene.toml").exists():
+        raise SceneError(f"{d}: not a run directory (it has no scene.toml)")
 
 
 def _cmd_plot(a) -> int:
     from .plots import plot
 
     for d in a.dirs:
+        _run_dir(d)
         if not (Path(d) / "results.h5").exists():
             raise SceneError(f"{d}: no results.h5; run 'fibreflow analyse {d}' first")
         try:
@@ -278,31 +312,61 @@ def _cmd_compare(a) -> int:
     return 0
 
 
+EXAMPLES = {
+    "init": "example:\n  fibreflow init my_pour.toml            a pour of the paper's base case, every key commented\n"
+            "  fibreflow init bend.toml --scene bend   the single-fibre bending test (Fig. 2)",
+    "validate": "example:\n  fibreflow validate runs/pour_small.toml runs/table3_flexible_l20.toml",
+    "run": "examples:\n  fibreflow run runs/pour_small.toml                 into runs/out/pour_small\n"
+           "  fibreflow run runs/pour_small.toml --out /tmp/p    into a directory of your own\n"
+           "  fibreflow run runs/out/pour_small                  finish (resume) the run a directory holds",
+    "analyse": "example:\n  fibreflow analyse runs/out/pour_small --jobs 2",
+    "sweep": "examples:\n  fibreflow sweep runs/sweeps/table4_small.toml --plan     the runs and their cost, nothing run\n"
+             "  fibreflow sweep runs/sweeps/table4_small.toml --jobs 2   run them, two at a time\n"
+             "  fibreflow sweep runs/sweeps/table4.toml --emit slurm     a Slurm job array instead",
+    "bench": "examples:\n  fibreflow bench --quick --jobs 2        a few minutes: speed against error on a small scene\n"
+             "  fibreflow bench --report-only           the report over the runs finished so far",
+    "collect": "example:\n  fibreflow collect runs/out/table4_small --keep runs/results/table4_small",
+    "compare": "example:\n  fibreflow compare runs/out/table4_small   report.md and figures beside the paper's Table 4",
+    "plot": "example:\n  fibreflow plot runs/out/pour_small       packing against time, profiles, orientation, side view",
+}
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="fibreflow", description="Packing of rigid and flexible fibres (LAMMPS)")
-    sub = p.add_subparsers(dest="cmd", required=True)
-    q = sub.add_parser("init", help="write a commented base-case scene file")
-    q.add_argument("path", nargs="?", default="scene.toml")
-    q.add_argument("--scene", choices=("pour", "bend", "torsion"), default="bend")
-    q.add_argument("--force", action="store_true")
+    from . import __version__
+
+    p = argparse.ArgumentParser(prog="fibreflow", description="Packing of rigid and flexible fibres poured into a "
+                                "vessel, after Langston, Kennedy & Constantin (2015), on LAMMPS or fibreflow's "
+                                "reference spherocylinder engine. `fibreflow COMMAND -h` for each command.")
+    p.add_argument("--version", action="version", version=f"fibreflow {__version__}")
+    sub = p.add_subparsers(dest="cmd", required=True, metavar="COMMAND")
+
+    def command(name, text):
+        return sub.add_parser(name, help=text, description=text, epilog=EXAMPLES[name],
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+
+    q = command("init", "write a scene file with every key at its default (the paper's base case), commented")
+    q.add_argument("path", nargs="?", default="scene.toml", help="the file to write (default scene.toml)")
+    q.add_argument("--scene", choices=("pour", "bend", "torsion"), default="pour",
+                   help="pour: fibres poured into the vessel (default); bend, torsion: one fibre's test")
+    q.add_argument("--force", action="store_true", help="overwrite the file if it exists")
     q.set_defaults(func=_cmd_init)
-    q = sub.add_parser("validate", help="check scene files")
-    q.add_argument("scenes", nargs="+")
+    q = command("validate", "check scene files: every key, value and rule, before anything runs")
+    q.add_argument("scenes", nargs="+", metavar="SCENE", help="scene files (TOML)")
     q.set_defaults(func=_cmd_validate)
-    q = sub.add_parser("run", help="run a scene into a directory, or finish the run a directory holds")
-    q.add_argument("scene", help="a scene file, or a run directory (resumes an interrupted pour)")
+    q = command("run", "run a scene into a directory, or finish the run a directory holds")
+    q.add_argument("scene", metavar="SCENE_OR_DIR", help="a scene file, or a run directory (resumes an interrupted pour)")
     q.add_argument("--out", help="run directory (default runs/out/NAME)")
     q.add_argument("--np", type=int, default=1, help="cores: MPI ranks on LAMMPS, threads on the reference engine")
     q.add_argument("--force", action="store_true", help="rerun a finished run")
     q.set_defaults(func=_cmd_run)
-    q = sub.add_parser("analyse", help="packing fraction, profiles and orientation of run directories")
-    q.add_argument("dirs", nargs="+")
+    q = command("analyse", "packing fraction, profiles, orientation and joint bends of run directories")
+    q.add_argument("dirs", nargs="+", metavar="RUN_DIR", help="run directories of pours")
     q.add_argument("--last", action="store_true", help="the final state only, not every dump frame")
     q.add_argument("--jobs", type=int, default=_usable_cores(),
                    help="processes the dump's frames are split over (default: this machine's usable cores)")
     q.set_defaults(func=_cmd_analyse)
-    q = sub.add_parser("sweep", help="run a sweep file: one run directory per case, engine and seed")
-    q.add_argument("file")
+    q = command("sweep", "run a sweep file: one run directory per case, engine and seed")
+    q.add_argument("file", metavar="SWEEP_FILE", help="a sweep file (TOML, docs/sweeps.md)")
     q.add_argument("--out", default="runs/out", help="the sweep's directory goes under this (default runs/out)")
     q.add_argument("--jobs", type=int, default=1, help="runs at a time")
     q.add_argument("--np", type=int, default=1, help="cores per run: MPI ranks on LAMMPS, threads on the reference engine")
@@ -316,9 +380,10 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--mem-mb", type=int, default=2048, help="--emit slurm: memory per task, MB")
     q.add_argument("--hours", type=float, help="--emit slurm: time limit per task (default: from the plan)")
     q.set_defaults(func=_cmd_sweep)
-    q = sub.add_parser("bench", help="speed against error: every fidelity point of a bench file, timed, with its "
-                                     "error against the finest (docs/bench.md)")
-    q.add_argument("file", nargs="?", help="a bench file (default runs/sweeps/bench.toml, or bench_quick.toml)")
+    q = command("bench", "speed against error: every fidelity point of a bench file, timed, with its error "
+                         "against the finest (docs/bench.md)")
+    q.add_argument("file", nargs="?", metavar="BENCH_FILE",
+                   help="a bench file (default runs/sweeps/bench.toml, or bench_quick.toml)")
     q.add_argument("--quick", action="store_true", help="the quick bench: a few minutes")
     q.add_argument("--out", default="runs/out", help="the bench's directory goes under this (default runs/out)")
     q.add_argument("--jobs", type=int, default=1, help="runs at a time (times are then measured side by side)")
@@ -336,15 +401,17 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--report-only", action="store_true", help="run nothing: calibrate and write the report over the "
                    "runs that have finished (a bench built over several sittings)")
     q.set_defaults(func=_cmd_bench)
-    q = sub.add_parser("collect", help="statistics over seeds of each case of sweep directories (CSV)")
-    q.add_argument("dirs", nargs="+")
+    q = command("collect", "statistics over seeds of each case of sweep directories (CSV)")
+    q.add_argument("dirs", nargs="+", metavar="SWEEP_DIR", help="sweep directories (runs/out/NAME)")
     q.add_argument("--keep", metavar="DEST", help="also copy the light files (CSVs, report, figures, each run's "
                    "scene and summary) into DEST, e.g. runs/results/NAME")
     q.set_defaults(func=_cmd_collect)
-    for name, func, text in (("compare", _cmd_compare, "a sweep directory against the paper's tables, theory and the other engine"),
-                             ("plot", _cmd_plot, "PNG figures of analysed run directories")):
-        q = sub.add_parser(name, help=text)
-        q.add_argument("dirs", nargs="+")
+    for name, func, text, what, meta in (
+            ("compare", _cmd_compare, "a sweep directory against the paper's tables, theory and the other engine",
+             "sweep directories (runs/out/NAME, or a kept runs/results/NAME)", "SWEEP_DIR"),
+            ("plot", _cmd_plot, "PNG figures of analysed run directories", "analysed run directories", "RUN_DIR")):
+        q = command(name, text)
+        q.add_argument("dirs", nargs="+", metavar=meta, help=what)
         q.set_defaults(func=func)
     return p
 

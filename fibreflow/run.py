@@ -36,7 +36,16 @@ def _run_held(scene: Scene, out: Path, ranks: int, force: bool, log) -> dict:
     done = rd.read_summary(out) if held == "same" else None
     if done and not force and done.get("status") != "failed" and done.get("resolved_scene") == scene.to_dict():
         done["_skipped"] = True
+        if scene.kind == "pour" and "vf_sensor" not in done and (out / rd.FINAL_DUMP).exists():
+            # finished, but its analysis did not (an error, a kill): the numbers are made now
+            from .analysis.analyse import analyse
+
+            done.update(analyse(out, workers=ranks))
+            done["_analysed_now"] = True
         return done
+    if force:  # a run started over is not finished until it writes its own summary
+        for stale in (rd.SUMMARY, "results.h5"):
+            (out / stale).unlink(missing_ok=True)
     eng = engine(scene.data[""]["engine"])
     resume = None if force or held != "same" or scene.kind != "pour" else eng.resumable(out, scene, log)
     summary = eng.run(scene, out, ranks=ranks, resume=resume)

@@ -464,7 +464,13 @@ SECTIONS_OF = {
 }
 
 
-def base_case_toml(name: str = "base_case", scene: str = "bend") -> str:
+HEADS = {"pour": "a pour of the paper's base case (Langston et al. 2015, Table 3: 1000 flexible fibres of\n"
+                 "# aspect ratio 20 and 3 elements into a 0.41 m vessel)",
+         "bend": "the single-fibre bending test (the paper's Fig. 2) on the base case's fibre",
+         "torsion": "the single-fibre torsion test (the paper's Fig. 3) on the base case's fibre"}
+
+
+def base_case_toml(name: str = "base_case", scene: str = "pour") -> str:
     """A commented scene with every key its kind uses at its default (the paper's base case)."""
     d: dict[str, Any] = {}
     for section, keys in SCHEMA.items():
@@ -477,7 +483,7 @@ def base_case_toml(name: str = "base_case", scene: str = "bend") -> str:
             d.update(vals)
         else:
             d[section] = vals
-    head = ("# fibreflow scene: the paper's base case (Langston et al. 2015, Table 3).\n"
+    head = (f"# fibreflow scene: {HEADS[scene]}.\n"
             "# SI units. Each line says what the key means and the values allowed.\n")
     return head + dumps_toml(d, comments=True)
 

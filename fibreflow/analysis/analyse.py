@@ -2,6 +2,7 @@
 and the headline numbers into summary.json."""
 from __future__ import annotations
 
+import math
 import os
 import warnings
 from pathlib import Path
@@ -41,6 +42,21 @@ def final_bed_height(rundir: Path) -> float:
     return bed_height(FibreFrame.from_table(*dumps.read_frame(Path(rundir) / rd.FINAL_DUMP)))
 
 
+def shallow_bed_warning(H: float, L: float, cell_z: tuple, vf_bed: float, R: float, fibre_volume: float) -> list[str]:
+    """A bed whose sensor cell is shorter than one fibre length has no cell clear of the floor's and
+    the top's ordering (the paper's cell is half a bed several fibre lengths deep): say so, and how
+    deep the bed must be (and about how many fibres that takes at this bed's packing)."""
+    tall = (cell_z[1] - cell_z[0]) * H
+    if tall >= L:
+        return []
+    need = L / (cell_z[1] - cell_z[0])
+    count = vf_bed * math.pi * R * R * need / fibre_volume if vf_bed > 0 else float("nan")
+    more = f" (about {count:.0f} fibres at this bed's packing)" if math.isfinite(count) else ""
+    return [f"the bed is {H:.3g} m deep, so its sensor cell is {tall:.3g} m tall, less than one fibre length "
+            f"({L:.3g} m): too shallow for a cell clear of the floor and the top; the sensor cell needs a bed at "
+            f"least {need:.3g} m deep{more}"]
+
+
 def analyse(rundir: Path, every_frame: bool = True, workers: int = 1) -> dict:
     """Every analysis of a run directory (docs/results.md); the frames of the series split over
     ``workers`` processes (the same results: frames are independent)."""
@@ -76,6 +92,7 @@ def analyse(rundir: Path, every_frame: bool = True, workers: int = 1) -> dict:
     prof = profiles(ff, R, H, 2 * opts["spacing"], an["profile_bins"], last.offsets[0])
     ori = orientation(ff)
     flex = flexure(ff)
+    notes = shallow_bed_warning(H, L, opts["cell_z"], float(last.results.vf_bed[0]), R, spec.body.volume)
     cpf = contacts_per_fibre(ff, an["contact_gap"])
 
     series = None
@@ -91,7 +108,8 @@ def analyse(rundir: Path, every_frame: bool = True, workers: int = 1) -> dict:
     with h5py.File(tmp, "w") as h5:
         h5.attrs.update({"fibreflow": __version__, "lammps": summary.get("versions", {}).get("lammps") or "",
                          "engine": summary.get("engine", "lammps"),
-                         "scene_toml": (rundir / rd.SCENE).read_text(), "units": "SI"})
+                         "scene_toml": (rundir / rd.SCENE).read_text(), "units": "SI",
+                         "warnings": "\n".join(notes)})
         g = h5.create_group("final")
         for k, unit in (("bed_height", "m"), ("vf_bed", "1"), ("vf_sensor", "1"), ("vf_sensor_err", "1")):
             g.attrs[k] = float(last.results[k][0])
@@ -136,7 +154,8 @@ def analyse(rundir: Path, every_frame: bool = True, workers: int = 1) -> dict:
                 "bed_height": H, "s2": ori["s2"],
                 "mean_angle_deg": ori["mean_angle_deg"], "share_within_30_deg": ori["share_within_30_deg"],
                 "contacts_per_fibre": cpf,
-                "joint_bend_mean_deg": flex["mean_bend_deg"], "joint_bent_share": flex["share_bent"]}
+                "joint_bend_mean_deg": flex["mean_bend_deg"], "joint_bent_share": flex["share_bent"],
+                "analysis_warnings": notes}
     if summary:
         summary.update(headline)
         rd.write_json(rundir / rd.SUMMARY, summary)

@@ -1,0 +1,6 @@
+"""``python -m fibreflow``: the same as the ``fibreflow`` command."""
+import sys
+
+from .cli import main
+
+sys.exit(main())
