@@ -75,8 +75,7 @@ def _cmd_run(a) -> int:
     else:
         scene = load_scene(target)
         out = Path(a.out) if a.out else Path("runs") / "out" / scene.name
-    if a.np < 1:
-        raise SceneError(f"--np = {a.np}: allowed: an integer >= 1")
+    _check_cores(a.np)
     try:
         s = run_scene(scene, out, ranks=a.np, force=a.force, log=print)
     except (KeyboardInterrupt, SystemError) as e:
@@ -152,11 +151,21 @@ def _usable_cores() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
+def _check_cores(np: int, jobs: int = 1) -> None:
+    """--np cores a run, --jobs runs at a time: at least one each, and no more in all than this
+    machine's usable cores (a thousand MPI ranks on two cores would start, and never finish)."""
+    cores = _usable_cores()
+    if np < 1 or jobs < 1 or np * jobs > cores:
+        what = f"--np = {np}" + (f" with --jobs = {jobs}" if jobs != 1 else "")
+        raise SceneError(f"{what}: allowed: integers >= 1 with --np x --jobs at most {cores}, the cores this "
+                         "machine lets fibreflow use")
+
+
 def _cmd_analyse(a) -> int:
     from .analysis.analyse import analyse
 
-    if a.jobs < 1:
-        raise SceneError(f"--jobs = {a.jobs}: allowed: integers >= 1")
+    if not 1 <= a.jobs <= _usable_cores():
+        raise SceneError(f"--jobs = {a.jobs}: allowed: integers from 1 to {_usable_cores()}, the usable cores")
     for d in a.dirs:
         _run_dir(d)
         try:
@@ -220,7 +229,9 @@ def _cmd_sweep(a) -> int:
     except ValueError:
         raise SweepError(f"--seeds = {a.seeds!r}: allowed: seeds of the sweep separated by commas, e.g. 1,2,3") from None
     sw = subset(sw, a.engine, seeds, a.case)
-    if a.jobs < 1 or a.np < 1:
+    if not a.emit:  # a Slurm array's tasks get the cluster's cores, not this machine's
+        _check_cores(a.np, a.jobs)
+    elif a.jobs < 1 or a.np < 1:
         raise SceneError(f"--jobs = {a.jobs}, --np = {a.np}: allowed: integers >= 1")
     est = estimate_s(sw)
     pairs = len(sw.case_engines)
@@ -263,8 +274,7 @@ def _cmd_bench(a) -> int:
     if not file.exists():
         raise SceneError(f"bench file {file} not found; allowed: a bench file (docs/bench.md), or run from the "
                          "repository's top, where runs/sweeps/bench.toml and bench_quick.toml are")
-    if a.jobs < 1 or a.np < 1:
-        raise SceneError(f"--jobs = {a.jobs}, --np = {a.np}: allowed: integers >= 1")
+    _check_cores(a.np, a.jobs)
     if a.peer and a.no_peers:
         raise SceneError("--peer and --no-peers: allowed: one of them")
     if a.beside and a.no_beside:
@@ -416,6 +426,39 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+class _Output:
+    """stdout or stderr that never stops a command's work: when its reader has gone (a broken pipe,
+    `fibreflow run S | head -1`) or it cannot be written (a full disk, /dev/full), the rest goes to
+    /dev/null and the command finishes; ``lost`` says why the output stopped."""
+
+    def __init__(self, stream):
+        self._s, self.lost = stream, None
+
+    def _drop(self, e: OSError) -> None:
+        self.lost = self.lost or e
+        try:  # also whatever writes to the file descriptor directly
+            os.dup2(os.open(os.devnull, os.O_WRONLY), self._s.fileno())
+        except (OSError, ValueError, AttributeError):
+            pass
+        self._s = open(os.devnull, "w")
+
+    def write(self, text):
+        try:
+            return self._s.write(text)
+        except OSError as e:
+            self._drop(e)
+            return len(text)
+
+    def flush(self):
+        try:
+            self._s.flush()
+        except OSError as e:
+            self._drop(e)
+
+    def __getattr__(self, name):
+        return getattr(self._s, name)
+
+
 def main(argv: list[str] | None = None) -> int:
     import signal
 
@@ -423,15 +466,30 @@ def main(argv: list[str] | None = None) -> int:
     # its sweep tells it to with SIGINT
     if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
         signal.signal(signal.SIGINT, signal.default_int_handler)
+
+    def _terminate(signum, frame):  # kill (SIGTERM) as Ctrl-C: the run's workers are stopped, not orphaned
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, _terminate)
     a = build_parser().parse_args(argv)
+    saved = sys.stdout, sys.stderr
+    out, err = _Output(sys.stdout), _Output(sys.stderr)
+    sys.stdout, sys.stderr = out, err
     try:
-        return a.func(a)
+        rc = a.func(a)
+        if out.lost and not isinstance(out.lost, BrokenPipeError):  # a reader that stopped early is no error
+            print(f"error: fibreflow's output could not be written ({out.lost.strerror}); the command's files "
+                  "are written", file=err)
+            return rc or 1
+        return rc
     except FibreflowError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    except BrokenPipeError:  # the output's reader stopped early (`fibreflow sweep F --plan | head`)
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 0
+    except KeyboardInterrupt:  # a command without its own resume line (analyse, collect, ...)
+        print("\ninterrupted", file=sys.stderr)
+        return 130
+    finally:  # a lost stream's descriptor now points at /dev/null: flushing it at exit is harmless
+        sys.stdout, sys.stderr = saved
 
 
 if __name__ == "__main__":

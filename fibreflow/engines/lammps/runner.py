@@ -32,6 +32,41 @@ WORKER_FAILED = "LAMMPS error:"  # how the worker (any rank) begins the line tha
 RANKS_ENV = "FIBREFLOW_RANKS"  # the ranks the worker was started on, which it checks LAMMPS sees
 
 
+STOP_GRACE_S = 30.0  # what a worker told to stop is given to end its chunk before it is killed
+
+
+def _die_with_parent() -> None:
+    """In the child before exec (Linux): SIGKILL when the process that started it dies."""
+    try:
+        import ctypes
+        import signal
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # not Linux: the session's group stop below still holds
+        pass
+
+
+def stop_group(p: subprocess.Popen, grace: float = STOP_GRACE_S) -> None:
+    """Stop a worker started in its own session, with everything it started (mpiexec's proxies and
+    ranks): SIGINT to the group, then SIGKILL if it is still there after ``grace`` seconds."""
+    import signal
+
+    for sig, wait in ((signal.SIGINT, grace), (signal.SIGKILL, 5.0)):
+        try:
+            os.killpg(p.pid, sig)
+        except (ProcessLookupError, PermissionError):
+            return
+        try:
+            p.wait(timeout=wait)
+            if sig == signal.SIGINT:  # the leader is gone; take any straggler of its group with it
+                os.killpg(p.pid, signal.SIGKILL)
+            return
+        except subprocess.TimeoutExpired:
+            continue
+        except (ProcessLookupError, PermissionError):
+            return
+
+
 def worker_command(deck: str, log: str, ranks: int = 1, plan: str | None = None) -> list[str]:
     cmd = [sys.executable, "-m", "fibreflow.engines.lammps.worker", deck, log] + ([plan] if plan else [])
     if ranks > 1:
@@ -107,14 +142,20 @@ def run_deck(rundir: Path, deck: str, log: str, ranks: int = 1, timeout: float =
     t0 = time.perf_counter()
     # stdin from /dev/null: the worker reads none, and mpiexec would otherwise forward the caller's
     # (a terminal, a pipe, pytest's) to rank 0
+    # its own session, so that mpiexec, its proxies and the ranks can be stopped as one group; and
+    # killed by the kernel if this process dies without a word (SIGKILL)
     p = subprocess.Popen(worker_command(deck, log, ranks, plan), cwd=rundir, stdin=subprocess.DEVNULL,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         env=dict(os.environ, **{RANKS_ENV: str(ranks)}))
+                         env=dict(os.environ, **{RANKS_ENV: str(ranks)}), start_new_session=True,
+                         preexec_fn=_die_with_parent)
     killed = threading.Event()
 
     def kill():
         killed.set()
-        p.kill()
+        try:
+            os.killpg(p.pid, 9)  # the whole group: mpiexec's ranks with it
+        except (ProcessLookupError, PermissionError):
+            pass
 
     killer = threading.Timer(timeout, kill)
     killer.start()
@@ -128,6 +169,9 @@ def run_deck(rundir: Path, deck: str, log: str, ranks: int = 1, timeout: float =
                 warnings.append(line.strip())
         stderr = p.stderr.read()
         rc = p.wait()
+    except BaseException:  # Ctrl-C, SIGTERM (as KeyboardInterrupt) or an error here: no worker left behind
+        stop_group(p)
+        raise
     finally:
         killer.cancel()
     wall = time.perf_counter() - t0
