@@ -219,6 +219,10 @@ def _pool_words(a) -> list[str]:
             + (["--np", str(a.np)] if a.np != 1 else []))
 
 
+MAX_MEM_MB = 16 * 1024 * 1024  # 16 TiB: past any node's memory
+MIN_HOURS, MAX_HOURS = 1.0 / 60.0, 24.0 * 366.0
+
+
 def _cmd_sweep(a) -> int:
     from .studies.pool import estimate_s, run_pool
     from .studies.sweep import SweepError, load_sweep, subset
@@ -233,6 +237,13 @@ def _cmd_sweep(a) -> int:
         _check_cores(a.np, a.jobs)
     elif a.jobs < 1 or a.np < 1:
         raise SceneError(f"--jobs = {a.jobs}, --np = {a.np}: allowed: integers >= 1")
+    import math
+
+    if not 1 <= a.mem_mb <= MAX_MEM_MB:
+        raise SceneError(f"--mem-mb = {a.mem_mb}: allowed: an integer from 1 to {MAX_MEM_MB} (MB a task)")
+    if a.hours is not None and not (math.isfinite(a.hours) and MIN_HOURS <= a.hours <= MAX_HOURS):
+        raise SceneError(f"--hours = {a.hours}: allowed: a number of hours from {MIN_HOURS} (one minute) to "
+                         f"{MAX_HOURS} (a year) a task")
     est = estimate_s(sw)
     pairs = len(sw.case_engines)
     shape = (f"{len(sw.cases)} cases x {len(a.engine or sw.engines)} engine(s)" if pairs == len(sw.cases) * len(
@@ -295,8 +306,15 @@ def _cmd_bench(a) -> int:
 
 
 def _cmd_collect(a) -> int:
-    from .studies.collect import collect, keep, write_collected
+    from .studies.collect import check_keep, collect, keep, write_collected
 
+    dests = {d: Path(a.keep) / Path(d).resolve().name if len(a.dirs) > 1 else Path(a.keep)
+             for d in a.dirs} if a.keep else {}
+    for d, dest in dests.items():  # every destination checked before anything is written
+        try:
+            check_keep(Path(d), dest)
+        except ValueError as e:
+            raise SceneError(str(e)) from None
     for d in a.dirs:
         try:
             runs, cases, pairs = collect(Path(d))
@@ -306,8 +324,7 @@ def _cmd_collect(a) -> int:
         print(f"{d}: {len(runs)} runs, {len(cases)} cases, {len(pairs)} neighbouring pairs: "
               + ", ".join(map(str, written)))
         if a.keep:
-            dest = Path(a.keep) / Path(d).resolve().name if len(a.dirs) > 1 else Path(a.keep)
-            print(f"{d}: {keep(Path(d), dest)} files kept in {dest}")
+            print(f"{d}: {keep(Path(d), dests[d])} files kept in {dests[d]}")
     return 0
 
 

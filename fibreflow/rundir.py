@@ -248,13 +248,16 @@ def _not_a_file(rundir: Path) -> None:
         raise RunFileError(f"{rundir}: is a file, not a directory; allowed: a directory for the run (--out)")
 
 
-def claim(rundir: Path, scene, force: bool = False) -> str:
+def claim(rundir: Path, scene, force: bool = False, check_only: bool = False) -> str:
     """Make ``rundir`` the run directory of ``scene``, or refuse (RunFileError naming the directory
     and what is in it). Returns "new" (nothing there), "same" (a run of this very scene: finish or
     resume it) or "replaced" (``force``: fibreflow's files of another run removed, anything else
-    left). A directory never silently changes hands: run.json records the scene's content hash."""
+    left). A directory never silently changes hands: run.json records the scene's content hash.
+    ``check_only``: the same refusals, nothing written (a sweep checks all its runs first)."""
     rundir = Path(rundir)
     _not_a_file(rundir)
+    if check_only and not rundir.exists():
+        return "new"
     try:
         rundir.mkdir(parents=True, exist_ok=True)
     except OSError as e:
@@ -277,11 +280,13 @@ def claim(rundir: Path, scene, force: bool = False) -> str:
     if owner is not None and owner["scene_sha256"] == mine["scene_sha256"]:
         return "same"
     if owner is None and set(entries) <= {"run.out", LOCK}:  # empty (a sweep's log and the lock aside)
-        write_json(rundir / OWNER, mine)
+        if not check_only:
+            write_json(rundir / OWNER, mine)
         return "new"
     if owner is None and (rundir / SCENE).exists() and not foreign \
             and (rundir / SCENE).read_bytes() == scene.to_toml().encode():
-        write_json(rundir / OWNER, mine)  # a run directory from before run.json, of this very scene
+        if not check_only:
+            write_json(rundir / OWNER, mine)  # a run directory from before run.json, of this very scene
         return "same"
     if not force:
         if owner is not None:
@@ -293,6 +298,8 @@ def claim(rundir: Path, scene, force: bool = False) -> str:
         raise RunFileError(f"{rundir}: holds files fibreflow did not write for this scene ({listing}); choose "
                            "another --out, or --force to write this run there (fibreflow's files are replaced, "
                            "no other is touched)")
+    if check_only:
+        return "replaced"
     for name in entries:  # not the lock: this process holds it, a new file would be free to another
         if OURS.fullmatch(name) and name != LOCK and (rundir / name).is_file():
             (rundir / name).unlink()

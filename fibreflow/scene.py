@@ -508,6 +508,9 @@ def schema_markdown() -> str:
             "  G enters the torsion joints, and in `beam` mode Cowper's shear factor 6(1+v)/(7+6v) with",
             "  v = E/2G - 1, an isotropic formula (finite for any positive E and G).",
             "- `joints` mode needs at least 2 spheres per element (`sphere_spacing` small enough).",
+            "- A pour's `analysis.grid_spacing` must leave its largest sampling grid within half of the machine's",
+            "  memory, estimated from the bed's expected height (Parkhouse-Kelly packing; `analysis/budget.py`):",
+            "  checked before the pour runs, the message giving the estimate and the finest spacing allowed.",
             "- `bend` and `torsion` need a flexible fibre; in `joints` mode n_elem >= 3 and the clamp is the first element.",
             "- String values are choices from a fixed list, or (`name`) letters, digits, `_ . -` only: no value can",
             "  carry a LAMMPS command into a deck.", ""]

@@ -134,3 +134,12 @@ def test_the_pair_watch_is_on_while_the_largest_fibre_energies_could_fill_a_cont
     assert pair_watch_needed(plan, [0.5 + 1e-9], 0.0) and not pair_watch_needed(plan, [0.5 - 1e-3], 0.0)
     assert pair_watch_needed(plan, [float("nan")], 0.0)  # a blown-up bed is watched
     assert pair_watch_needed(dict(plan, pair_watch=dict(plan["pair_watch"], mode="always")), [0.0], 0.0)
+
+
+def test_no_hold_time_is_at_rest_at_one_check_and_never_while_filling_or_moving():
+    """settle.hold_time = 0 (its allowed minimum): settled at the first check at rest, not at the first
+    check at all (which declared a bed of 2 of 10 fibres settled after 0.01 s)."""
+    m = PourMonitor(_plan(hold_steps=0))
+    assert not m.settled(100, 1e-8, 0.001, True)  # fibres still to come
+    assert not m.settled(100, 1e-3, 0.5, False)  # every fibre in, still moving
+    assert m.settled(100, 1e-8, 0.001, False)

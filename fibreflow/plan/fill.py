@@ -61,8 +61,11 @@ LOOSEST_BED = 0.1
 
 
 def check_pour(scene: Scene) -> None:
+    from ..analysis.budget import check_analysis
+
     v, p = scene["vessel"], scene["pour"]
     spec = fibre_spec(scene)
+    check_analysis(scene, spec.body.volume)
     d = spec.d
     if v["diameter"] < 2 * d:
         raise SceneError(f"vessel.diameter = {v['diameter']!r}: narrower than two fibre diameters "

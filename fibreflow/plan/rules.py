@@ -158,7 +158,7 @@ class PourMonitor:
         quiet = ke < p.get("quiet_ke", 0.0)
         at_rest = not filling and ke < p["ke_per_fibre"] and (vmax < p["max_speed"] or quiet)
         self.held = self.held + n if at_rest else 0
-        return self.held >= p["hold_steps"]
+        return at_rest and self.held >= p["hold_steps"]  # hold_time = 0: at rest at this one check
 
     def checkpoint_due(self, step: int) -> bool:
         return self.chunks % self.plan["checkpoint_chunks"] == 0 and step < self.plan["max_steps"]

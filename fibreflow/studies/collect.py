@@ -215,6 +215,40 @@ KEEP_BESIDE = ("scene.toml", "report.md", RESULT, COMMAND, "log")
 KEPT_HISTOGRAM = "orientation.csv"
 
 
+def _sweep_name(d: Path) -> str | None:
+    import tomllib
+
+    try:
+        return str(tomllib.loads((d / SWEEP_FILE).read_text()).get("name"))
+    except (OSError, ValueError):
+        return None
+
+
+def check_keep(sweep_dir: Path, dest: Path) -> None:
+    """A kept study's directory belongs to one sweep, as a run directory to one scene: ``dest`` must be
+    new, empty, hold only notes (``*.md``, a study's README), or be this sweep's kept directory. A
+    ValueError names what is there, before anything is copied."""
+    src, dst = sweep_dir.resolve(), dest.resolve()
+    if dst == src or src in dst.parents:
+        raise ValueError(f"--keep {dest}: inside the sweep directory {sweep_dir} itself; allowed: a directory "
+                         "outside it, e.g. runs/results/NAME")
+    if dest.exists() and not dest.is_dir():
+        raise ValueError(f"--keep {dest}: a file, not a directory")
+    if not dest.is_dir():
+        return
+    mine = _sweep_name(sweep_dir)
+    if (dest / SWEEP_FILE).is_file():
+        theirs = _sweep_name(dest)
+        if theirs != mine:
+            raise ValueError(f"--keep {dest}: holds the kept sweep {theirs!r}, not {mine!r}; allowed: a new "
+                             f"directory, or {mine!r}'s own")
+        return
+    other = sorted(p.name for p in dest.iterdir() if not (p.is_file() and p.suffix == ".md"))
+    if other:
+        raise ValueError(f"--keep {dest}: holds {', '.join(other[:5])}{' ...' if len(other) > 5 else ''} and no "
+                         f"{SWEEP_FILE}; allowed: a new or empty directory (one per sweep, e.g. runs/results/{mine})")
+
+
 def keep(sweep_dir: Path, dest: Path) -> int:
     """Copy the light files of a collected sweep directory into ``dest`` (for runs/results/): its
     sweep file and base scene, the CSVs, the report and its figures, and each run's scene.toml and
@@ -222,6 +256,7 @@ def keep(sweep_dir: Path, dest: Path) -> int:
     import shutil
 
     sweep_dir, dest = Path(sweep_dir), Path(dest)
+    check_keep(sweep_dir, dest)
     dest.mkdir(parents=True, exist_ok=True)
     n = 0
     for name in KEEP_TOP:

@@ -104,7 +104,13 @@ def write_sweep_copy(sweep: Sweep, out: Path) -> Path:
 
 def prepare(sweep: Sweep, out: Path) -> list[tuple[object, Path]]:
     """Each run's directory with its resolved scene (a directory already holding another scene is
-    refused by ``fibreflow run``, which names it)."""
+    refused by ``fibreflow run``, which names it). Every directory is checked before anything is
+    written: a sweep refused for one of its runs leaves the sweep directory as it was."""
+    for r in sweep.runs:
+        d = run_dir(out, sweep, r)
+        if not finished_as_is(d, r.scene) and not (d.exists() and not (d / rd.OWNER).exists()
+                                                   and state_of(d) == "new"):
+            rd.claim(d, r.scene, check_only=True)
     write_sweep_copy(sweep, out)
     dirs = []
     for r in sweep.runs:

@@ -159,6 +159,16 @@ def load_sweep(path: str | Path) -> Sweep:
     for sec, val in (("set", common), ("grid", grid), ("zip", zipped)):
         if not isinstance(val, dict):
             raise SweepError(f"{path}: [{sec}] must be a table of \"section.key\" = value")
+    # the run's engine and seed come from the sweep's own lists: a value here would be dropped
+    for sec, val in (("set", common), ("grid", grid), ("zip", zipped)):
+        for k, instead in (("engine", "engines = [...] at the top (or engine = ... in a [[case]], to pin one case)"),
+                           ("seed", "seeds = [...] at the top")):
+            if k in val:
+                raise SweepError(f"{path}: [{sec}] \"{k}\": the sweep sets each run's {k}; allowed: {instead}")
+    for c in raw.get("case", []) if isinstance(raw.get("case"), list) else []:
+        if isinstance(c, dict) and "seed" in c:
+            raise SweepError(f"{path}: case {c.get('label', '')!r}: \"seed\": every case runs with the sweep's "
+                             "seeds (paired comparisons); allowed: seeds = [...] at the top")
     for k, v in list(grid.items()) + list(zipped.items()):
         _key(f"{path} [grid/zip]", k)
         if not isinstance(v, list) or not v:
