@@ -328,6 +328,18 @@ def _cmd_collect(a) -> int:
     return 0
 
 
+def _cmd_paper(a) -> int:
+    from .studies.paper_page import STUDIES, write
+
+    results = Path(a.results)
+    if not any((results / n / "sweep.toml").is_file() for n in STUDIES):
+        raise SceneError(f"{results}: holds none of the studies {', '.join(STUDIES)} (kept by `fibreflow collect "
+                         "--keep`); allowed: the repository's runs/results, or a folder like it")
+    page, fig = write(results)
+    print(f"wrote {page} and {fig}")
+    return 0
+
+
 def _cmd_compare(a) -> int:
     from .studies.compare import compare
 
@@ -354,6 +366,7 @@ EXAMPLES = {
              "  fibreflow bench --report-only           the report over the runs finished so far",
     "collect": "example:\n  fibreflow collect runs/out/table4_small --keep runs/results/table4_small",
     "compare": "example:\n  fibreflow compare runs/out/table4_small   report.md and figures beside the paper's Table 4",
+    "paper": "example:\n  fibreflow paper          rewrite runs/results/paper_comparison.md after a study is kept",
     "plot": "example:\n  fibreflow plot runs/out/pour_small       packing against time, profiles, orientation, side view",
 }
 
@@ -433,6 +446,11 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--keep", metavar="DEST", help="also copy the light files (CSVs, report, figures, each run's "
                    "scene and summary) into DEST, e.g. runs/results/NAME")
     q.set_defaults(func=_cmd_collect)
+    q = command("paper", "the page of how well fibreflow reproduces the paper, every table cell, from the "
+                         "committed studies (runs/results/paper_comparison.md and .png)")
+    q.add_argument("results", nargs="?", default="runs/results", metavar="RESULTS_DIR",
+                   help="the folder of kept studies (default runs/results)")
+    q.set_defaults(func=_cmd_paper)
     for name, func, text, what, meta in (
             ("compare", _cmd_compare, "a sweep directory against the paper's tables, theory and the other engine",
              "sweep directories (runs/out/NAME, or a kept runs/results/NAME)", "SWEEP_DIR"),
