@@ -4,13 +4,13 @@ import argparse
 import json
 import subprocess
 import sys
-import tomllib
 
 import pytest
 
 from fibreflow import __version__
 from fibreflow.analysis.analyse import shallow_bed_warning
 from fibreflow.cli import _print_warnings, _steps_and_time, build_parser, main
+from fibreflow.scene import tomllib
 
 
 def test_init_writes_a_pour_of_the_base_case_by_default_and_says_so(tmp_path, capsys):

@@ -216,7 +216,7 @@ KEPT_HISTOGRAM = "orientation.csv"
 
 
 def _sweep_name(d: Path) -> str | None:
-    import tomllib
+    from .sweep import tomllib
 
     try:
         return str(tomllib.loads((d / SWEEP_FILE).read_text()).get("name"))

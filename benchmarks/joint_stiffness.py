@@ -1,0 +1,220 @@
+"""How much of the flexible packing gap to the paper's Table 4 the joints' stiffness explains
+(issue 33, item 2): the report of `runs/sweeps/joint_stiffness.toml` (E and G x0.3, 0.1, 0.03)
+beside Table 4's own reference-engine runs (factor 1, `runs/results/table4`).
+
+For each of the six flexible cells (lambda 10, 20, 30; 3 and 5 elements) and each factor: the
+sensor cell, the whole bed, S, the share within 30 degrees of horizontal, the joints' mean bend, the
+worst overlap and the wall time (mean ± 95% half-width over the seeds at rest, t distribution).
+Then the factor that meets the paper's value in each cell (linear in log10 of the factor between
+the measured ones), one factor for all six cells (least squares over the cells), each with a
+bootstrap interval over the seeds, and the readings of Appendix A that would give a factor:
+
+    python benchmarks/joint_stiffness.py runs/out/joint_stiffness runs/results/table4 \
+        --report runs/results/joint_stiffness.md
+
+(the sweep directory may be the kept runs/results/joint_stiffness). Seeded: the same files give
+the same report.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+CELLS = [(10, 3), (10, 5), (20, 3), (20, 5), (30, 3), (30, 5)]
+FACTORS = [1.0, 0.3, 0.1, 0.03]
+PAPER = {(10, 3): 0.525, (20, 3): 0.361, (30, 3): 0.310, (10, 5): 0.496, (20, 5): 0.398, (30, 5): 0.261}
+RIGID_S = {}  # filled from Table 1's kept runs when given
+MEASURES = ["vf_sensor", "vf_bed", "s2", "share_within_30_deg", "joint_bend_mean_deg", "max_overlap_over_d",
+            "wall_time_total_s"]
+TOLERANCE = 0.03
+#: readings of Appendix A that scale M = E I / L_e theta, with what each factor would be
+READINGS = {
+    "E and G as stated, 1% of Perspex (fibreflow's default)": lambda n: 1.0,
+    "L_e read as the whole fibre's length L (per joint n_elem times softer)": lambda n: 1.0 / n,
+    "E and G 0.1% of Perspex (a factor of ten)": lambda n: 0.1,
+    "I and J with the radius for the diameter (d^4 -> d^4/16)": lambda n: 1.0 / 16.0,
+}
+
+
+def _summaries(d: Path) -> list[dict]:
+    out = []
+    for s in sorted(d.glob("*/summary.json")):
+        j = json.loads(s.read_text())
+        if j.get("status") == "settled" and "vf_sensor" in j:
+            out.append(j)
+    return out
+
+
+def runs(sweep: Path, table4: Path) -> dict:
+    """{(lambda, n, factor): [summary, ...]} of the runs at rest."""
+    got: dict = {}
+    for j in _summaries(sweep) + [s for s in _summaries(table4) if s.get("engine") == "reference"]:
+        f = j["resolved_scene"]["fibre"]
+        if f["model"] != "flexible" or f["n_elem"] == 1:
+            continue
+        factor = round(f["young_modulus"] / 2.8e7, 4)
+        key = (int(f["aspect_ratio"]), f["n_elem"], factor)
+        got.setdefault(key, []).append(j)
+    return got
+
+
+def mean_ci(v) -> tuple[float, float]:
+    v = np.asarray([x for x in v if x is not None and math.isfinite(x)], float)
+    if len(v) == 0:
+        return math.nan, math.nan
+    if len(v) == 1:
+        return float(v[0]), math.nan
+    return float(v.mean()), float(stats.t.ppf(0.975, len(v) - 1) * v.std(ddof=1) / math.sqrt(len(v)))
+
+
+def fmt(m, h, digits=3) -> str:
+    if not math.isfinite(m):
+        return "-"
+    return f"{m:.{digits}f}" + (f" ± {h:.{digits}f}" if math.isfinite(h) else "")
+
+
+def interpolate(means: dict, target: float) -> float:
+    """The factor (measured ones: keys) at which the mean meets ``target``, linear in log10 of the
+    factor between neighbouring factors; nan when no two neighbours bracket it."""
+    fs = sorted(means, reverse=True)
+    for a, b in zip(fs, fs[1:]):
+        ma, mb = means[a], means[b]
+        if math.isfinite(ma) and math.isfinite(mb) and (ma - target) * (mb - target) <= 0 and ma != mb:
+            t = (target - ma) / (mb - ma)
+            return 10 ** (math.log10(a) + t * (math.log10(b) - math.log10(a)))
+    return math.nan
+
+
+def curve(means: dict, f: float) -> float:
+    """The cell's mean at factor f, linear in log10 f between the measured factors (held at the end)."""
+    fs = sorted(means)
+    x = np.log10(fs)
+    y = np.array([means[k] for k in fs])
+    ok = np.isfinite(y)
+    return float(np.interp(math.log10(f), x[ok], y[ok])) if ok.sum() >= 2 else math.nan
+
+
+GRID = np.logspace(math.log10(0.03), 0.0, 301)
+
+
+def common_factor(means_by_cell: dict) -> tuple[float, float]:
+    """One factor for every cell: the least-squares fit of the cells' means to the paper's."""
+    cells = [c for c, m in means_by_cell.items() if math.isfinite(curve(m, 1.0))]  # two factors at least
+    if not cells:
+        return math.nan, math.nan
+    sse = [sum((curve(means_by_cell[c], f) - PAPER[c]) ** 2 for c in cells) for f in GRID]
+    i = int(np.argmin(sse))
+    return float(GRID[i]), float(sse[i])
+
+
+def bootstrap(got: dict, draws: int = 2000, seed: int = 33) -> dict:
+    """The per-cell and common factors over resampled seeds (each cell and factor's seeds drawn with
+    replacement): their 2.5 and 97.5 percentiles."""
+    rng = np.random.default_rng(seed)
+    per = {c: [] for c in CELLS}
+    common = []
+    for _ in range(draws):
+        mb = {}
+        for c in CELLS:
+            m = {}
+            for f in FACTORS:
+                v = [s["vf_sensor"] for s in got.get((*c, f), [])]
+                m[f] = float(np.mean(rng.choice(v, len(v)))) if v else math.nan
+            mb[c] = m
+            per[c].append(interpolate(m, PAPER[c]))
+        common.append(common_factor(mb)[0])
+
+    def ci(x):
+        x = np.asarray(x, float)
+        share = float(np.mean(np.isfinite(x)))
+        x = x[np.isfinite(x)]
+        return (float(np.percentile(x, 2.5)), float(np.percentile(x, 97.5)), share) if len(x) else (math.nan, math.nan, 0.0)
+
+    return {"per": {c: ci(v) for c, v in per.items()}, "common": ci(common)}
+
+
+def report(got: dict) -> str:
+    lines = ["# The flexible packing gap against the joints' stiffness (issue 33)", "",
+             "Generated by `python benchmarks/joint_stiffness.py runs/out/joint_stiffness runs/results/table4 "
+             "--report runs/results/joint_stiffness.md` from the runs of `runs/sweeps/joint_stiffness.toml` "
+             "(reference engine; Table 4's fibres, vessels and counts; the default fill; the paper's step and "
+             "4π limit) with E and G of Appendix A scaled together by the factor, and Table 4's own "
+             "reference-engine runs for factor 1 (`runs/results/table4`, 5 seeds). Each value: the mean over the "
+             "seeds at rest ± the 95% half-width (t distribution), (n) the seeds.", ""]
+    means = {c: {f: mean_ci([s["vf_sensor"] for s in got.get((*c, f), [])])[0] for f in FACTORS} for c in CELLS}
+    head = "| cell | paper | " + " | ".join(f"E, G x{f:g}" for f in FACTORS) + " |"
+    lines += ["## Sensor cell", "", head, "|---|---|" + "---|" * len(FACTORS)]
+    for c in CELLS:
+        row = [f"λ {c[0]}, n_elem {c[1]}", f"{PAPER[c]:.3f}"]
+        for f in FACTORS:
+            v = [s["vf_sensor"] for s in got.get((*c, f), [])]
+            row.append(f"{fmt(*mean_ci(v))} ({len(v)})" if v else "-")
+        lines.append("| " + " | ".join(row) + " |")
+    for name, key, digits in (("Whole bed", "vf_bed", 3), ("Order parameter S (−0.5 all horizontal)", "s2", 2),
+                              ("Share of fibres within 30° of horizontal", "share_within_30_deg", 2),
+                              ("Mean joint bend at rest (degrees)", "joint_bend_mean_deg", 1),
+                              ("Worst overlap (d)", "max_overlap_over_d", 3),
+                              ("Wall time to rest, one core (s)", "wall_time_total_s", 0)):
+        lines += ["", f"## {name}", "", "| cell | " + " | ".join(f"x{f:g}" for f in FACTORS) + " |",
+                  "|---|" + "---|" * len(FACTORS)]
+        for c in CELLS:
+            row = [f"λ {c[0]}, n_elem {c[1]}"]
+            for f in FACTORS:
+                v = [s.get(key) for s in got.get((*c, f), [])]
+                v = [x for x in v if isinstance(x, (int, float))]
+                row.append(fmt(*mean_ci(v), digits) if v else "-")
+            lines.append("| " + " | ".join(row) + " |")
+    boot = bootstrap(got)
+    lines += ["", "## The factor that meets the paper", "",
+              "Per cell: where the sensor cell's mean meets the paper's value, linear in log10 of the factor "
+              "between the measured factors (none: the paper's value lies outside what 0.03 to 1 gives). Bootstrap "
+              "over the seeds (2000 draws): the 2.5 and 97.5 percentiles of the draws that meet it, and the share "
+              "that do.", "", "| cell | paper | factor | 95% (bootstrap) | draws that meet it |", "|---|---|---|---|---|"]
+    for c in CELLS:
+        f = interpolate(means[c], PAPER[c])
+        lo, hi, share = boot["per"][c]
+        lines.append(f"| λ {c[0]}, n_elem {c[1]} | {PAPER[c]:.3f} | {f:.3g} | {lo:.3g} - {hi:.3g} | {share:.0%} |"
+                     if math.isfinite(f) else f"| λ {c[0]}, n_elem {c[1]} | {PAPER[c]:.3f} | none | - | {share:.0%} |")
+    fc, sse = common_factor(means)
+    lo, hi, _ = boot["common"]
+    lines += ["", f"One factor for all six cells (least squares): **{fc:.3g}** (bootstrap 95%: {lo:.3g} - {hi:.3g}), "
+              f"root-mean-square residual {math.sqrt(sse / len(CELLS)):.3f}.", "",
+              "| cell | paper | at the common factor | residual | within ±0.03 |", "|---|---|---|---|---|"]
+    for c in CELLS:
+        m = curve(means[c], fc)
+        lines.append(f"| λ {c[0]}, n_elem {c[1]} | {PAPER[c]:.3f} | {m:.3f} | {m - PAPER[c]:+.3f} | "
+                     f"{'yes' if abs(m - PAPER[c]) <= TOLERANCE else 'no'} |")
+    lines += ["", "## Readings of Appendix A", "",
+              "The factor each reading of M = E·I/L_e·θ and T = G·J/L_e·θ gives, and the cells it brings within "
+              "±0.03 of the paper (interpolated as above):", "", "| reading | factor (n_elem 3 / 5) | cells within ±0.03 | "
+              "root-mean-square residual |", "|---|---|---|---|"]
+    for name, rule in READINGS.items():
+        res = [curve(means[c], rule(c[1])) - PAPER[c] for c in CELLS]
+        ok = sum(abs(r) <= TOLERANCE for r in res if math.isfinite(r))
+        rms = math.sqrt(np.nanmean(np.square(res)))
+        lines.append(f"| {name} | {rule(3):.3g} / {rule(5):.3g} | {ok} of 6 | {rms:.3f} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("sweep", type=Path, help="the joint_stiffness sweep directory (runs/out/joint_stiffness)")
+    p.add_argument("table4", type=Path, help="Table 4's kept study, factor 1 (runs/results/table4)")
+    p.add_argument("--report", type=Path, help="write the report here (default: print it)")
+    a = p.parse_args(argv)
+    text = report(runs(a.sweep, a.table4))
+    if a.report:
+        a.report.write_text(text)
+        print(f"wrote {a.report}")
+    else:
+        print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
