@@ -50,38 +50,66 @@ def plot(rundir: Path) -> list[Path]:
             t = h5["series/time"][()]
             ax.errorbar(t, h5["series/vf_sensor"][()], yerr=h5["series/vf_sensor_err"][()], marker="o", label="sensor cell")
             ax.plot(t, h5["series/vf_bed"][()], marker="s", label="whole bed")
-            ax.set(xlabel="time (s)", ylabel="packing fraction", title=scene.name)
+            ax.set(xlabel="time (s)", ylabel="packing fraction", title=f"{scene.name}: packing during the pour")
             ax.legend()
             out.append(_save(fig, rundir / "packing_vs_time.png"))
 
-        fig, (a1, a2) = plt.subplots(1, 2, figsize=(8, 3.5))
+        R = scene["vessel"]["diameter"] / 2
+        H = fin["bed_height"]
+        an = scene["analysis"]
+        rc = an["cell_radius_fraction"] * R
+        z0, z1 = (f * H for f in an["cell_z_fractions"])
+        fig, (a1, a2) = plt.subplots(1, 2, figsize=(8, 3.8))
         z = h5["profiles/z_edges"][()]
         a1.stairs(h5["profiles/vf_z"][()], z, orientation="horizontal")
-        a1.set(xlabel="packing fraction", ylabel="z (m)", title="vertical profile")
+        a1.axhline(H, color="grey", ls=":", label=f"bed height H = {H:.3g} m")
+        a1.axhspan(z0, z1, color="C1", alpha=0.15, label="sensor cell's height")
+        a1.set(xlabel="packing fraction", ylabel="z (m)", title="vertical profile (whole cross-section)")
+        a1.legend(fontsize=7, loc="lower right")
         r = h5["profiles/r_edges"][()]
         a2.stairs(h5["profiles/vf_r"][()], r)
-        a2.set(xlabel="r (m)", ylabel="packing fraction", title="radial profile (H/4 < z < 3H/4)")
+        a2.axvspan(0.0, rc, color="C1", alpha=0.15, label=f"sensor cell's radius, {rc:.3g} m")
+        a2.axvline(R, color="k", lw=0.8, label=f"wall, R = {R:.3g} m")
+        a2.set(xlabel="r (m)", ylabel="packing fraction",
+               title=f"radial profile ({an['cell_z_fractions'][0]:g} H < z < {an['cell_z_fractions'][1]:g} H)")
+        a2.legend(fontsize=7, loc="lower left")
+        fig.suptitle(f"{scene.name}: packing profiles of the final bed")
         out.append(_save(fig, rundir / "profiles.png"))
 
-    cols, data = read_frame(rundir / rd.FINAL_DUMP)
-    # read_frame gives the file's own coordinates (fibreflow's frame), unlike MDAnalysis
-    keep = data[:, cols.index("released")] > 0.5 if "released" in cols else slice(None)
-    x, z, mol = data[keep, cols.index("x")], data[keep, cols.index("z")], data[keep, cols.index("mol")]
-    R = scene["vessel"]["diameter"] / 2
-    H = fin["bed_height"]
-    an = scene["analysis"]
-    fig, ax = plt.subplots(figsize=(5, 5))
-    ax.scatter(x, z, s=2, c=mol % 20, cmap="tab20", linewidths=0)
-    rc = an["cell_radius_fraction"] * R
-    z0, z1 = (f * H for f in an["cell_z_fractions"])
-    ax.add_patch(plt.Rectangle((-rc, z0), 2 * rc, z1 - z0, fill=False, ec="k", lw=1.5, label="sensor cell"))
-    ax.axhline(H, color="grey", ls=":", label="bed height H")
-    ax.axvline(-R, color="k", lw=0.8)
-    ax.axvline(R, color="k", lw=0.8)
-    ax.set(xlabel="x (m)", ylabel="z (m)", aspect="equal", title=f"vf sensor {fin['vf_sensor']:.3f}, bed {fin['vf_bed']:.3f}")
+    from .analysis.fibres import FibreFrame
+
+    ff = FibreFrame.from_table(*read_frame(rundir / rd.FINAL_DUMP))  # parked fibres left out
+    a, b, fib = ff.segments()
+    top = max(H, float(np.max(np.maximum(a[:, 2], b[:, 2]))) if len(a) else H) + ff.d
+    width_in = 5.0
+    fig, ax = plt.subplots(figsize=(width_in, min(12.0, max(3.0, width_in * top / (2.2 * R)) + 0.8)))
+    ax.set_xlim(-1.05 * R, 1.05 * R)
+    ax.set_ylim(-0.02 * top, 1.04 * top)
+    ax.set_aspect("equal")
+    order = np.argsort(a[:, 1])  # far ones first: nearer fibres drawn over them
+    _fibre_lines(fig, ax, a[order][:, [0, 2]], b[order][:, [0, 2]], ff.d, 2.1 * R,
+                 plt.get_cmap("tab20")(fib[order] % 20))
+    ax.add_patch(plt.Rectangle((-rc, z0), 2 * rc, z1 - z0, fill=False, ec="k", lw=2.0, ls="--", zorder=5,
+                               label="sensor cell"))
+    ax.axhline(H, color="k", ls=":", lw=1.5, zorder=5, label="bed height H")
+    ax.plot([-R, -R, R, R], [top, 0.0, 0.0, top], color="k", lw=1.2)
+    ax.xaxis.set_major_locator(plt.MaxNLocator(5))
+    ax.set(xlabel="x (m)", ylabel="z (m)",
+           title=f"{scene.name}: side view\nsensor cell {fin['vf_sensor']:.3f}, whole bed {fin['vf_bed']:.3f}")
     ax.legend(loc="upper right", fontsize=8)
     out.append(_save(fig, rundir / "bed_side.png"))
     return out
+
+
+def _fibre_lines(fig, axis, a2: np.ndarray, b2: np.ndarray, d: float, span_m: float, colors) -> None:
+    """Segments a2-b2 (two coordinates each) drawn as lines as wide as the fibre, d, on ``axis``
+    whose x range spans ``span_m`` metres."""
+    from matplotlib.collections import LineCollection
+
+    fig.canvas.draw()
+    pts_per_m = axis.get_window_extent().width / span_m * 72.0 / fig.dpi
+    axis.add_collection(LineCollection(np.stack([a2, b2], axis=1), colors=colors,
+                                       linewidths=max(0.3, d * pts_per_m), capstyle="round"))
 
 
 def snapshot(rundir: Path, status: str, t: float) -> Path:
@@ -93,8 +121,6 @@ def snapshot(rundir: Path, status: str, t: float) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.collections import LineCollection
-
     from . import rundir as rd
     from .analysis.fibres import FibreFrame
     from .dumps import read_frame
@@ -115,13 +141,8 @@ def snapshot(rundir: Path, status: str, t: float) -> Path:
         axis.set_xlim(-1.04 * R, 1.04 * R)
         axis.set_ylim(extent[2] - 0.02 * R, extent[3] * (1.06 if axis is side else 1.0) + 0.02 * R)
         axis.set_aspect("equal")
-        fig.canvas.draw()
-        bbox = axis.get_window_extent()
-        pts_per_m = bbox.width / (2.08 * R) * 72.0 / fig.dpi
         order = np.argsort(a[:, 1] if axis is side else -np.minimum(a[:, 2], b[:, 2]))  # far ones first
-        lc = LineCollection(np.stack([a[order][:, [i, j]], b[order][:, [i, j]]], axis=1),
-                            colors=cmap(ang[order] / 90.0), linewidths=max(0.3, d * pts_per_m), capstyle="round")
-        axis.add_collection(lc)
+        _fibre_lines(fig, axis, a[order][:, [i, j]], b[order][:, [i, j]], d, 2.08 * R, cmap(ang[order] / 90.0))
         axis.set_xticks([])
         axis.set_yticks([])
         for sp in axis.spines.values():

@@ -45,3 +45,13 @@ def test_a_row_varied_at_the_base_value_is_the_base_case():
     assert reproduces(_ident("friction", 0.4), _row("friction", 0.4))
     assert not reproduces(_ident(n=5), _row("friction", 0.2))
     assert not reproduces(_ident(model="rigid", n=1), _row("friction", 0.2))
+
+
+def test_seeds_count_what_ran_and_cases_read_in_the_papers_terms():
+    from fibreflow.studies.compare import _label, _seeds
+
+    # 3 of 5 planned seeds run, all at rest: not "3/5", which reads as two failures
+    assert _seeds({"settled": 3, "ran": 3, "runs": 5}) == "3/3 (5 planned)"
+    assert _seeds({"settled": 2, "ran": 3, "runs": 3}) == "2/3"
+    assert _label({"ident": _ident(n=5, lam=30.0)}) == "λ 30, n_elem 5"
+    assert _label({"ident": _ident("friction", 0.4, model="rigid", n=1)}) == "λ 20, rigid, friction 0.4"

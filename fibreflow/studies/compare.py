@@ -77,7 +77,7 @@ def gather(sweep_dir: Path) -> list[dict]:
         vals = {k: [s[k] for s in ok if isinstance(s.get(k), (int, float))]
                 for k in ("vf_sensor", "vf_larger", "vf_bed", "s2", "share_within_30_deg", "wall_time_s")}
         out.append({"case": case, "engine": engine, "ident": identity(runs[0].scene), "runs": len(runs),
-                    "settled": len(ok), "seeds": [s["resolved_scene"]["seed"] for s in ok], "values": vals,
+                    "ran": sum(s is not None for s in sums), "settled": len(ok), "seeds": [s["resolved_scene"]["seed"] for s in ok], "values": vals,
                     "dirs": [run_dir(sweep_dir.parent, sw, r) for r in runs]})
     return out
 
@@ -233,13 +233,15 @@ def compare(sweep_dir: Path) -> Path:
     lines = [f"# {sweep_dir.name}: against Langston et al. (2015)", "",
              "Each case's mean over its settled seeds ± the 95% confidence interval of the mean; z: the "
              "paper's value minus ours in units of that half-width (|z| < 1: within it).", "",
-             "| case | engine | seeds settled | measure | fibreflow | paper | table | z | Parkhouse-Kelly |",
+             "Seeds: at rest / run (a seed the sweep plans but has not run yet is not counted; planned in brackets "
+             "when more are).", "",
+             "| case | engine | seeds | measure | fibreflow | paper | table | z | Parkhouse-Kelly |",
              "|---|---|---|---|---|---|---|---|---|"]
     for c in cases:
         ms = matches(c["ident"], rows)
         pk = f"{parkhouse_kelly(c['ident']['aspect_ratio']):.3f}"
         if not ms:
-            lines.append(f"| {c['case']} | {c['engine']} | {c['settled']}/{c['runs']} | sensor_cell | "
+            lines.append(f"| {c['case']} | {c['engine']} | {_seeds(c)} | sensor_cell | "
                          f"{fmt(c['values']['vf_sensor'])} | - | - | - | {pk} |")
         for r in ms:
             if r["measure"] not in MEASURE:
@@ -247,9 +249,9 @@ def compare(sweep_dir: Path) -> Path:
             v = c["values"][MEASURE[r["measure"]]]
             mean, half = mean_ci(v)
             z = (float(r["vf"]) - mean) / half if math.isfinite(half) and half > 0 else math.nan
-            lines.append(f"| {c['case']} | {c['engine']} | {c['settled']}/{c['runs']} | {r['measure']} | {fmt(v)} | "
+            lines.append(f"| {c['case']} | {c['engine']} | {_seeds(c)} | {r['measure']} | {fmt(v)} | "
                          f"{float(r['vf']):.3f} | {r['table']} | {z:+.1f} | {pk} |" if math.isfinite(z) else
-                         f"| {c['case']} | {c['engine']} | {c['settled']}/{c['runs']} | {r['measure']} | {fmt(v)} | "
+                         f"| {c['case']} | {c['engine']} | {_seeds(c)} | {r['measure']} | {fmt(v)} | "
                          f"{float(r['vf']):.3f} | {r['table']} | - | {pk} |")
     engines = sorted({c["engine"] for c in cases})
     if len(engines) > 1:
@@ -271,6 +273,19 @@ def compare(sweep_dir: Path) -> Path:
     path = sweep_dir / "report.md"
     rd.atomic_write(path, "\n".join(lines) + "\n")
     return path
+
+
+def _seeds(c: dict) -> str:
+    """Seeds at rest over seeds run, with the planned count when more are planned."""
+    return f"{c['settled']}/{c['ran']}" + (f" ({c['runs']} planned)" if c["runs"] > c["ran"] else "")
+
+
+def _label(c: dict) -> str:
+    """A case in the paper's terms."""
+    i = c["ident"]
+    what = "rigid" if i["model"] == "rigid" else f"n_elem {i['n_elem']}"
+    varied = "" if i["varied"] == "none" else f", {i['varied'].replace('_', ' ')} {i['value']:g}"
+    return f"λ {i['aspect_ratio']:g}, {what}{varied}"
 
 
 def neighbours_table(sweep_dir: Path) -> list[str]:
@@ -313,31 +328,50 @@ def _plots(sweep_dir: Path, cases: list[dict], rows: list[dict]) -> list[Path]:
     import matplotlib.pyplot as plt
 
     out = []
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = plt.subplots(figsize=(8.2, 4.6))
     lam = np.linspace(8, 32, 100)
-    ax.plot(lam, 2 * np.log(lam) / lam, "k-", label="Parkhouse-Kelly 2 ln(lambda)/lambda")
-    for model, n, mk in (("rigid", 1, "s"), ("flexible", 3, "o")):
-        pts = [(float(r["aspect_ratio"]), float(r["vf"])) for r in rows if r["table"] == "table4" and r["model"] == model
-               and int(r["n_elem"] or 1) == n and r["measure"] == "sensor_cell"]
-        if pts:
-            ax.plot(*zip(*pts), mk, mfc="none", color="grey", label=f"paper, {model} n_elem {n}")
+    ax.plot(lam, 2 * np.log(lam) / lam, "k-", lw=1, label="Parkhouse-Kelly 2 ln λ / λ")
+    colour = {1: "C0", 3: "C1", 5: "C2"}  # n_elem; rigid fibres as one element
+    def key(model, n):
+        return "rigid" if model == "rigid" else f"n_elem {n}"
+    for r in rows:  # the paper's values: reference marks, one colour per n_elem, no fill
+        if r["table"] == "table4" and r["measure"] == "sensor_cell" and r["model"] in ("rigid", "flexible"):
+            n = int(r["n_elem"] or 1)
+            ax.plot(float(r["aspect_ratio"]), float(r["vf"]), "_" if r["model"] == "flexible" else "x", ms=16, mew=2,
+                    color="k" if r["model"] == "rigid" else colour.get(n, "C3"))
+    ax.plot([], [], "_", color="0.4", ms=16, mew=2, label="paper, flexible (Table 4)")
+    ax.plot([], [], "x", color="k", ms=10, mew=2, label="paper, rigid (Table 1)")
+    shift = {"reference": -0.25, "lammps": 0.25}
+    shown = set()
     for c in cases:
-        if c["ident"]["varied"] == "none" and c["values"]["vf_sensor"]:
-            mean, half = mean_ci(c["values"]["vf_sensor"])
-            ax.errorbar(c["ident"]["aspect_ratio"], mean, yerr=half if math.isfinite(half) else None, fmt="o" if
-                        c["ident"]["model"] == "flexible" else "s", capsize=3, label=f"{c['case']} ({c['engine']})")
-    ax.set(xlabel="aspect ratio lambda", ylabel="packing fraction (sensor cell)", title="as the paper's Fig. 9")
-    ax.legend(fontsize=7)
+        if c["ident"]["varied"] != "none" or not c["values"]["vf_sensor"]:
+            continue
+        i = c["ident"]
+        mean, half = mean_ci(c["values"]["vf_sensor"])
+        col = "k" if i["model"] == "rigid" else colour.get(i["n_elem"], "C3")
+        mk = "o" if c["engine"] == "reference" else "s"
+        lab = f"{key(i['model'], i['n_elem'])}, {'spherocylinders' if c['engine'] == 'reference' else 'LAMMPS chain'}"
+        ax.errorbar(i["aspect_ratio"] + shift.get(c["engine"], 0.0), mean, yerr=half if math.isfinite(half) else None,
+                    fmt=mk, color=col, mfc="none" if c["engine"] == "lammps" else col, capsize=3,
+                    label=None if lab in shown else lab)
+        shown.add(lab)
+        ax.annotate(_seeds(c).split(" ")[0], (i["aspect_ratio"] + shift.get(c["engine"], 0.0), mean), fontsize=6,
+                    xytext=(4, -9), textcoords="offset points", color="0.3")
+    ax.set(xlabel="aspect ratio λ", ylabel="packing fraction (sensor cell)",
+           title=f"{sweep_dir.name}: against the paper's Fig. 9 / Table 4 (seeds at rest/run beside each point)")
+    ax.title.set_fontsize(9)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
     out.append(_save(fig, sweep_dir / "packing_vs_aspect_ratio.png"))
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = plt.subplots(figsize=(8.2, 4.2))
     for c in cases:
         hs = [h for h in map(read_histogram, c["dirs"]) if h is not None]  # results.h5, or a kept run's csv
         if hs:
-            ax.stairs(np.mean([h for _, h in hs], axis=0), hs[0][0], label=f"{c['case']} ({c['engine']})")
+            ax.stairs(np.mean([h for _, h in hs], axis=0), hs[0][0],
+                      label=f"{_label(c)} ({'spherocylinders' if c['engine'] == 'reference' else 'LAMMPS'})")
     x = np.linspace(0, 90, 91)
     ax.plot(x, np.cos(np.radians(x)) * np.pi / 180, "k--", label="isotropic")
     ax.set(xlabel="angle of central element to horizontal (deg)", ylabel="probability density (1/deg)", xlim=(0, 90),
-           title="as the paper's Figs 10 and 16")
-    ax.legend(fontsize=7)
+           title=f"{sweep_dir.name}: orientation, as the paper's Figs 10 and 16")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
     out.append(_save(fig, sweep_dir / "orientation.png"))
     return out
