@@ -169,7 +169,8 @@ def _run_pour(scene, out: Path, ranks: int, ctx: dict, system, meta: dict, summa
     rd.write_json(out / rd.PLAN, plan)
     (out / rd.RESULT).unlink(missing_ok=True)
     first_step = resume["step"] if resume else 0
-    bar, progress = pour_bar(scene.name, plan["timestep"], plan["max_steps"], first_step)
+    bar, progress = pour_bar(scene.name, plan["timestep"], plan["max_steps"], first_step,
+                             n_fibres=scene["pour"]["count"])
 
     t0 = time.perf_counter()
     try:

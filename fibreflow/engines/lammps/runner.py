@@ -137,7 +137,7 @@ def run_deck(rundir: Path, deck: str, log: str, ranks: int = 1, timeout: float =
              plan: str | None = None, progress=None) -> DeckResult:
     """Run ``deck`` in ``rundir``; raise EngineError with LAMMPS's own message if it fails.
 
-    ``progress(step, time, ke_per_fibre, vmax, overlap)`` is called for every progress line.
+    ``progress(step, time, ke_per_fibre, vmax, overlap[, fibres_in])`` is called for every progress line.
     """
     t0 = time.perf_counter()
     # stdin from /dev/null: the worker reads none, and mpiexec would otherwise forward the caller's
@@ -163,8 +163,8 @@ def run_deck(rundir: Path, deck: str, log: str, ranks: int = 1, timeout: float =
     try:
         for line in p.stdout:
             if line.startswith("PROGRESS") and progress:
-                _, step, t, ke, vmax, ov = line.split()
-                progress(int(step), float(t), float(ke), float(vmax), float(ov))
+                _, step, t, ke, vmax, ov, *rest = line.split()
+                progress(int(step), float(t), float(ke), float(vmax), float(ov), *(int(r) for r in rest[:1]))
             elif line.startswith("WARNING"):
                 warnings.append(line.strip())
         stderr = p.stderr.read()

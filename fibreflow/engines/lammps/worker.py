@@ -4,7 +4,7 @@ Started as a subprocess (``python -m fibreflow.engines.lammps.worker in.lammps l
 alone or under mpiexec, so that a LAMMPS error or abort can never take the caller down with it.
 With a plan (the pour scene) the deck only sets the system up and this worker drives the run in
 chunks: settling and overlap checks, progress lines (``PROGRESS step time ke_per_fibre vmax
-overlap``) on stdout, the final dump, and ``result.json``. The worker issues no LAMMPS command of
+overlap fibres_in``) on stdout, the final dump, and ``result.json``. The worker issues no LAMMPS command of
 its own: it sets ``variable``s and ``include``s the step files rendered from
 templates/pour_steps.lmp.j2 (plan["steps"]). Exit code 0 on success; on a LAMMPS
 error the message goes to stderr and the code is 3.
@@ -174,7 +174,7 @@ def drive(lmp, plan: dict, rank: int) -> dict:
             strain = max(abs(bmax - r0) / r0, abs(r0 - bmin) / r0)
         t = step * plan["timestep"]
         if rank == 0:
-            print(f"PROGRESS {step} {t:.6g} {ke:.6g} {vmax:.6g} {ov:.6g}", flush=True)
+            print(f"PROGRESS {step} {t:.6g} {ke:.6g} {vmax:.6g} {ov:.6g} {mon.n_released}", flush=True)
         failed = mon.observe(step, ke, vmax, ov, strain)
         for w in mon.warnings[shown:]:
             if rank == 0:

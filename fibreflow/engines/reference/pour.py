@@ -170,7 +170,7 @@ def drive(state: State, model, plan: dict, out: Path, v_release: np.ndarray, res
         ke, vmax = _speeds(state)
         ov, bend, twist = float(state.stats[0]), float(state.stats[2]), float(state.stats[3])
         ex["worst_bend"], ex["worst_twist"] = max(ex["worst_bend"], bend), max(ex["worst_twist"], twist)
-        progress(state.step, state.step * plan["timestep"], ke, vmax, ov)
+        progress(state.step, state.step * plan["timestep"], ke, vmax, ov, mon.n_released)
         failed = mon.observe(state.step, ke, vmax, ov, float(state.stats[1]), strain_name="joint opening (of d/2)")
         if mon.chunks % plan["dump_chunks"] == 0:
             with parts("dumps"):
@@ -227,7 +227,7 @@ def run_pour(scene: Scene, out: Path, summary: dict, resume: dict | None, thread
     summary.update(timestep=plan["timestep"], timestep_governs=plan["timestep_governs"],
                    timestep_limits=plan["timestep_limits"])
     first = state.step
-    bar, progress = pour_bar(scene.name, plan["timestep"], plan["max_steps"], first)
+    bar, progress = pour_bar(scene.name, plan["timestep"], plan["max_steps"], first, n_fibres=scene["pour"]["count"])
 
     t0 = time.perf_counter()
     try:
