@@ -461,6 +461,23 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _os_error(e: OSError, a) -> str:
+    """An operating system's refusal in one line: the file, why, and what to do."""
+    import errno
+
+    where = f"{e.filename}: " if e.filename else (f"{a.out or a.scene}: " if a.cmd == "run" else "")
+    why = e.strerror or str(e)
+    todo = {errno.ENOSPC: "free some space", errno.EDQUOT: "free some space",
+            errno.EACCES: "choose a folder you may write in (--out)", errno.EROFS: "choose a writable folder (--out)",
+            errno.EPERM: "choose a folder you may write in (--out)"}.get(e.errno, "")
+    again = ""
+    if a.cmd == "run":
+        again = f"; what was computed is kept: `fibreflow run {a.out or a.scene}` goes on from its last checkpoint"
+    elif a.cmd in ("sweep", "bench"):
+        again = "; finished runs are kept: the same command goes on"
+    return f"{where}{why}" + (f" ({todo})" if todo else "") + again
+
+
 class _Output:
     """stdout or stderr that never stops a command's work: when its reader has gone (a broken pipe,
     `fibreflow run S | head -1`) or it cannot be written (a full disk, /dev/full), the rest goes to
@@ -480,6 +497,9 @@ class _Output:
     def write(self, text):
         try:
             return self._s.write(text)
+        except UnicodeEncodeError:  # an ASCII-only terminal and a 'ü' in a path: say it another way
+            enc = getattr(self._s, "encoding", None) or "ascii"
+            return self.write(text.encode(enc, "backslashreplace").decode(enc))
         except OSError as e:
             self._drop(e)
             return len(text)
@@ -508,6 +528,11 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, _terminate)
     a = build_parser().parse_args(argv)
     saved = sys.stdout, sys.stderr
+    threads = os.environ.get("NUMBA_NUM_THREADS")
+    if threads is not None and not (threads.strip().isdigit() and int(threads) >= 1):
+        print(f"error: NUMBA_NUM_THREADS = {threads!r}: allowed: an integer >= 1, or unset (the reference "
+              "engine's threads are --np)", file=sys.stderr)
+        return 2
     out, err = _Output(sys.stdout), _Output(sys.stderr)
     sys.stdout, sys.stderr = out, err
     try:
@@ -523,6 +548,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:  # a command without its own resume line (analyse, collect, ...)
         print("\ninterrupted", file=sys.stderr)
         return 130
+    except OSError as e:  # a full disk, a read-only folder, a file in use: one line, what to do
+        print(f"error: {_os_error(e, a)}", file=sys.stderr)
+        return 1
     finally:  # a lost stream's descriptor now points at /dev/null: flushing it at exit is harmless
         sys.stdout, sys.stderr = saved
 

@@ -398,27 +398,55 @@ def tilt_deg(pour: dict) -> float:
     return float(t)
 
 
+MAX_FILE_BYTES = 1 << 20  # a scene or sweep file is a page of text; /dev/zero is not one
+
+
+def read_text_file(path: Path, what: str) -> str:
+    """A small UTF-8 text file, or a SceneError naming it: missing, not a regular file (a device, a
+    fifo), larger than MAX_FILE_BYTES, or not text."""
+    import os
+    import stat
+
+    try:
+        st = os.stat(path)
+        if not stat.S_ISREG(st.st_mode):
+            raise SceneError(f"{path}: not a regular file; allowed: a TOML {what} file")
+        if st.st_size > MAX_FILE_BYTES:
+            raise SceneError(f"{path}: {st.st_size} bytes; allowed: a TOML {what} file of at most "
+                             f"{MAX_FILE_BYTES} bytes")
+        with open(path, "rb") as f:
+            data = f.read(MAX_FILE_BYTES + 1)
+    except OSError as e:
+        raise SceneError(f"cannot read {what} file {path}: {e.strerror}") from None
+    if len(data) > MAX_FILE_BYTES:
+        raise SceneError(f"{path}: larger than {MAX_FILE_BYTES} bytes; allowed: a TOML {what} file")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise SceneError(f"{path}: not a text file (not UTF-8); allowed: a TOML {what} file") from None
+
+
+def parse_toml(text: str, where: str) -> dict:
+    """TOML, or a SceneError naming ``where``: invalid, or nested too deeply to read."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise SceneError(f"{where}not valid TOML: {e}") from None
+    except RecursionError:
+        raise SceneError(f"{where}nested too deeply to read; allowed: the tables of docs/scene.md") from None
+
+
 def load_scene(path: str | Path) -> Scene:
     path = Path(path)
+    raw = parse_toml(read_text_file(path, "scene"), f"{path}: ")
     try:
-        text = path.read_bytes().decode("utf-8")
-    except OSError as e:
-        raise SceneError(f"cannot read scene file {path}: {e.strerror}") from None
-    except UnicodeDecodeError:
-        raise SceneError(f"{path}: not a text file (not UTF-8); allowed: a TOML scene file") from None
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise SceneError(f"{path}: not valid TOML: {e}") from None
-    return resolve(raw, str(path))
+        return resolve(raw, str(path))
+    except RecursionError:
+        raise SceneError(f"{path}: nested too deeply to read; allowed: the tables of docs/scene.md") from None
 
 
 def loads_scene(text: str) -> Scene:
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise SceneError(f"not valid TOML: {e}") from None
-    return resolve(raw)
+    return resolve(parse_toml(text, ""))
 
 
 # ---------------------------------------------------------------- writing

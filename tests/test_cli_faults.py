@@ -91,3 +91,52 @@ def test_kill_during_a_two_rank_pour_leaves_no_rank_behind_and_resumes(tmp_path)
     r = subprocess.run(CLI + ["run", str(out), "--np", "2"], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     assert json.loads((out / "summary.json").read_text())["sittings"] == 2
+
+
+def test_a_deep_or_endless_or_bad_file_is_one_line_not_a_traceback(tmp_path, capsys):
+    from fibreflow.cli import main
+
+    deep = tmp_path / "deep.toml"
+    deep.write_text("a = " + "[" * 5000 + "]" * 5000 + "\n")
+    assert main(["validate", str(deep)]) == 2
+    assert "nested too deeply" in capsys.readouterr().err
+    assert main(["validate", "/dev/zero"]) == 2
+    assert "not a regular file" in capsys.readouterr().err
+    (tmp_path / "s.toml").write_text(f'name = "s"\nbase = "/dev/zero"\nseeds = [1]\n')
+    assert main(["sweep", str(tmp_path / "s.toml"), "--plan"]) == 2
+    assert "not a regular file" in capsys.readouterr().err
+
+
+def test_an_impossible_thread_count_is_refused_before_numba_sees_it(monkeypatch, capsys):
+    from fibreflow.cli import main
+
+    monkeypatch.setenv("NUMBA_NUM_THREADS", "0")
+    assert main(["validate", str(Path(__file__).parents[1] / "runs" / "pour_small.toml")]) == 2
+    assert "NUMBA_NUM_THREADS = '0'" in capsys.readouterr().err
+
+
+def test_an_ascii_only_output_gets_the_path_escaped_not_a_traceback(tmp_path):
+    out = tmp_path / "grün"
+    r = subprocess.run(CLI + ["init", str(out / "s.toml")], capture_output=True, env={**os.environ,
+                       "PYTHONIOENCODING": "ascii:strict"})
+    assert r.returncode == 2 and b"Traceback" not in r.stderr and b"gr\\xfcn" in r.stderr  # no such folder, said
+
+
+def _tmpfs(path: Path, size: str):
+    path.mkdir()
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)], capture_output=True)
+    if r.returncode:
+        pytest.skip(f"no tmpfs to fill here ({r.stderr.decode().strip()})")
+
+
+def test_a_full_disk_is_one_line_that_says_what_to_do(tmp_path):
+    full = tmp_path / "full"
+    _tmpfs(full, "300k")
+    try:
+        scene = _scene(tmp_path, "reference", 12)
+        r = subprocess.run(CLI + ["run", str(scene), "--out", str(full / "run")], capture_output=True, text=True)
+        assert r.returncode == 1 and "Traceback" not in r.stderr
+        (line,) = [l for l in r.stderr.splitlines() if l.startswith("error:")]
+        assert "No space left on device" in line and "free some space" in line and "goes on from" in line
+    finally:
+        subprocess.run(["umount", str(full)])

@@ -124,15 +124,13 @@ def _safe(text: str) -> str:
 
 def load_sweep(path: str | Path) -> Sweep:
     """Read and expand a sweep file; every run's scene is validated (SceneError names the run)."""
+    from ..scene import parse_toml, read_text_file
+
     path = Path(path)
     try:
-        raw = tomllib.loads(path.read_bytes().decode("utf-8"))
-    except OSError as e:
-        raise SweepError(f"cannot read sweep file {path}: {e.strerror}") from None
-    except UnicodeDecodeError:
-        raise SweepError(f"{path}: not a text file (not UTF-8)") from None
-    except tomllib.TOMLDecodeError as e:
-        raise SweepError(f"{path}: not valid TOML: {e}") from None
+        raw = parse_toml(read_text_file(path, "sweep"), f"{path}: ")
+    except SceneError as e:
+        raise SweepError(str(e)) from None
     for k in raw:
         if k not in TOP_KEYS:
             raise SweepError(f"{path}: {shown(k)!r} is not a sweep key; known: " + ", ".join(sorted(TOP_KEYS)))
