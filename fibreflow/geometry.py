@@ -71,6 +71,9 @@ def spherocylinder_volume(r: float, axis_length: float) -> float:
 
 # ---------------------------------------------------------------- compiled, one pair at a time
 # The reference engine calls these inside its numba loops; vectors are 3-tuples (no allocation).
+from ._numba import configure  # noqa: E402
+
+configure()  # numba's cache and threads, before numba is imported
 from numba import njit  # noqa: E402
 
 PARALLEL_SIN2 = 1e-10  # sin^2 of the angle below which two segments are treated as parallel

@@ -66,3 +66,22 @@ def _run_held(scene: Scene, out: Path, ranks: int, force: bool, log) -> dict:
         if summary["status"] != "failed":
             summary.update(analyse(out, workers=ranks))  # the cores the run was given
     return summary
+
+
+# ``fibreflow.run(scene, out=...)`` is the Python API's call (fibreflow.api.run), and this module is
+# ``fibreflow.run`` too: importing a submodule sets the package's attribute of its name, so a
+# function of that name would be replaced by the module the first time anything imports it. The
+# module is made callable instead, so both names mean what they say.
+import sys as _sys  # noqa: E402
+import types as _types  # noqa: E402
+
+
+class _CallableModule(_types.ModuleType):
+    def __call__(self, scene, out=None, np: int = 1, force: bool = False, quiet: bool = False) -> dict:
+        """fibreflow.api.run: run a scene and return its summary (docs/api.md)."""
+        from .api import run
+
+        return run(scene, out=out, np=np, force=force, quiet=quiet)
+
+
+_sys.modules[__name__].__class__ = _CallableModule

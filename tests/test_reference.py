@@ -274,10 +274,10 @@ def test_threads_give_the_same_steps_to_the_bit():
 def test_numba_takes_openmp_whichever_is_imported_first(first):
     """numba's OpenMP layer is taken for the reference engine's threads (TBB, which numba prefers
     where a system TBB is installed, measured 0.48x on two threads against OpenMP's 2.04x here),
-    also when a script imports numba before fibreflow and numba starts its threads before it
-    compiles anything (numba rereads the environment only when it compiles); a layer the user sets
-    is kept."""
-    code = (f"import {first}; import numba, fibreflow\n"
+    also when a script imports numba before fibreflow's kernels and numba starts its threads before
+    it compiles anything (numba rereads the environment only when it compiles); a layer the user
+    sets is kept. (Importing fibreflow alone sets nothing: tests/test_api.py.)"""
+    code = (f"import {first}; import numba, fibreflow.engines.reference.kernels\n"
             "try:\n    from numba.np.ufunc import omppool  # noqa: F401\nexcept ImportError:\n"
             "    print('no-omp'); raise SystemExit\n"
             "numba.set_num_threads(1)  # starts the threads, as ThreadChoice does, before any compile\n"

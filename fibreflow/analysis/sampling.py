@@ -3,8 +3,11 @@ bounding box within radius r of it (a numba loop; a bed of 1000 fibres on a 10^6
 a fraction of a second)."""
 from __future__ import annotations
 
-import numba
-import numpy as np
+from .._numba import configure
+
+configure()  # numba's cache and threads, before numba is imported
+import numba  # noqa: E402
+import numpy as np  # noqa: E402
 
 
 @numba.njit(cache=True)

@@ -17,7 +17,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+
+from .._numba import configure
+
+configure()  # numba's cache and threads, before numba is imported
+from numba import njit  # noqa: E402
 
 from .. import mechanics as mech
 
