@@ -50,16 +50,25 @@ def _summaries(d: Path) -> list[dict]:
     return out
 
 
+TABLE4 = "table4"  # factor 1 as Table 4's own runs made it, on the code of their day
+
+
 def runs(sweep: Path, table4: Path) -> dict:
-    """{(lambda, n, factor): [summary, ...]} of the runs at rest."""
+    """{(lambda, n, factor): [summary, ...]} of the runs at rest; Table 4's own reference-engine runs
+    under the factor TABLE4. Factor 1 is this sweep's own runs at Appendix A's E and G when it has
+    them (the code it ran on), else Table 4's."""
     got: dict = {}
-    for j in _summaries(sweep) + [s for s in _summaries(table4) if s.get("engine") == "reference"]:
-        f = j["resolved_scene"]["fibre"]
-        if f["model"] != "flexible" or f["n_elem"] == 1:
-            continue
-        factor = round(f["young_modulus"] / 2.8e7, 4)
-        key = (int(f["aspect_ratio"]), f["n_elem"], factor)
-        got.setdefault(key, []).append(j)
+    for src, found in (("sweep", _summaries(sweep)), (TABLE4, [s for s in _summaries(table4) if s.get("engine") == "reference"])):
+        for j in found:
+            f = j["resolved_scene"]["fibre"]
+            if f["model"] != "flexible" or f["n_elem"] == 1:
+                continue
+            factor = TABLE4 if src == TABLE4 else round(f["young_modulus"] / 2.8e7, 4)
+            got.setdefault((int(f["aspect_ratio"]), f["n_elem"], factor), []).append(j)
+    for c in CELLS:
+        if not got.get((*c, 1.0)) and got.get((*c, TABLE4)):
+            got[(*c, 1.0)] = got[(*c, TABLE4)]
+            got.setdefault("factor1_from_table4", []).append(c)
     return got
 
 
@@ -147,14 +156,18 @@ def report(got: dict) -> str:
              "reference-engine runs for factor 1 (`runs/results/table4`, 5 seeds). Each value: the mean over the "
              "seeds at rest ± the 95% half-width (t distribution), (n) the seeds.", ""]
     means = {c: {f: mean_ci([s["vf_sensor"] for s in got.get((*c, f), [])])[0] for f in FACTORS} for c in CELLS}
-    head = "| cell | paper | " + " | ".join(f"E, G x{f:g}" for f in FACTORS) + " |"
-    lines += ["## Sensor cell", "", head, "|---|---|" + "---|" * len(FACTORS)]
+    head = ("| cell | paper | Table 4's runs (x1, earlier code) | " + " | ".join(f"E, G x{f:g}" for f in FACTORS)
+            + " |")
+    lines += ["## Sensor cell", "", head, "|---|---|---|" + "---|" * len(FACTORS)]
     for c in CELLS:
         row = [f"λ {c[0]}, n_elem {c[1]}", f"{PAPER[c]:.3f}"]
-        for f in FACTORS:
+        for f in [TABLE4] + FACTORS:
             v = [s["vf_sensor"] for s in got.get((*c, f), [])]
-            row.append(f"{fmt(*mean_ci(v))} ({len(v)})" if v else "-")
+            star = "*" if f == 1.0 and c in got.get("factor1_from_table4", []) else ""
+            row.append(f"{fmt(*mean_ci(v))} ({len(v)}){star}" if v else "-")
         lines.append("| " + " | ".join(row) + " |")
+    if got.get("factor1_from_table4"):
+        lines += ["", "\\* not run on this code yet: Table 4's own runs stand in for factor 1."]
     for name, key, digits in (("Whole bed", "vf_bed", 3), ("Order parameter S (−0.5 all horizontal)", "s2", 2),
                               ("Share of fibres within 30° of horizontal", "share_within_30_deg", 2),
                               ("Mean joint bend at rest (degrees)", "joint_bend_mean_deg", 1),
