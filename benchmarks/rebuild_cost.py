@@ -6,7 +6,7 @@ import statistics
 import sys
 import time
 
-import fibreflow  # noqa: F401  (first: it sets numba's threading layer)
+import fibreflow.engines.reference  # noqa: F401  (first: it sets numba's threading layer before numba starts)
 import numba
 from fibreflow.engines.reference import kernels as kn
 from fibreflow.engines.reference.state import State

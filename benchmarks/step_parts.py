@@ -14,7 +14,7 @@ import argparse
 import statistics
 import time
 
-import fibreflow  # noqa: F401  (first: it sets numba's threading layer)
+import fibreflow.engines.reference  # noqa: F401  (first: it sets numba's threading layer before numba starts)
 import numba
 import numpy as np
 

@@ -3,7 +3,7 @@ state (restart file given): median seconds per step of 5 chunks of N steps in ea
 modes alternating (CHUNKS per mode, default 5, each printed); and numba's fork-join cost (an
 empty-ish prange of 8000 in a loop)."""
 import statistics, sys, time
-import fibreflow  # noqa: F401  (first: it sets numba's threading layer)
+import fibreflow.engines.reference  # noqa: F401  (first: it sets numba's threading layer before numba starts)
 import numba, numpy as np
 from numba import njit, prange
 from fibreflow.engines.reference.state import State

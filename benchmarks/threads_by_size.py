@@ -15,7 +15,7 @@ import statistics
 import time
 from pathlib import Path
 
-import fibreflow  # noqa: F401  (first: it sets numba's threading layer before numba starts)
+import fibreflow.engines.reference  # noqa: F401  (first: it sets numba's threading layer before numba starts)
 from _study import variant
 from fibreflow.engines.reference import threads as th
 from fibreflow.run import run_scene

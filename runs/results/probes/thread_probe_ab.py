@@ -3,7 +3,7 @@ wait alone), the base case on 2 threads over its first T simulated seconds (the 
 rule acts), runs alternating off, on, off, on, ...; prints each run's wall time and threaded
 share, the medians and their ratio, and whether the final states are the same to the bit.
 
-    .venv/bin/python benchmarks/thread_probe_ab.py [--max-time T] [--repeats N] [--out DIR]
+    .venv/bin/python runs/results/probes/thread_probe_ab.py [--max-time T] [--repeats N] [--out DIR]
 """
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import statistics
 import time
 from pathlib import Path
 
-import fibreflow  # noqa: F401  (first: it sets numba's threading layer before numba starts)
+import fibreflow.engines.reference  # noqa: F401  (first: it sets numba's threading layer before numba starts)
 from _study import variant
 from fibreflow.engines.reference import threads as th
 from fibreflow.run import run_scene
@@ -23,7 +23,7 @@ from fibreflow.scene import load_scene
 
 def main() -> None:
     a = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    a.add_argument("--scene", default=str(Path(__file__).parents[1] / "runs" / "table3_flexible_l20.toml"))
+    a.add_argument("--scene", default=str(Path(__file__).resolve().parents[3] / "runs" / "table3_flexible_l20.toml"))
     a.add_argument("--max-time", type=float, default=6.0)
     a.add_argument("--repeats", type=int, default=2)
     a.add_argument("--out", default="runs/out/thread_probe_ab")

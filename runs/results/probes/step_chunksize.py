@@ -1,8 +1,8 @@
-"""Benchmark (usage: `python benchmarks/step_chunksize.py RUN/restart.a.npz N`). Two-thread stepping of the reference engine from a state (restart file) with numba's static
+"""Benchmark (usage: `python runs/results/probes/step_chunksize.py RUN/restart.a.npz N`). Two-thread stepping of the reference engine from a state (restart file) with numba's static
 schedule (chunk size 0) and dynamic chunks of several sizes: median s/step of 5 chunks of N steps
 each, one thread beside it, alternating; and whether the states stay equal to the bit."""
 import statistics, sys, time
-import fibreflow
+import fibreflow.engines.reference  # noqa: F401  (first: it sets numba's threading layer before numba starts)
 import numba, numpy as np
 from fibreflow.engines.reference.state import State
 

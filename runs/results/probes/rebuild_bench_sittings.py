@@ -1,5 +1,5 @@
 """Rebuild runs/out/bench/sittings.json (docs/bench.md) for the full bench's sittings of 2026-12-18, which ran before sittings.json
-existed. Usage: `python benchmarks/rebuild_bench_sittings.py runs/out/bench`. The windows and calibration times
+existed. Usage: `python runs/results/probes/rebuild_bench_sittings.py runs/out/bench`. The windows and calibration times
 (before; each sitting was stopped, so none after) are those of runs/results/bench/README.md, and each
 run belongs to the window its summary.json was written in (the original run directories keep those times)."""
 import json, math, sys

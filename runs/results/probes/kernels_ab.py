@@ -3,7 +3,7 @@ process, on copies of the same saved state, alternating chunk by chunk (so the m
 falls on both): ms per step on one thread and on two, the paired ratio old / new, and whether the
 two end in the same state to the bit (a change that must not change results).
 
-    PYTHONPATH=. .venv/bin/python benchmarks/kernels_ab.py --rev COMMIT RUN/restart.a.npz [...]
+    PYTHONPATH=. .venv/bin/python runs/results/probes/kernels_ab.py --rev COMMIT RUN/restart.a.npz [...]
         [--steps 100] [--repeats 15]
 
 The other commit's package is taken with `git archive` into runs/out/kernels_ab/COMMIT/ under the
@@ -20,14 +20,14 @@ import tarfile
 import time
 from pathlib import Path
 
-import fibreflow  # noqa: F401  (first: it sets numba's threading layer)
+import fibreflow.engines.reference  # noqa: F401  (first: it sets numba's threading layer before numba starts)
 import numba
 import numpy as np
 
 from fibreflow.engines.reference import kernels as new
 from fibreflow.engines.reference.state import State
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[3]  # runs/results/probes/ -> the checkout
 ARRAYS = ("x", "u", "p", "v", "L", "w", "F", "T", "phist", "whist")
 
 
