@@ -80,3 +80,37 @@ def test_release_height_prints_the_impact_speed_of_each_height(tmp_path):
     row = _row(text, "5 L")
     assert row[1] == f"{v:.2f}" and row[2] == "2/2" and row[7] == "20.0" and row[8] == "0.050"
     assert "seeds 1 2;" in text and "reference engine" in text
+
+
+SCRIPTS = sorted(p for p in (ROOT / "benchmarks").glob("*.py"))
+ARGV_ONLY = {"rebuild_cost.py", "step_threads.py"}  # take a restart file as their only argument
+
+
+@pytest.mark.parametrize("script", SCRIPTS, ids=[p.name for p in SCRIPTS])
+def test_every_benchmark_script_says_what_it_is_and_answers_help(script):
+    import ast
+
+    assert ast.get_docstring(ast.parse(script.read_text())), f"{script.name}: no docstring"
+    if script.name not in ARGV_ONLY and not script.name.startswith("_"):  # _study.py: a helper module
+        p = subprocess.run([sys.executable, str(script), "--help"], capture_output=True, text=True, cwd=ROOT,
+                           timeout=120)
+        assert p.returncode == 0 and "usage" in p.stdout.lower(), p.stderr
+
+
+def test_joint_stiffness_finds_the_factor_that_meets_the_paper_and_the_common_one():
+    """Cells whose packing falls linearly in log10 of the joints' factor, by construction meeting
+    the paper's value at a known factor: the per-cell interpolation returns it, and the common fit
+    the factor they share."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import joint_stiffness as js
+    finally:
+        sys.path.pop(0)
+    meets = 0.07
+    means = {c: {f: js.PAPER[c] - 0.05 * (math.log10(f) - math.log10(meets)) for f in js.FACTORS} for c in js.CELLS}
+    for c in js.CELLS:
+        assert js.interpolate(means[c], js.PAPER[c]) == pytest.approx(meets, rel=1e-9)
+        assert js.curve(means[c], meets) == pytest.approx(js.PAPER[c])
+    factor, sse = js.common_factor(means)
+    assert factor == pytest.approx(meets, rel=0.02) and sse == pytest.approx(0.0, abs=1e-5)
+    assert math.isnan(js.interpolate(means[js.CELLS[0]], js.PAPER[js.CELLS[0]] + 1.0))  # beyond the range: none
