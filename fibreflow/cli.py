@@ -328,6 +328,22 @@ def _cmd_collect(a) -> int:
     return 0
 
 
+def _cmd_export(a) -> int:
+    from .export import export_vtk
+
+    if len(a.dirs) > 1 and a.out:
+        raise SceneError("--out with several run directories: allowed: one directory, or no --out (each gets DIR/vtk)")
+    for d in a.dirs:
+        _run_dir(d)
+        try:
+            paths = export_vtk(Path(d), Path(a.out) if a.out else None)
+        except (OSError, ValueError) as e:
+            raise SceneError(str(e)) from None
+        print(f"{d}: {len(paths)} files in {paths[-1].parent}; open {paths[-2]} (the time series) and "
+              f"{paths[-1].name} in ParaView")
+    return 0
+
+
 def _cmd_paper(a) -> int:
     from .studies.paper_page import STUDIES, write
 
@@ -366,6 +382,7 @@ EXAMPLES = {
              "  fibreflow bench --report-only           the report over the runs finished so far",
     "collect": "example:\n  fibreflow collect runs/out/table4_small --keep runs/results/table4_small",
     "compare": "example:\n  fibreflow compare runs/out/table4_small   report.md and figures beside the paper's Table 4",
+    "export": "example:\n  fibreflow export runs/out/pour_small --vtk   then open runs/out/pour_small/vtk/fibres.pvd in ParaView",
     "paper": "example:\n  fibreflow paper          rewrite runs/results/paper_comparison.md after a study is kept",
     "plot": "example:\n  fibreflow plot runs/out/pour_small       packing against time, profiles, orientation, side view",
 }
@@ -446,6 +463,12 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--keep", metavar="DEST", help="also copy the light files (CSVs, report, figures, each run's "
                    "scene and summary) into DEST, e.g. runs/results/NAME")
     q.set_defaults(func=_cmd_collect)
+    q = command("export", "a run's beds for ParaView: one polyline per fibre (radius, id, element, velocity, "
+                          "direction), every dump frame as a time series (.pvd), the vessel as a surface")
+    q.add_argument("dirs", nargs="+", metavar="RUN_DIR", help="run directories of pours")
+    q.add_argument("--vtk", action="store_true", help="VTK XML files (.vtu, .pvd): the format written (the default)")
+    q.add_argument("--out", help="the folder to write (default RUN_DIR/vtk)")
+    q.set_defaults(func=_cmd_export)
     q = command("paper", "the page of how well fibreflow reproduces the paper, every table cell, from the "
                          "committed studies (runs/results/paper_comparison.md and .png)")
     q.add_argument("results", nargs="?", default="runs/results", metavar="RESULTS_DIR",

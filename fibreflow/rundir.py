@@ -48,11 +48,13 @@ def summary_head(scene, engine: str, fibre_model: str, n_fibres: int, n_atoms: i
     import platform
 
     from . import __version__
+    from .provenance import commit
 
     return {"name": scene.name, "scene": scene.kind, "engine": engine, "fibre_model": fibre_model,
             "n_fibres": n_fibres, "n_atoms": n_atoms, "n_bonds": n_bonds, **more,
             "contact_stiffness": contact_k, "model_notes": notes, "ranks": ranks,
-            "versions": {"fibreflow": __version__, **versions, "python": platform.python_version()},
+            "versions": {"fibreflow": __version__, "fibreflow_commit": commit(), **versions,
+                         "python": platform.python_version()},
             "resolved_scene": scene.to_dict()}
 
 

@@ -36,3 +36,40 @@ def test_the_installed_package_is_the_one_tested():
     package must come from site-packages, not from a source tree."""
     if os.environ.get("FIBREFLOW_TEST_INSTALLED"):
         assert "site-packages" in fibreflow.__file__, fibreflow.__file__
+
+
+def test_every_result_names_the_commit_that_made_it(tmp_path):
+    """From a checkout the commit is git's HEAD (with +dirty when tracked files differ); from a wheel
+    the one it was built from, which its version carries (setuptools-scm's +gHASH). Either way a
+    run's summary.json and results.h5 name it."""
+    import re
+    import subprocess
+
+    from fibreflow.provenance import commit
+
+    got = commit()
+    if os.environ.get("FIBREFLOW_TEST_INSTALLED"):
+        m = re.search(r"\+g([0-9a-f]{7,40})", fibreflow.__version__)
+        assert m and got == m.group(1), (fibreflow.__version__, got)
+    else:
+        head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True)
+        if head.returncode:
+            import pytest
+
+            pytest.skip("not a git checkout")
+        assert got in (head.stdout.strip(), head.stdout.strip() + "+dirty")
+    import math
+
+    import h5py
+
+    import fibreflow as ff
+
+    ff.run({"name": "prov", "scene": "pour", "engine": "reference", "seed": 2, "fibre": {"aspect_ratio": 10.0},
+            "vessel": {"diameter": 0.21, "height": 1.0}, "pour": {"count": 6},
+            "run": {"max_time": 1.0, "omega_limit_fill": 4 * math.pi, "omega_limit_settle": 4 * math.pi,
+                    "allow_partial_fill": True}}, out=tmp_path / "run", quiet=True)
+    import json
+
+    assert json.loads((tmp_path / "run" / "summary.json").read_text())["versions"]["fibreflow_commit"] == got
+    with h5py.File(tmp_path / "run" / "results.h5") as h5:
+        assert h5.attrs["fibreflow_commit"] == got == h5.attrs["run_fibreflow_commit"]

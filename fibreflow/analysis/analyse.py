@@ -106,7 +106,11 @@ def analyse(rundir: Path, every_frame: bool = True, workers: int = 1) -> dict:
 
     tmp = rundir / (RESULTS + ".tmp")
     with h5py.File(tmp, "w") as h5:
-        h5.attrs.update({"fibreflow": __version__, "lammps": summary.get("versions", {}).get("lammps") or "",
+        from ..provenance import commit
+
+        made_by = summary.get("versions", {})
+        h5.attrs.update({"fibreflow": __version__, "fibreflow_commit": commit(),
+                         "run_fibreflow_commit": made_by.get("fibreflow_commit") or "", "lammps": summary.get("versions", {}).get("lammps") or "",
                          "engine": summary.get("engine", "lammps"),
                          "scene_toml": (rundir / rd.SCENE).read_text(), "units": "SI",
                          "warnings": "\n".join(notes)})

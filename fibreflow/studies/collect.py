@@ -165,7 +165,9 @@ def write_h5(path: Path, sweep_dir: Path, runs: list[dict], tables: dict[str, li
 
     tmp = Path(path).with_suffix(".tmp")
     with h5py.File(tmp, "w") as h5:
-        h5.attrs.update(fibreflow=__version__, sweep_dir=Path(sweep_dir).name, units="SI")
+        from ..provenance import commit
+
+        h5.attrs.update(fibreflow=__version__, fibreflow_commit=commit(), sweep_dir=Path(sweep_dir).name, units="SI")
         for name, rows in tables.items():
             g = h5.create_group(f"tables/{name}")
             for k in dict.fromkeys(k for r in rows for k in r):

@@ -1,0 +1,161 @@
+"""``fibreflow export DIR --vtk``: a run's beds for ParaView, as VTK XML files written with numpy
+(no VTK needed to write them): one polyline per fibre through its axis points (a LAMMPS chain's
+sphere centres, a spherocylinder element's two ends), with its radius, fibre id, element, velocity
+and axis direction as point data and its fibre id and central element's angle to the horizontal as
+cell data; one file per dump frame and the final state, gathered in a ``.pvd`` time series that
+ParaView opens as one dataset; the vessel's wall and floor as a surface (docs/files.md, "Export")."""
+from __future__ import annotations
+
+import base64
+import math
+from pathlib import Path
+
+import numpy as np
+
+from . import dumps
+from . import rundir as rd
+
+VTK_POLY_LINE, VTK_QUAD, VTK_POLYGON = 4, 9, 7
+WALL_SEGMENTS = 96
+
+
+def fibre_points(cols: list[str], data: np.ndarray) -> dict:
+    """A frame's released fibres as polylines: points in fibre order (within a fibre in id order, a
+    reference element's end a before b), and per point its fibre, element, velocity and radius; the
+    offsets where each fibre's points end."""
+    col = {c: data[:, i] for i, c in enumerate(cols)}
+    keep = col["released"] > 0.5 if "released" in col else np.ones(len(data), bool)
+    ids, mol, elem = col["id"][keep], col["mol"][keep].astype(np.int64), col["elem"][keep].astype(np.int64)
+    v = np.column_stack([col[c][keep] for c in ("vx", "vy", "vz")])
+    r = col["radius"][keep]
+    order = np.lexsort((ids, mol))
+    mol, elem, v, r = mol[order], elem[order], v[order], r[order]
+    if "ax" in col:  # element rows: each element's two axis ends, a then b
+        a = np.column_stack([col[c][keep] for c in ("ax", "ay", "az")])[order]
+        b = np.column_stack([col[c][keep] for c in ("bx", "by", "bz")])[order]
+        x = np.stack([a, b], axis=1).reshape(-1, 3)
+        two = lambda q: np.repeat(q, 2, axis=0)  # noqa: E731
+        mol, elem, v, r = two(mol), two(elem), two(v), two(r)
+    else:
+        x = np.column_stack([col[c][keep] for c in ("x", "y", "z")])[order]
+    ends = np.flatnonzero(np.r_[mol[1:] != mol[:-1], True]) + 1 if len(mol) else np.zeros(0, np.int64)
+    # each point's axis direction: along its own segment (the last point of a fibre: the one before)
+    t = np.zeros_like(x)
+    if len(x) > 1:
+        seg = x[1:] - x[:-1]
+        same = mol[1:] == mol[:-1]
+        t[:-1][same] = seg[same]
+        last = np.r_[~same, True]
+        prev = np.r_[False, same]
+        t[last & prev] = np.r_[np.zeros((1, 3)), seg][last & prev]
+        n = np.linalg.norm(t, axis=1, keepdims=True)
+        t = np.divide(t, n, out=np.zeros_like(t), where=n > 0)
+    return {"x": x, "fibre": mol, "elem": elem, "v": v, "radius": r, "tangent": t, "ends": ends}
+
+
+def central_angles(p: dict, n_elem: int) -> np.ndarray:
+    """Per fibre, the angle (degrees) of its central element's axis to the horizontal, as the
+    analysis measures orientation (first to last of the element's points)."""
+    mid = (n_elem + 1) // 2
+    out = []
+    starts = np.r_[0, p["ends"][:-1]]
+    for s, e in zip(starts, p["ends"]):
+        sel = np.flatnonzero(p["elem"][s:e] == mid) + s
+        if len(sel) < 2:
+            sel = np.arange(s, e)
+        d = p["x"][sel[-1]] - p["x"][sel[0]]
+        out.append(math.degrees(math.atan2(abs(d[2]), math.hypot(d[0], d[1]))) if np.any(d) else 0.0)
+    return np.array(out)
+
+
+def _array(name: str, a: np.ndarray, components: int = 1) -> str:
+    """A DataArray in VTK's inline binary form: base64 of a UInt32 byte count, then the values."""
+    kind = {"f": ("Float64", np.float64), "i": ("Int64", np.int64), "u": ("UInt8", np.uint8)}[a.dtype.kind]
+    raw = np.ascontiguousarray(a, dtype=kind[1]).tobytes()
+    blob = base64.b64encode(np.uint32(len(raw)).tobytes() + raw).decode("ascii")
+    comp = f' NumberOfComponents="{components}"' if components > 1 else ""
+    name_attr = f' Name="{name}"' if name else ""
+    return f'<DataArray type="{kind[0]}"{name_attr}{comp} format="binary">{blob}</DataArray>'
+
+
+def _grid(points: np.ndarray, conn: np.ndarray, offsets: np.ndarray, types: np.ndarray,
+          point_data: dict, cell_data: dict) -> str:
+    pd = "".join(_array(k, v, v.shape[1] if v.ndim == 2 else 1) for k, v in point_data.items())
+    cd = "".join(_array(k, v, v.shape[1] if v.ndim == 2 else 1) for k, v in cell_data.items())
+    return ('<?xml version="1.0"?>\n<VTKFile type="UnstructuredGrid" version="1.0" byte_order="LittleEndian" '
+            'header_type="UInt32">\n<UnstructuredGrid>\n'
+            f'<Piece NumberOfPoints="{len(points)}" NumberOfCells="{len(offsets)}">\n'
+            f"<PointData>{pd}</PointData>\n<CellData>{cd}</CellData>\n"
+            f"<Points>{_array('', points.astype(np.float64), 3)}</Points>\n"
+            f"<Cells>{_array('connectivity', conn.astype(np.int64))}{_array('offsets', offsets.astype(np.int64))}"
+            f"{_array('types', types.astype(np.uint8))}</Cells>\n"
+            "</Piece>\n</UnstructuredGrid>\n</VTKFile>\n")
+
+
+def fibres_vtu(cols: list[str], data: np.ndarray, n_elem: int) -> str:
+    p = fibre_points(cols, data)
+    n = len(p["ends"])
+    ids = p["fibre"][np.r_[0, p["ends"][:-1]]] if n else np.zeros(0, np.int64)
+    return _grid(p["x"], np.arange(len(p["x"])), p["ends"], np.full(n, VTK_POLY_LINE),
+                 {"radius": p["radius"], "fibre": p["fibre"], "element": p["elem"], "velocity": p["v"],
+                  "axis_direction": p["tangent"]},
+                 {"fibre": ids, "central_angle_to_horizontal_deg": central_angles(p, n_elem)})
+
+
+def vessel_vtu(R: float, top: float) -> str:
+    """The wall (quads from the floor to ``top``) and the floor (one polygon), as one surface."""
+    th = np.linspace(0.0, 2 * np.pi, WALL_SEGMENTS, endpoint=False)
+    ring = np.column_stack([R * np.cos(th), R * np.sin(th), np.zeros_like(th)])
+    pts = np.vstack([ring, ring + [0.0, 0.0, top]])
+    k = np.arange(WALL_SEGMENTS)
+    quads = np.column_stack([k, (k + 1) % WALL_SEGMENTS, (k + 1) % WALL_SEGMENTS + WALL_SEGMENTS, k + WALL_SEGMENTS])
+    conn = np.r_[quads.ravel(), k]
+    offsets = np.r_[4 * (k + 1), 4 * WALL_SEGMENTS + WALL_SEGMENTS]
+    types = np.r_[np.full(WALL_SEGMENTS, VTK_QUAD), VTK_POLYGON]
+    return _grid(pts, conn, offsets, types, {}, {"part": np.r_[np.zeros(WALL_SEGMENTS, np.int64), 1]})
+
+
+def export_vtk(rundir: Path, out: Path | None = None) -> list[Path]:
+    """Write DIR/vtk/ (or ``out``): fibres_NNNN.vtu for each frame of dump.lammpstrj, fibres_final.vtu
+    for final.dump, fibres.pvd (the frames as a time series, in seconds), vessel.vtu. Returns them."""
+    from .plan.fibre import fibre_spec
+    from .scene import load_scene
+
+    rundir = Path(rundir)
+    scene = load_scene(rundir / rd.SCENE)
+    if scene.kind != "pour":
+        raise ValueError(f"{rundir}: export is for pour runs; this is a {scene.kind} run")
+    if not (rundir / rd.FINAL_DUMP).exists() and not (rundir / rd.DUMP).exists():
+        raise FileNotFoundError(f"{rundir}: no dumps; run the scene first")
+    spec = fibre_spec(scene)
+    n_elem = 1 if spec.kind == "rigid" else spec.n_elem
+    dt = (rd.read_summary(rundir) or {}).get("timestep", 1.0)
+    out = Path(out) if out else rundir / "vtk"
+    out.mkdir(parents=True, exist_ok=True)
+    written, series, top = [], [], 0.0
+    sources = [(rundir / rd.DUMP, "fibres_{:04d}.vtu")] if (rundir / rd.DUMP).exists() else []
+    sources.append((rundir / rd.FINAL_DUMP, "fibres_final.vtu"))
+    for path, pattern in sources:
+        if not path.exists():
+            continue
+        buf = path.read_bytes()
+        for i, fr in enumerate(dumps.index(path)):
+            data = dumps.rows(buf, fr)
+            name = pattern.format(i)
+            rd.atomic_write(out / name, fibres_vtu(fr.columns, data, n_elem))
+            written.append(out / name)
+            if path.name == rd.DUMP:
+                series.append((fr.step * dt, name))
+            col = {c: k for k, c in enumerate(fr.columns)}
+            zs = [col[c] for c in ("z", "az", "bz") if c in col]
+            if len(data) and path.name == rd.FINAL_DUMP:
+                top = max(top, float(np.max(data[:, zs])))
+    if not series:  # no series dumped: the final state alone
+        series = [(0.0, "fibres_final.vtu")]
+    pvd = "".join(f'<DataSet timestep="{t!r}" group="" part="0" file="{f}"/>\n' for t, f in series)
+    rd.atomic_write(out / "fibres.pvd", '<?xml version="1.0"?>\n<VTKFile type="Collection" version="1.0">\n'
+                    f"<Collection>\n{pvd}</Collection>\n</VTKFile>\n")
+    R = scene["vessel"]["diameter"] / 2
+    # the wall up to 1.5 times the bed's highest point (the vessel itself is tall, mostly empty)
+    rd.atomic_write(out / "vessel.vtu", vessel_vtu(R, min(scene["vessel"]["height"], 1.5 * top if top > 0 else R)))
+    return written + [out / "fibres.pvd", out / "vessel.vtu"]
