@@ -174,6 +174,25 @@ def _restart_ok(path: Path, engine: str) -> bool:
     return True
 
 
+def file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _sha_ok(path: Path, sha: str | None) -> bool:
+    """A restart file whose checkpoint recorded its digest (LAMMPS's binary restarts, which carry no
+    check of their own) still has it: a corrupt file is set aside for the previous checkpoint."""
+    if sha is None:
+        return True
+    try:
+        return file_sha256(path) == sha
+    except OSError:
+        return False
+
+
 def _beside_ok(path: Path, step: int) -> bool:
     """A file written beside a restart file is there and, where it says its step (LAMMPS's rigid
     bodies, FILE.rigid: "... on timestep N"), of the restart's step: fix rigid/small writes it only
@@ -213,10 +232,16 @@ def resumable_checkpoint(rundir: Path, scene_toml: str, engine: str, suffixes: t
     if not names or not sc.exists() or sc.read_text() != scene_toml:
         return None
     why = []
+    max_steps = None  # the plan of the run's last start (written before its first step): a checkpoint past it is false
+    if (rundir / PLAN).is_file():
+        plan = read_json(rundir / PLAN)
+        if isinstance(plan, dict) and isinstance(plan.get("max_steps"), int):
+            max_steps = plan["max_steps"]
     for name in names:
-        state = check_checkpoint(read_json(rundir / name), RESTART_FILES[engine], where=str(rundir / name))
-        if all(_restart_ok(rundir / (state["file"] + x), engine) if not x else _beside_ok(rundir / (state["file"] + x), state["step"])
-               for x in suffixes):
+        state = check_checkpoint(read_json(rundir / name), RESTART_FILES[engine], max_steps, where=str(rundir / name))
+        if _sha_ok(rundir / state["file"], state.get("file_sha256")) and all(
+                _restart_ok(rundir / (state["file"] + x), engine) if not x else _beside_ok(rundir / (state["file"] + x), state["step"])
+                for x in suffixes):
             if why:  # the unusable newest is set aside, so that the next rotation keeps this good one
                 os.replace(rundir / CHECKPOINT, rundir / "checkpoint.bad.json")
                 os.replace(rundir / name, rundir / CHECKPOINT)

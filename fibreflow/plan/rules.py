@@ -65,7 +65,7 @@ class PourMonitor:
         """A monitor with the counters of a checkpoint (checkpoint.json, validated by
         ``check_checkpoint``), or a fresh one."""
         state = dict(state or {})
-        for k in ("file", "step"):
+        for k in ("file", "step", "file_sha256"):  # the restart file's, not the monitor's
             state.pop(k, None)
         mon = cls(plan, **state)
         if plan.get("all_in") and not mon.entered:
@@ -283,8 +283,12 @@ def check_checkpoint(state: object, files: tuple[str, ...], max_steps: int | Non
     if not isinstance(state, dict):
         raise RunFileError(f"{where}: expected a table of keys, got {type(state).__name__}")
     for k in state:
-        if k not in _COUNTERS and k not in ("file", "step"):
-            raise RunFileError(f"{where}: {shown(k)!r} is not a known key; allowed: file, step, " + ", ".join(_COUNTERS))
+        if k not in _COUNTERS and k not in ("file", "step", "file_sha256"):
+            raise RunFileError(f"{where}: {shown(k)!r} is not a known key; allowed: file, step, file_sha256, "
+                               + ", ".join(_COUNTERS))
+    sha = state.get("file_sha256")
+    if sha is not None and not (isinstance(sha, str) and len(sha) == 64 and all(c in "0123456789abcdef" for c in sha)):
+        raise RunFileError(f"{where}: file_sha256 = {shown(repr(sha))}: allowed: 64 hexadecimal digits")
     for k in ("file", "step", *_COUNTERS):
         if k not in state and k not in _OPTIONAL:
             raise RunFileError(f"{where}: the key {k!r} is missing")

@@ -118,7 +118,7 @@ def drive(lmp, plan: dict, rank: int) -> dict:
     checkpoint starts with a full setup, as a resumed run does, so a resumed run repeats the
     uninterrupted one."""
     from fibreflow.plan.rules import PourMonitor, WallParts, pair_watch_needed
-    from fibreflow.rundir import CHECKPOINT, rotate_checkpoint, write_json
+    from fibreflow.rundir import CHECKPOINT, file_sha256, rotate_checkpoint, write_json
 
     d, R = plan["d"], plan["R"]
     mon = PourMonitor.resume(plan, plan.get("resume"))
@@ -205,7 +205,8 @@ def drive(lmp, plan: dict, rank: int) -> dict:
                     rotate_checkpoint(Path("."))
                 lmp.command(f"variable ff_restart string {ck['file']}")
                 lmp.command(f"include {plan['steps']['checkpoint']}")
-                if rank == 0:
+                if rank == 0:  # the restart's digest: a file corrupted later is told from a good one
+                    ck["file_sha256"] = file_sha256(Path(ck["file"]))
                     write_json(Path(CHECKPOINT), ck)
             setup = True
         # the closest pair watched until the next check only where a contact could reach
