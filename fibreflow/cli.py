@@ -185,6 +185,12 @@ def _run_dir(d) -> None:
         raise SceneError(f"{d}: no such run directory")
     if not (Path(d) / "scene.toml").exists():
         raise SceneError(f"{d}: not a run directory (it has no scene.toml)")
+    from .rundir import in_use
+
+    holder = in_use(Path(d))
+    if holder:  # its dumps and results are being written now: read them when the run has ended
+        raise SceneError(f"{d}: a run is going on in it now ({holder}); allowed: a run directory no run is using "
+                         "(wait for it to end)")
 
 
 def _cmd_plot(a) -> int:

@@ -93,3 +93,16 @@ def test_a_bed_too_shallow_for_its_sensor_cell_says_how_deep_it_must_be():
     (w,) = shallow_bed_warning(0.05, L, (0.25, 0.75), 0.3, R, V)
     assert "0.025 m tall" in w and "at least 0.2 m deep" in w
     assert f"about {0.3 * 3.141592653589793 * R * R * 0.2 / V:.0f} fibres" in w
+
+
+@pytest.mark.parametrize("cmd", ["analyse", "plot", "export"])
+def test_a_run_directory_in_use_is_not_read_half_written(tmp_path, capsys, cmd):
+    from fibreflow.rundir import Held
+
+    d = tmp_path / "run"
+    d.mkdir()
+    (d / "scene.toml").write_text("")
+    with Held(d):  # a run going on in it
+        assert main([cmd, str(d)]) == 2
+    err = capsys.readouterr().err
+    assert "a run is going on in it now" in err and f"pid {__import__('os').getpid()}" in err
