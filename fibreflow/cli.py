@@ -127,7 +127,7 @@ def _print_warnings(s: dict) -> None:
         print(f"warning: {s['timestep_warning']}", file=sys.stderr)
     for w in (s.get("lammps_warnings") or {}).get("messages", []):
         print(f"LAMMPS warning: {w}", file=sys.stderr)
-    for w in (s.get("warnings") or []) + (s.get("analysis_warnings") or []):
+    for w in (s.get("warnings") or []) + (s.get("resume_warnings") or []) + (s.get("analysis_warnings") or []):
         print(f"warning: {w}", file=sys.stderr)
 
 

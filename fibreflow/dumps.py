@@ -81,6 +81,19 @@ def truncate(path: Path, before_step: int) -> int:
     return frames
 
 
+def gap_before(path: Path, step: int, every: int) -> str | None:
+    """After a resume's ``truncate``: the words for a series that lost frames before the checkpoint
+    at ``step`` (a dump cut short by a full disk or a crash, frames written every ``every`` steps),
+    or None when its last frame is within two intervals of the checkpoint."""
+    frames = index(path) if Path(path).exists() and Path(path).stat().st_size else []
+    last = frames[-1].step if frames else None
+    if last is not None and last >= step - 2 * every:
+        return None
+    since = "it has no frame" if last is None else f"its last frame is of step {last}"
+    return (f"{Path(path).name} lost frames before the checkpoint of step {step} ({since}; frames every {every} "
+            "steps): the packing series has a gap there; the final state and its analysis are whole")
+
+
 @dataclass(frozen=True)
 class Frame:
     """Where one frame of a dump file lies: its step, row count, box bounds (3 x 2), column names,

@@ -62,3 +62,39 @@ def test_force_forgets_the_old_result_before_it_starts(finished, tmp_path, monke
     with pytest.raises(KeyboardInterrupt):
         run_scene(_tiny(), out, force=True)
     assert not (out / rd.SUMMARY).exists() and not (out / "results.h5").exists()
+
+
+def test_a_dump_cut_short_before_its_checkpoint_is_said_when_the_run_resumes(tmp_path):
+    """Frames lost before the checkpoint (a full disk, a crash): the resumed run finishes, and its
+    summary and last lines say that the series has a gap, instead of a silent 52 of 81 frames."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from fibreflow import dumps
+    from fibreflow.scene import dumps_toml
+
+    scene = tmp_path / "s.toml"
+    raw = _tiny().to_dict()
+    raw["run"].update(checkpoint_interval=0.05, dump_interval=0.05, max_time=6.0)
+    raw["pour"]["count"] = 40
+    scene.write_text(dumps_toml(raw))
+    out = tmp_path / "run"
+    cli = [sys.executable, "-m", "fibreflow"]
+    p = subprocess.Popen(cli + ["run", str(scene), "--out", str(out)], stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline:
+        ck = rd.read_json(out / rd.CHECKPOINT) if (out / rd.CHECKPOINT).exists() else None
+        if ck and ck["step"] * rd.read_json(out / rd.PLAN)["timestep"] > 0.5:
+            break
+        time.sleep(0.2)
+    p.send_signal(signal.SIGTERM)
+    assert p.wait(timeout=90) == 130 and not (out / rd.SUMMARY).exists()
+    dumps.truncate(out / rd.DUMP, 3)  # the dump cut back to its first frames: the rest lost
+    r = subprocess.run(cli + ["run", str(out)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    s = json.loads((out / rd.SUMMARY).read_text())
+    assert "lost frames before the checkpoint" in s["resume_warnings"][0]
+    assert "lost frames before the checkpoint" in r.stderr

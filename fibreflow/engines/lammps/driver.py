@@ -151,6 +151,9 @@ def _resume_pour(scene: Scene, out: Path, ranks: int, state: dict) -> dict:
     dumps.truncate(out / rd.DUMP, state["step"])  # frames from the checkpoint on are written again
     summary = base_summary(scene, system, ctx, meta, ranks)
     summary["resumed_from_step"] = state["step"]
+    gap = dumps.gap_before(out / rd.DUMP, state["step"], meta["plan"]["dump_every"])
+    if gap:
+        summary["resume_warnings"] = [gap]
     return _run_pour(scene, out, ranks, ctx, system, meta, summary, deck, log, resume=state)
 
 

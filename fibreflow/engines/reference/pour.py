@@ -220,6 +220,9 @@ def run_pour(scene: Scene, out: Path, summary: dict, resume: dict | None, thread
         state = State.load(out / resume["file"])
         dumps.truncate(out / rd.DUMP, resume["step"] + 1)  # frames after the checkpoint come again
         summary["resumed_from_step"] = resume["step"]
+        gap = dumps.gap_before(out / rd.DUMP, resume["step"], plan["dump_chunks"] * plan["chunk_steps"])
+        if gap:
+            summary["resume_warnings"] = [gap]
     else:
         for stale in rd.POUR_OUTPUTS:
             (out / stale).unlink(missing_ok=True)
