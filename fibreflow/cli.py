@@ -284,10 +284,20 @@ def _bench_command(a) -> str:
     return " ".join(words + _pool_words(a))
 
 
+def _shipped_bench(name: str) -> Path:
+    """A bench file fibreflow ships: runs/sweeps/NAME here, else in the checkout this fibreflow runs
+    from (an editable install used from another folder)."""
+    here = Path("runs") / "sweeps" / name
+    if here.exists():
+        return here
+    beside = Path(__file__).resolve().parents[1] / "runs" / "sweeps" / name
+    return beside if beside.exists() else here
+
+
 def _cmd_bench(a) -> int:
     from .studies.bench import bench
 
-    file = Path(a.file or ("runs/sweeps/bench_quick.toml" if a.quick else "runs/sweeps/bench.toml"))
+    file = Path(a.file) if a.file else _shipped_bench("bench_quick.toml" if a.quick else "bench.toml")
     if not file.exists():
         raise SceneError(f"bench file {file} not found; allowed: a bench file (docs/bench.md), or run from the "
                          "repository's top, where runs/sweeps/bench.toml and bench_quick.toml are")

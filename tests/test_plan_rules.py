@@ -76,15 +76,19 @@ def test_checkpoint_alternates_and_resumes():
     assert again.chunks == 2 and again.warned and again.worst == 0.06 and again.next_file == "b"
 
 
-def test_a_resumed_run_counts_its_sittings_and_their_wall_time():
+def test_a_resumed_run_counts_its_sittings_and_their_wall_time(monkeypatch):
+    import fibreflow.plan.rules as rules
+
+    clock = [100.0]  # a stand-in clock: no test waits or asserts a wall time of its own
+    monkeypatch.setattr(rules.time, "perf_counter", lambda: clock[0])
     first = PourMonitor(_plan())
-    time.sleep(0.05)
+    clock[0] += 7.5
     ck = check_checkpoint(first.checkpoint("restart", ".npz", 20), rd.RESTART_FILES["reference"])
-    assert ck["sittings"] == 1 and 0.05 <= ck["wall_s"] < 5.0  # the first sitting up to its checkpoint
+    assert ck["sittings"] == 1 and ck["wall_s"] == pytest.approx(7.5)  # the first sitting up to its checkpoint
     second = PourMonitor.resume(_plan(), ck)
-    time.sleep(0.02)
+    clock[0] += 2.0
     ck2 = second.checkpoint("restart", ".npz", 40)
-    assert ck2["sittings"] == 2 and ck2["wall_s"] >= ck["wall_s"] + 0.02
+    assert ck2["sittings"] == 2 and ck2["wall_s"] == pytest.approx(9.5)
     summary = second.result("settled", "", 60)
     assert summary["sittings"] == 2
     add_wall_time(summary, 3.0)  # this sitting's wall, as the driver measured it

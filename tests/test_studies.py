@@ -634,10 +634,10 @@ def test_a_sweep_started_in_the_background_still_stops_its_runs_at_a_checkpoint(
     while time.time() < deadline and not (first / "checkpoint.json").exists():
         time.sleep(0.05)
     assert (first / "checkpoint.json").exists(), "the run wrote no checkpoint"
-    t0 = time.monotonic()
     proc.send_signal(signal.SIGTERM)
-    proc.wait(timeout=90)
-    assert time.monotonic() - t0 < 30, "the run was not stopped by its SIGINT (killed after the minute)"
+    assert proc.wait(timeout=90) == 130
+    # the run itself said it was interrupted: it handled its SIGINT (a run killed after the minute
+    # prints nothing), so no wall time need be asserted
     assert "interrupted; resume with" in (first / "run.out").read_text()
 
 
