@@ -13,14 +13,44 @@ from .studies.beside import KNOWN as KNOWN_BESIDE
 from .studies.peers import KNOWN as KNOWN_PEERS
 
 
+def _examples_dir():
+    """Where the shipped scenes are: the package fibreflow.examples (a wheel's, or an install's
+    mapping of runs/), else the checkout's runs/ beside this fibreflow."""
+    from importlib.resources import files
+
+    try:
+        return files("fibreflow.examples")
+    except ModuleNotFoundError:  # an editable install made before the examples were package data
+        return Path(__file__).resolve().parents[1] / "runs"
+
+
+def _examples() -> dict:
+    """The scenes fibreflow ships (runs/*.toml), by name."""
+    return {p.name[:-5]: p for p in _examples_dir().iterdir() if p.name.endswith(".toml")}
+
+
 def _cmd_init(a) -> int:
     import re
 
     path = Path(a.path)
+    if a.example == "list":
+        for name in sorted(_examples()):
+            print(name)
+        return 0
     if path.exists() and not a.force:
         raise SceneError(f"{path} exists; use --force to overwrite it")
     if not path.parent.is_dir():
         raise SceneError(f"{path.parent}: no such folder; allowed: a file in an existing folder")
+    if a.example:
+        shipped = _examples()
+        if a.example not in shipped:
+            raise SceneError(f"--example {a.example!r}: allowed: one of {', '.join(sorted(shipped))} (or list)")
+        try:
+            path.write_text(shipped[a.example].read_text())
+        except OSError as e:
+            raise SceneError(f"{path}: cannot be written: {e.strerror}") from None
+        print(f"wrote {path} (the shipped scene {a.example}); run it with `fibreflow run {path}`")
+        return 0
     # a name the scene's own validation takes: letters, digits, '_', '.', '-', starting with one of the first two
     name = re.sub(r"[^A-Za-z0-9_.-]+", "_", path.stem).strip("_.-")[:64] or "base_case"
     try:
@@ -291,7 +321,10 @@ def _shipped_bench(name: str) -> Path:
     if here.exists():
         return here
     beside = Path(__file__).resolve().parents[1] / "runs" / "sweeps" / name
-    return beside if beside.exists() else here
+    if beside.exists():
+        return beside
+    shipped = Path(str(_examples_dir() / "sweeps" / name))  # a wheel's own copy
+    return shipped if shipped.exists() else here
 
 
 def _cmd_bench(a) -> int:
@@ -384,8 +417,9 @@ def _cmd_compare(a) -> int:
 
 
 EXAMPLES = {
-    "init": "example:\n  fibreflow init my_pour.toml            a pour of the paper's base case, every key commented\n"
-            "  fibreflow init bend.toml --scene bend   the single-fibre bending test (Fig. 2)",
+    "init": "examples:\n  fibreflow init my_pour.toml            a pour of the paper's base case, every key commented\n"
+            "  fibreflow init bend.toml --scene bend   the single-fibre bending test (Fig. 2)\n"
+            "  fibreflow init small.toml --example pour_small   the README's small pour (works from a wheel)",
     "validate": "example:\n  fibreflow validate runs/pour_small.toml runs/table3_flexible_l20.toml",
     "run": "examples:\n  fibreflow run runs/pour_small.toml                 into runs/out/pour_small\n"
            "  fibreflow run runs/pour_small.toml --out /tmp/p    into a directory of your own\n"
@@ -422,6 +456,9 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--scene", choices=("pour", "bend", "torsion"), default="pour",
                    help="pour: fibres poured into the vessel (default); bend, torsion: one fibre's test")
     q.add_argument("--force", action="store_true", help="overwrite the file if it exists")
+    q.add_argument("--example", metavar="NAME", help="write a shipped scene instead (pour_small, "
+                   "pour_small_reference, the paper's rows table1_rigid_l20, table3_flexible_l20, ...; "
+                   "`--example list` lists them)")
     q.set_defaults(func=_cmd_init)
     q = command("validate", "check scene files: every key, value and rule, before anything runs")
     q.add_argument("scenes", nargs="+", metavar="SCENE", help="scene files (TOML)")

@@ -22,6 +22,24 @@ def test_every_subpackage_is_listed_for_the_wheel():
              if p.is_dir() and not p.is_symlink() and p.name != "__pycache__" and any(p.glob("*.*"))}
     assert found - {"fibreflow.templates"} <= listed, found - listed
     assert "fibreflow.templates" in listed and cfg["package-dir"]["fibreflow.templates"] == "templates"
+    assert "fibreflow.examples" in listed and cfg["package-dir"]["fibreflow.examples"] == "runs"
+
+
+def test_the_shipped_scenes_sweeps_and_bench_files_come_with_the_package(tmp_path):
+    """From a wheel installed anywhere the README's scenes and the quick bench are there."""
+    from fibreflow.cli import _examples_dir
+
+    ex = _examples_dir()  # the package fibreflow.examples (a wheel's; the checkout's runs/ in an old editable install)
+    names = {p.name for p in ex.iterdir()}
+    assert {"pour_small.toml", "pour_small_reference.toml", "table3_flexible_l20.toml"} <= names
+    sweeps = {p.name for p in (ex / "sweeps").iterdir()}
+    assert {"bench_quick.toml", "bench.toml", "table4.toml", "table4_small.toml"} <= sweeps
+    from fibreflow.cli import main
+    from fibreflow.studies.sweep import load_sweep
+
+    assert main(["init", str(tmp_path / "mine.toml"), "--example", "pour_small"]) == 0
+    assert (tmp_path / "mine.toml").read_text() == (ex / "pour_small.toml").read_text()
+    assert load_sweep(Path(str(ex / "sweeps" / "bench_quick.toml"))).runs  # its base scene beside it
 
 
 def test_templates_and_the_papers_numbers_come_with_the_package():
