@@ -41,12 +41,17 @@ READINGS = {
 }
 
 
+NOT_AT_REST: list = []  # (run name, summary) of runs that reached max_time still moving
+
+
 def _summaries(d: Path) -> list[dict]:
     out = []
     for s in sorted(d.glob("*/summary.json")):
         j = json.loads(s.read_text())
         if j.get("status") == "settled" and "vf_sensor" in j:
             out.append(j)
+        elif j.get("status") == "max_time" and "vf_sensor" in j:
+            NOT_AT_REST.append((s.parent.name, j))
     return out
 
 
@@ -202,6 +207,12 @@ def report(got: dict) -> str:
         m = curve(means[c], fc)
         lines.append(f"| λ {c[0]}, n_elem {c[1]} | {PAPER[c]:.3f} | {m:.3f} | {m - PAPER[c]:+.3f} | "
                      f"{'yes' if abs(m - PAPER[c]) <= TOLERANCE else 'no'} |")
+    if NOT_AT_REST:
+        lines += ["", "## Runs that reached max_time still moving (left out of every mean above)", "",
+                  "| run | simulated (s) | sensor cell | whole bed | S | mean joint bend (deg) |", "|---|---|---|---|---|---|"]
+        for name, j in sorted(NOT_AT_REST, key=lambda x: x[0]):
+            lines.append(f"| {name} | {j['simulated_time']:.1f} | {j['vf_sensor']:.3f} | {j['vf_bed']:.3f} | "
+                         f"{j['s2']:+.2f} | {j.get('joint_bend_mean_deg') or float('nan'):.1f} |")
     lines += ["", "## Readings of Appendix A", "",
               "The factor each reading of M = E·I/L_e·θ and T = G·J/L_e·θ gives, and the cells it brings within "
               "±0.03 of the paper (interpolated as above):", "", "| reading | factor (n_elem 3 / 5) | cells within ±0.03 | "

@@ -260,10 +260,14 @@ def test_threads_give_the_same_steps_to_the_bit():
     st.active[: 3 * 10] = 0  # inactive ones among the active: the loops run over the active lists
     st.refresh()
     twin = copy.deepcopy(st)
+    before = numba.get_num_threads()
     numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
-    for _ in range(4):
-        st.run(100, par=False)
-        twin.run(100, par=True)
+    try:
+        for _ in range(4):
+            st.run(100, par=False)
+            twin.run(100, par=True)
+    finally:  # no test leaves numba's thread count changed for the tests after it
+        numba.set_num_threads(before)
     assert st.stats[5] > 1 and st.stats[6] > 0  # rebuilt, in contact
     for name in ("x", "u", "p", "v", "L", "w", "F", "T", "phist", "whist", "stats"):
         assert np.array_equal(getattr(st, name), getattr(twin, name)), name
