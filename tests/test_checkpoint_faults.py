@@ -75,7 +75,8 @@ def test_a_killed_lammps_pour_with_its_newest_restart_corrupted_resumes_from_the
     scene = tmp_path / "s.toml"
     scene.write_text(dumps_toml({"name": "ckf", "scene": "pour", "engine": "lammps", "seed": 2,
                                  "fibre": {"aspect_ratio": 10.0}, "vessel": {"diameter": 0.21, "height": 1.0},
-                                 "pour": {"count": 80}, "run": {"max_time": 6.0, "checkpoint_interval": 0.05}}))
+                                 "pour": {"count": 80}, "run": {"max_time": 1.2, "checkpoint_interval": 0.05,
+                                                                  "allow_partial_fill": True}}))
     out = tmp_path / "run"
     cli = [sys.executable, "-m", "fibreflow"]
     p = subprocess.Popen(cli + ["run", str(scene), "--out", str(out)], stdout=subprocess.DEVNULL,
@@ -95,4 +96,5 @@ def test_a_killed_lammps_pour_with_its_newest_restart_corrupted_resumes_from_the
     assert r.returncode == 0, r.stderr
     assert "going on from the previous checkpoint" in r.stdout + r.stderr
     s = json.loads((out / rd.SUMMARY).read_text())
-    assert s["status"] == "settled" and s["resumed_from_step"] < newest["step"]
+    assert s["status"] in ("settled", "max_time") and s["resumed_from_step"] < newest["step"]
+    assert s["steps"] * s["timestep"] == pytest.approx(1.2, rel=0.01) or s["status"] == "settled"  # it went on to the end

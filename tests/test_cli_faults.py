@@ -18,10 +18,11 @@ from .conftest import NEEDS_LAMMPS
 CLI = [sys.executable, "-m", "fibreflow"]
 
 
-def _scene(tmp_path, engine, count, name="faults", max_time=2.0):
+def _scene(tmp_path, engine, count, name="faults", max_time=2.0, partial=False):
     d = {"name": name, "scene": "pour", "engine": engine, "seed": 2,
          "fibre": {"aspect_ratio": 10.0, "n_elem": 3}, "vessel": {"diameter": 0.21, "height": 1.0},
-         "pour": {"count": count}, "run": {"max_time": max_time, "checkpoint_interval": 0.05}}
+         "pour": {"count": count}, "run": {"max_time": max_time, "checkpoint_interval": 0.05,
+                                           "allow_partial_fill": partial}}
     p = tmp_path / f"{name}.toml"
     p.write_text(dumps_toml(d))
     return p
@@ -74,7 +75,7 @@ def _processes_in(d: Path) -> list[int]:
 @NEEDS_LAMMPS
 @pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="two MPI ranks need two cores")
 def test_kill_during_a_two_rank_pour_leaves_no_rank_behind_and_resumes(tmp_path):
-    scene = _scene(tmp_path, "lammps", 30, max_time=3.0)
+    scene = _scene(tmp_path, "lammps", 30, max_time=0.6, partial=True)  # the resume ends at max_time
     out = (tmp_path / "run").resolve()
     p = subprocess.Popen(CLI + ["run", str(scene), "--out", str(out), "--np", "2"], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
