@@ -44,14 +44,37 @@ READINGS = {
 NOT_AT_REST: list = []  # (run name, summary) of runs that reached max_time still moving
 
 
+STATIC_WINDOW_S, STATIC_CHANGE = 5.0, 0.005  # a bed whose sensor cell moved less than this over the last 5 s
+
+
+def last_change(rundir: Path) -> float:
+    """How much the sensor cell changed over the last STATIC_WINDOW_S of the run's dump series
+    (results.h5), or nan without it."""
+    try:
+        import h5py
+
+        with h5py.File(rundir / "results.h5", "r") as h5:
+            t, vf = h5["series/time"][()], h5["series/vf_sensor"][()]
+    except (OSError, KeyError):
+        return math.nan
+    late = vf[t >= t[-1] - STATIC_WINDOW_S]
+    return float(late.max() - late.min()) if len(late) > 1 else math.nan
+
+
 def _summaries(d: Path) -> list[dict]:
+    """The runs at rest; and those that reached max_time still moving but whose sensor cell had
+    stopped changing (less than STATIC_CHANGE over the last STATIC_WINDOW_S): a few fibres ringing
+    over a bed whose packing is set. Those are counted too, and listed (NOT_AT_REST)."""
     out = []
     for s in sorted(d.glob("*/summary.json")):
         j = json.loads(s.read_text())
         if j.get("status") == "settled" and "vf_sensor" in j:
             out.append(j)
         elif j.get("status") == "max_time" and "vf_sensor" in j:
-            NOT_AT_REST.append((s.parent.name, j))
+            change = last_change(s.parent)
+            NOT_AT_REST.append((s.parent.name, j, change))
+            if change < STATIC_CHANGE:
+                out.append({**j, "_not_at_rest": True})
     return out
 
 
@@ -169,10 +192,14 @@ def report(got: dict) -> str:
         for f in [TABLE4] + FACTORS:
             v = [s["vf_sensor"] for s in got.get((*c, f), [])]
             star = "*" if f == 1.0 and c in got.get("factor1_from_table4", []) else ""
+            star += "†" if any(s.get("_not_at_rest") for s in got.get((*c, f), [])) else ""
             row.append(f"{fmt(*mean_ci(v))} ({len(v)}){star}" if v else "-")
         lines.append("| " + " | ".join(row) + " |")
     if got.get("factor1_from_table4"):
         lines += ["", "\\* not run on this code yet: Table 4's own runs stand in for factor 1."]
+    if NOT_AT_REST:
+        lines += ["", f"† counts a run that reached max_time with a few fibres still moving but its sensor cell "
+                  f"changing by less than {STATIC_CHANGE} over its last {STATIC_WINDOW_S:g} s (listed below)."]
     for name, key, digits in (("Whole bed", "vf_bed", 3), ("Order parameter S (−0.5 all horizontal)", "s2", 2),
                               ("Share of fibres within 30° of horizontal", "share_within_30_deg", 2),
                               ("Mean joint bend at rest (degrees)", "joint_bend_mean_deg", 1),
@@ -208,11 +235,15 @@ def report(got: dict) -> str:
         lines.append(f"| λ {c[0]}, n_elem {c[1]} | {PAPER[c]:.3f} | {m:.3f} | {m - PAPER[c]:+.3f} | "
                      f"{'yes' if abs(m - PAPER[c]) <= TOLERANCE else 'no'} |")
     if NOT_AT_REST:
-        lines += ["", "## Runs that reached max_time still moving (left out of every mean above)", "",
-                  "| run | simulated (s) | sensor cell | whole bed | S | mean joint bend (deg) |", "|---|---|---|---|---|---|"]
-        for name, j in sorted(NOT_AT_REST, key=lambda x: x[0]):
-            lines.append(f"| {name} | {j['simulated_time']:.1f} | {j['vf_sensor']:.3f} | {j['vf_bed']:.3f} | "
-                         f"{j['s2']:+.2f} | {j.get('joint_bend_mean_deg') or float('nan'):.1f} |")
+        lines += ["", "## Runs that reached max_time still moving", "",
+                  f"Counted (†) when their sensor cell changed by less than {STATIC_CHANGE} over the last "
+                  f"{STATIC_WINDOW_S:g} s of their dump series; else left out.", "",
+                  "| run | simulated (s) | sensor cell | its change over the last 5 s | whole bed | S | mean joint bend (deg) | counted |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for name, j, change in sorted(NOT_AT_REST, key=lambda x: x[0]):
+            lines.append(f"| {name} | {j['simulated_time']:.1f} | {j['vf_sensor']:.3f} | {change:.4f} | {j['vf_bed']:.3f} | "
+                         f"{j['s2']:+.2f} | {j.get('joint_bend_mean_deg') or float('nan'):.1f} | "
+                         f"{'yes' if change < STATIC_CHANGE else 'no'} |")
     lines += ["", "## Readings of Appendix A", "",
               "The factor each reading of M = E·I/L_e·θ and T = G·J/L_e·θ gives, and the cells it brings within "
               "±0.03 of the paper (interpolated as above):", "", "| reading | factor (n_elem 3 / 5) | cells within ±0.03 | "
