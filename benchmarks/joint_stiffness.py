@@ -128,12 +128,15 @@ def interpolate(means: dict, target: float) -> float:
 
 
 def curve(means: dict, f: float) -> float:
-    """The cell's mean at factor f, linear in log10 f between the measured factors (held at the end)."""
+    """The cell's mean at factor f, linear in log10 f between the measured factors; nan outside
+    them (no extrapolation)."""
     fs = sorted(means)
     x = np.log10(fs)
     y = np.array([means[k] for k in fs])
     ok = np.isfinite(y)
-    return float(np.interp(math.log10(f), x[ok], y[ok])) if ok.sum() >= 2 else math.nan
+    if ok.sum() < 2 or not x[ok].min() - 1e-12 <= math.log10(f) <= x[ok].max() + 1e-12:
+        return math.nan
+    return float(np.interp(math.log10(f), x[ok], y[ok]))
 
 
 GRID = np.logspace(math.log10(0.03), 0.0, 301)
@@ -141,7 +144,8 @@ GRID = np.logspace(math.log10(0.03), 0.0, 301)
 
 def common_factor(means_by_cell: dict) -> tuple[float, float]:
     """One factor for every cell: the least-squares fit of the cells' means to the paper's."""
-    cells = [c for c, m in means_by_cell.items() if math.isfinite(curve(m, 1.0))]  # two factors at least
+    # the cells measured over the whole range of factors (no cell's curve is extrapolated)
+    cells = [c for c, m in means_by_cell.items() if all(math.isfinite(m.get(f, math.nan)) for f in FACTORS)]
     if not cells:
         return math.nan, math.nan
     sse = [sum((curve(means_by_cell[c], f) - PAPER[c]) ** 2 for c in cells) for f in GRID]
@@ -149,10 +153,20 @@ def common_factor(means_by_cell: dict) -> tuple[float, float]:
     return float(GRID[i]), float(sse[i])
 
 
+def scatter(got: dict) -> dict:
+    """Each cell's run-to-run standard deviation of the sensor cell: Table 4's own seeds at factor 1
+    (5 of them), the best estimate of the scatter of one run of that cell."""
+    return {c: float(np.std([s["vf_sensor"] for s in got.get((*c, TABLE4), [])], ddof=1))
+            if len(got.get((*c, TABLE4), [])) > 1 else math.nan for c in CELLS}
+
+
 def bootstrap(got: dict, draws: int = 2000, seed: int = 33) -> dict:
-    """The per-cell and common factors over resampled seeds (each cell and factor's seeds drawn with
-    replacement): their 2.5 and 97.5 percentiles."""
+    """The per-cell and common factors when each (cell, factor)'s mean of n seeds is drawn from a
+    normal distribution about it of the cell's run-to-run scatter over the root of n (``scatter``):
+    a parametric bootstrap, as most factors have a single seed so far; their 2.5 and 97.5
+    percentiles."""
     rng = np.random.default_rng(seed)
+    sd = scatter(got)
     per = {c: [] for c in CELLS}
     common = []
     for _ in range(draws):
@@ -161,7 +175,7 @@ def bootstrap(got: dict, draws: int = 2000, seed: int = 33) -> dict:
             m = {}
             for f in FACTORS:
                 v = [s["vf_sensor"] for s in got.get((*c, f), [])]
-                m[f] = float(np.mean(rng.choice(v, len(v)))) if v else math.nan
+                m[f] = float(rng.normal(np.mean(v), sd[c] / math.sqrt(len(v)))) if v else math.nan
             mb[c] = m
             per[c].append(interpolate(m, PAPER[c]))
         common.append(common_factor(mb)[0])
@@ -217,9 +231,10 @@ def report(got: dict) -> str:
     boot = bootstrap(got)
     lines += ["", "## The factor that meets the paper", "",
               "Per cell: where the sensor cell's mean meets the paper's value, linear in log10 of the factor "
-              "between the measured factors (none: the paper's value lies outside what 0.03 to 1 gives). Bootstrap "
-              "over the seeds (2000 draws): the 2.5 and 97.5 percentiles of the draws that meet it, and the share "
-              "that do.", "", "| cell | paper | factor | 95% (bootstrap) | draws that meet it |", "|---|---|---|---|---|"]
+              "between the measured factors (none: the paper's value lies outside what they give). Its interval: "
+              "2000 draws of every (cell, factor) mean about its value with the cell's run-to-run standard deviation "
+              "(Table 4's 5 seeds) over the root of its seeds, the 2.5 and 97.5 percentiles of the draws that meet "
+              "the paper, and the share of draws that do.", "", "| cell | paper | factor | 95% (bootstrap) | draws that meet it |", "|---|---|---|---|---|"]
     for c in CELLS:
         f = interpolate(means[c], PAPER[c])
         lo, hi, share = boot["per"][c]
@@ -227,8 +242,10 @@ def report(got: dict) -> str:
                      if math.isfinite(f) else f"| λ {c[0]}, n_elem {c[1]} | {PAPER[c]:.3f} | none | - | {share:.0%} |")
     fc, sse = common_factor(means)
     lo, hi, _ = boot["common"]
-    lines += ["", f"One factor for all six cells (least squares): **{fc:.3g}** (bootstrap 95%: {lo:.3g} - {hi:.3g}), "
-              f"root-mean-square residual {math.sqrt(sse / len(CELLS)):.3f}.", "",
+    fitted = [c for c in CELLS if all(math.isfinite(means[c].get(f, math.nan)) for f in FACTORS)]
+    lines += ["", f"One factor for the {len(fitted)} cells measured at every factor (least squares over them): "
+              f"**{fc:.3g}** (95%: {lo:.3g} - {hi:.3g}), root-mean-square residual "
+              f"{math.sqrt(sse / max(1, len(fitted))):.3f}.", "",
               "| cell | paper | at the common factor | residual | within ±0.03 |", "|---|---|---|---|---|"]
     for c in CELLS:
         m = curve(means[c], fc)
