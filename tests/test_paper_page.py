@@ -55,3 +55,59 @@ def test_seeds_count_what_ran_and_cases_read_in_the_papers_terms():
     assert _seeds({"settled": 2, "ran": 3, "runs": 3}) == "2/3"
     assert _label({"ident": _ident(n=5, lam=30.0)}) == "λ 30, n_elem 5"
     assert _label({"ident": _ident("friction", 0.4, model="rigid", n=1)}) == "λ 20, rigid, friction 0.4"
+
+
+@pytest.mark.parametrize("sweep, table, values", [
+    ("table2", "table2", {0.1, 0.3}), ("table5", "table5", {0.32, 0.48}),
+    ("table6", "table6", {2.35e4, 9.4e4}), ("table7", "table7", {0.1, 0.4})])
+def test_each_shipped_sweeps_varied_cases_match_their_papers_rows_and_no_other(sweep, table, values):
+    """The comparison's matching of a case to the paper's rows, on the shipped sweeps' own scenes:
+    each varied case finds exactly its table's rows at its value (one per measure the table gives),
+    and the case at the base value finds the base case's rows (reproduces(), as the page uses)."""
+    from fibreflow.studies.compare import identity, matches, paper_rows
+    from fibreflow.studies.sweep import load_sweep
+
+    rows = paper_rows()
+    sw = load_sweep(Path(__file__).parents[1] / "runs" / "sweeps" / f"{sweep}.toml")
+    seen = set()
+    for case in sw.cases:
+        ident = identity(next(r.scene for r in sw.runs if r.case == case))
+        got = matches(ident, rows)
+        if ident["varied"] == "none":  # the base value: the base case's rows, and its table's row at that value
+            assert all(r["varied"] == "none" for r in got)
+            assert any(r["table"] == table and reproduces(ident, r) for r in rows)
+            continue
+        assert got and {r["table"] for r in got} == {table}, (case, got)
+        assert {round(float(r["value"]), 6) for r in got} == {round(ident["value"], 6)}
+        per_measure = [r["measure"] for r in got]
+        assert len(per_measure) == len(set(per_measure))  # one row per measure
+        seen.add(round(ident["value"], 6))
+    assert seen == {round(v, 6) for v in values}
+
+
+def test_the_report_gives_z_in_units_of_the_interval(tmp_path):
+    """compare's report on hand-made summaries of a Table 5 case (the base case released at 0.32 m/s):
+    its sensor-cell row shows the seeds' mean ± 95% half-width and z = (paper − mean) / half-width,
+    worked out here from a printed t quantile."""
+    from fibreflow import rundir as rd
+    from fibreflow.studies.compare import compare
+    from fibreflow.studies.pool import prepare
+    from fibreflow.studies.sweep import load_sweep
+
+    (tmp_path / "base.toml").write_text('name = "b"\nscene = "pour"\nengine = "reference"\n[fibre]\n'
+                                        'aspect_ratio = 20.0\nn_elem = 3\n[vessel]\ndiameter = 0.41\n'
+                                        '[pour]\ncount = 20\n')
+    (tmp_path / "t5.toml").write_text('name = "t5"\nbase = "base.toml"\nseeds = [1, 2, 3]\n'
+                                      '[grid]\n"pour.initial_speed" = [0.32]\n')
+    out = tmp_path / "out"
+    vals = {1: 0.28, 2: 0.30, 3: 0.29}
+    for r, d in prepare(load_sweep(tmp_path / "t5.toml"), out):
+        rd.write_json(d / rd.SUMMARY, {"status": "settled", "vf_sensor": vals[r.seed], "vf_larger": vals[r.seed],
+                                       "vf_bed": vals[r.seed] - 0.05, "s2": -0.4, "share_within_30_deg": 0.9,
+                                       "wall_time_s": 1.0, "resolved_scene": r.scene.to_dict()})
+    text = compare(out / "t5").read_text()
+    row = next(l for l in text.splitlines() if "| sensor_cell |" in l and "table5" in l)
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    half = 4.3027 * 0.01 / math.sqrt(3)  # t(0.975, 2) x the seeds' sd / root 3
+    assert cells[4] == f"0.290 ± {half:.3f}" and cells[5] == "0.382"
+    assert float(cells[7]) == pytest.approx((0.382 - 0.29) / half, abs=0.05)
