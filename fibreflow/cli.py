@@ -320,10 +320,7 @@ def _shipped_bench(name: str) -> Path:
     here = Path("runs") / "sweeps" / name
     if here.exists():
         return here
-    beside = Path(__file__).resolve().parents[1] / "runs" / "sweeps" / name
-    if beside.exists():
-        return beside
-    shipped = Path(str(_examples_dir() / "sweeps" / name))  # a wheel's own copy
+    shipped = Path(str(_examples_dir() / "sweeps" / name))  # the checkout's runs/, or a wheel's own copy
     return shipped if shipped.exists() else here
 
 

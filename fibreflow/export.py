@@ -7,7 +7,6 @@ ParaView opens as one dataset; the vessel's wall and floor as a surface (docs/fi
 from __future__ import annotations
 
 import base64
-import math
 from pathlib import Path
 
 import numpy as np
@@ -53,19 +52,16 @@ def fibre_points(cols: list[str], data: np.ndarray) -> dict:
     return {"x": x, "fibre": mol, "elem": elem, "v": v, "radius": r, "tangent": t, "ends": ends}
 
 
-def central_angles(p: dict, n_elem: int) -> np.ndarray:
-    """Per fibre, the angle (degrees) of its central element's axis to the horizontal, as the
-    analysis measures orientation (first to last of the element's points)."""
-    mid = (n_elem + 1) // 2
-    out = []
-    starts = np.r_[0, p["ends"][:-1]]
-    for s, e in zip(starts, p["ends"]):
-        sel = np.flatnonzero(p["elem"][s:e] == mid) + s
-        if len(sel) < 2:
-            sel = np.arange(s, e)
-        d = p["x"][sel[-1]] - p["x"][sel[0]]
-        out.append(math.degrees(math.atan2(abs(d[2]), math.hypot(d[0], d[1]))) if np.any(d) else 0.0)
-    return np.array(out)
+def central_angles(cols: list[str], data: np.ndarray, n_elem: int) -> np.ndarray:
+    """Per fibre (in fibre-id order), the angle in degrees of its central element's axis to the
+    horizontal: the analysis's own orientation angle (FibreFrame.central_axes)."""
+    from .analysis.fibres import FibreFrame
+    from .geometry import angle_to_horizontal
+
+    ff = FibreFrame.from_table(cols, data, n_elem)
+    if not len(ff.x):  # a frame before any fibre is let in
+        return np.zeros(0)
+    return np.degrees(angle_to_horizontal(ff.central_axes()))
 
 
 def _array(name: str, a: np.ndarray, components: int = 1) -> str:
@@ -99,7 +95,7 @@ def fibres_vtu(cols: list[str], data: np.ndarray, n_elem: int) -> str:
     return _grid(p["x"], np.arange(len(p["x"])), p["ends"], np.full(n, VTK_POLY_LINE),
                  {"radius": p["radius"], "fibre": p["fibre"], "element": p["elem"], "velocity": p["v"],
                   "axis_direction": p["tangent"]},
-                 {"fibre": ids, "central_angle_to_horizontal_deg": central_angles(p, n_elem)})
+                 {"fibre": ids, "central_angle_to_horizontal_deg": central_angles(cols, data, n_elem)})
 
 
 def vessel_vtu(R: float, top: float) -> str:

@@ -110,7 +110,7 @@ def analyse(rundir: Path, every_frame: bool = True, workers: int = 1) -> dict:
 
         made_by = summary.get("versions", {})
         h5.attrs.update({"fibreflow": __version__, "fibreflow_commit": commit(),
-                         "run_fibreflow_commit": made_by.get("fibreflow_commit") or "", "lammps": summary.get("versions", {}).get("lammps") or "",
+                         "run_fibreflow_commit": made_by.get("fibreflow_commit") or "", "lammps": made_by.get("lammps") or "",
                          "engine": summary.get("engine", "lammps"),
                          "scene_toml": (rundir / rd.SCENE).read_text(), "units": "SI",
                          "warnings": "\n".join(notes)})

@@ -106,10 +106,12 @@ def prepare(sweep: Sweep, out: Path) -> list[tuple[object, Path]]:
     """Each run's directory with its resolved scene (a directory already holding another scene is
     refused by ``fibreflow run``, which names it). Every directory is checked before anything is
     written: a sweep refused for one of its runs leaves the sweep directory as it was."""
+    def prepared_never_run(d: Path) -> bool:  # before run.json: prepared anew
+        return d.exists() and not (d / rd.OWNER).exists() and state_of(d) == "new"
+
     for r in sweep.runs:
         d = run_dir(out, sweep, r)
-        if not finished_as_is(d, r.scene) and not (d.exists() and not (d / rd.OWNER).exists()
-                                                   and state_of(d) == "new"):
+        if not finished_as_is(d, r.scene) and not prepared_never_run(d):
             rd.claim(d, r.scene, check_only=True)
     write_sweep_copy(sweep, out)
     dirs = []
@@ -118,8 +120,8 @@ def prepare(sweep: Sweep, out: Path) -> list[tuple[object, Path]]:
         if finished_as_is(d, r.scene):  # nothing will be written there: not claimed anew
             dirs.append((r, d))
             continue
-        if d.exists() and not (d / rd.OWNER).exists() and state_of(d) == "new":
-            (d / rd.SCENE).unlink(missing_ok=True)  # prepared but never run (before run.json): prepared anew
+        if prepared_never_run(d):
+            (d / rd.SCENE).unlink(missing_ok=True)
         held = rd.claim(d, r.scene)  # refuses a directory holding another scene's run, naming it
         if held == "new" or not (d / rd.SCENE).exists():
             rd.atomic_write(d / rd.SCENE, r.scene.to_toml())
