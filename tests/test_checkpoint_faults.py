@@ -79,14 +79,23 @@ def test_a_killed_lammps_pour_with_its_newest_restart_corrupted_resumes_from_the
                                                                   "allow_partial_fill": True}}))
     out = tmp_path / "run"
     cli = [sys.executable, "-m", "fibreflow"]
-    p = subprocess.Popen(cli + ["run", str(scene), "--out", str(out)], stdout=subprocess.DEVNULL,
-                         stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 180
-    while not (out / rd.PREV_CHECKPOINT).exists() and time.monotonic() < deadline:
-        time.sleep(0.2)
-    assert (out / rd.PREV_CHECKPOINT).exists(), "no two checkpoints within 3 minutes"
-    p.send_signal(signal.SIGTERM)
-    assert p.wait(timeout=90) == 130 and not (out / rd.SUMMARY).exists(), "the pour ended before it was killed"
+    start = ["run", str(scene), "--out", str(out)]
+    for _ in range(5):
+        p = subprocess.Popen(cli + start, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        deadline = time.monotonic() + 180
+        while not ((out / rd.PREV_CHECKPOINT).exists() and (out / rd.CHECKPOINT).exists()) \
+                and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert (out / rd.PREV_CHECKPOINT).exists(), "no two checkpoints within 3 minutes"
+        p.send_signal(signal.SIGTERM)
+        assert p.wait(timeout=90) == 130 and not (out / rd.SUMMARY).exists(), "the pour ended before it was killed"
+        if (out / rd.CHECKPOINT).exists():
+            break
+        # Stopped between a rotation and the new checkpoint: the previous one alone is whole, and the
+        # next start goes on from it (that is the point of keeping two); try the kill again from there.
+        start = ["run", str(out)]
+    else:
+        pytest.fail("every kill landed inside a checkpoint's rotation")
     newest = json.loads((out / rd.CHECKPOINT).read_text())
     assert "file_sha256" in newest
     raw = bytearray((out / newest["file"]).read_bytes())

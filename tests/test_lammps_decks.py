@@ -94,8 +94,9 @@ def test_base_case_deck_matches_reference(tmp_path, kind):
     write_inputs(s, tmp_path)
     got = mask((tmp_path / rd.DECK).read_text())
     ref = REF / f"{kind}_base_case.lmp"
-    if os.environ.get("FIBREFLOW_UPDATE_REFERENCE"):
-        ref.write_text(got)
+    if os.environ.get("FIBREFLOW_UPDATE_REFERENCE") and got != ref.read_text():
+        ref.write_text(got)  # rewritten, never passed: the new reference is checked by a rerun without the variable
+        pytest.fail(f"{ref} rewritten from the rendered deck; review its diff and rerun without FIBREFLOW_UPDATE_REFERENCE")
     assert got == ref.read_text(), f"rendered {kind} deck differs from {ref}; if intended, rerun with FIBREFLOW_UPDATE_REFERENCE=1"
 
 

@@ -244,13 +244,16 @@ def test_kill_minus_9_then_run_the_directory_resumes_and_ends_as_an_uninterrupte
                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     ck = tmp_path / "k" / "checkpoint.json"
     t0 = time.time()
-    def chunks_seen():
+    def past_half():
+        # killed in the second half of the run, when fibres rest on the floor and on each other: the
+        # contact and wall histories carried over are what a resume can lose (an early kill, with
+        # the fibres still falling free, would pass without them)
         try:
-            return '"chunks": 10' in ck.read_text()
-        except OSError:  # between the rotation and the new checkpoint
+            return json.loads(ck.read_text())["step"] >= full["steps"] // 2
+        except (OSError, ValueError, KeyError):  # between the rotation and the new checkpoint
             return False
 
-    while time.time() - t0 < 120 and not chunks_seen():
+    while time.time() - t0 < 120 and not past_half():
         time.sleep(0.02)
     os.killpg(p.pid, signal.SIGKILL)  # parent and LAMMPS worker alike
     p.wait()
@@ -274,6 +277,7 @@ def test_kill_minus_9_then_run_the_directory_resumes_and_ends_as_an_uninterrupte
         assert out["s2"] == pytest.approx(full["s2"], abs=0.1)
     # the run's wall time counts both sittings: the killed one up to its checkpoint, and this one
     done = json.loads((tmp_path / "k" / "summary.json").read_text())
+    assert not done.get("resume_warnings"), done["resume_warnings"]  # no restart data dropped, no dump gap
     assert done["sittings"] == 2 and done["wall_time_total_s"] > done["wall_time_s"] > 0
     assert full["sittings"] == 1 and full["wall_time_total_s"] == full["wall_time_s"]
     steps = [l for l in (tmp_path / "k" / "dump.lammpstrj").read_text().splitlines()]

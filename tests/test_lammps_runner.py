@@ -2,7 +2,7 @@
 and a run that does not finish in time is killed, never left hanging."""
 import pytest
 
-from fibreflow.engines.lammps.runner import EngineError, run_deck
+from fibreflow.engines.lammps.runner import EngineError, run_deck, unused_restart_fixes
 
 LJ = """units lj
 lattice fcc 0.8442
@@ -85,3 +85,17 @@ def test_a_worker_that_lammps_sees_on_fewer_ranks_than_it_was_started_on_fails(t
         run_deck(tmp_path, "in.ok", "log.ok", ranks=2, timeout=60)
     assert "started on 2 ranks but LAMMPS sees 1" in str(e.value)
     assert "Loop time" not in (tmp_path / "log.ok").read_text()  # stopped before the deck ran
+
+
+def test_the_fixes_whose_restart_data_lammps_dropped_are_named(tmp_path):
+    # LAMMPS 22Jul2025's words when a command initialised the system before these fixes were defined
+    (tmp_path / "log.resume1.lammps").write_text(
+        "delete_bonds    parked multi\nSystem init for delete_bonds ...\nResetting global fix info from restart file:\n"
+        "  fix style: NEIGH_HISTORY, fix ID: NEIGH_HISTORY_GRANULAR\nUnused restart file global fix info:\n"
+        "  fix style: wall/gran/region, fix ID: walls\nUnused restart file peratom fix info:\n"
+        "  fix style: property/atom, fix ID: pbody\n  fix style: wall/gran/region, fix ID: walls\n"
+        "Neighbor list info ...\n")
+    assert unused_restart_fixes(tmp_path, "log.resume1.lammps") == ["wall/gran/region walls", "property/atom pbody"]
+    (tmp_path / "ok.lammps").write_text("Resetting peratom fix info from restart file:\n  fix style: property/atom, fix ID: pelem\n")
+    assert unused_restart_fixes(tmp_path, "ok.lammps") == []
+    assert unused_restart_fixes(tmp_path, "missing.lammps") == []

@@ -17,7 +17,7 @@ from ...scene import Scene, SceneError
 from .chain import chain_layout
 from .lib import lammps_version
 from .entries import id_ranges
-from .runner import EngineError, log_sections, log_warnings, run_deck
+from .runner import EngineError, log_sections, log_warnings, run_deck, unused_restart_fixes
 from .system import data_file_text, rigid_infile_text
 
 
@@ -193,6 +193,11 @@ def _run_pour(scene, out: Path, ranks: int, ctx: dict, system, meta: dict, summa
     summary["warnings"] = res.warnings
     logs = [rd.LOG] + sorted(p.name for p in out.glob("log.resume*.lammps"))
     summary["lammps_warnings"] = log_warnings(out, logs)
+    lost = unused_restart_fixes(out, log) if resume else []
+    if lost:  # never silent: a resumed run that started a fix's history afresh is not the run it resumed
+        summary.setdefault("resume_warnings", []).append(
+            f"LAMMPS dropped the restart file's data of {', '.join(lost)} on resuming: that state (contact "
+            f"histories) started afresh at step {resume['step']}, so the run departs from the uninterrupted one")
     if plan.get("profile"):
         summary["lammps_sections_s"] = log_sections(out, logs)
     text = omega_limit_text(scene["run"], "on each rigid body's spin")

@@ -105,6 +105,23 @@ def log_warnings(rundir: Path, logs: list[str]) -> dict:
     return {"count": count, "messages": list(seen)[:20]}
 
 
+def unused_restart_fixes(rundir: Path, log: str) -> list[str]:
+    """The fixes whose data in the restart file LAMMPS dropped unread ("Unused restart file ... fix
+    info"): a fix defined after a command that initialises the system (delete_bonds, say) starts
+    afresh, its history (wall contacts) lost. As "style ID", each once."""
+    import re
+
+    try:
+        text = (Path(rundir) / log).read_text(errors="replace")
+    except OSError:
+        return []
+    found: dict[str, None] = {}
+    for block in re.findall(r"Unused restart file (?:global|peratom) fix info:\n((?:  fix style: .*\n)+)", text):
+        for style, fid in re.findall(r"fix style: (\S+), fix ID: (\S+)", block):
+            found.setdefault(f"{style} {fid}", None)
+    return list(found)
+
+
 def log_sections(rundir: Path, logs: list[str]) -> dict:
     """LAMMPS's own timing breakdown (the "Section | min time | avg time ..." table printed after a
     run with post yes), the average over ranks summed over every run of the logs, by section (Pair,
