@@ -30,15 +30,16 @@ LOCK = "run.lock"  # held (flock) by the one process running in this directory
 DUMP = "dump.lammpstrj"
 FINAL_DUMP = "final.dump"
 SNAPSHOT = "snapshot.png"
+IMPACTS = "impacts.csv"  # each fibre's speed and tilt at its first touch (plan.impact)
 # what a fresh pour removes first: the outputs of an earlier pour in the same directory (both engines)
-POUR_OUTPUTS = (CHECKPOINT, PREV_CHECKPOINT, DUMP, FINAL_DUMP, RESULT, "restart.a", "restart.b", "restart.a.rigid",
+POUR_OUTPUTS = (CHECKPOINT, PREV_CHECKPOINT, DUMP, FINAL_DUMP, RESULT, IMPACTS, "restart.a", "restart.b", "restart.a.rigid",
                 "restart.b.rigid", "restart.a.npz", "restart.b.npz")
 # every name fibreflow writes in a run directory (docs/files.md); anything else is someone else's
 OURS = re.compile(r"(in\.lammps|data\.fibres|rigid_bodies\.txt|rigid_parked\.txt|release_bodies\.txt|log\.lammps|"
                   r"scene\.toml|summary\.json|plan\.json|result\.json|checkpoint(\.prev|\.bad)?\.json|run\.(json|lock)|"
                   r"dump\.lammpstrj|final\.dump|snapshot\.(png|jpg)|results\.h5(\.tmp)?|run\.out|peak_mb\.\d+|"
                   r"restart\.[ab](\.rigid|\.npz)?|release\.tmp(\.rigid)?|(log\.)?resume\d+\.lammps|pour_\w+\.lmp|"
-                  r"(bend|torsion)_\w+\.txt|(orientation|packing_vs_time|profiles|bed_side)\.png|orientation\.csv|"
+                  r"(bend|torsion)_\w+\.txt|(orientation|packing_vs_time|profiles|bed_side)\.png|orientation\.csv|impacts\.csv|"
                   r"\..+\.tmp|\.snapshot\.tmp\.png|\..*\.npz\.tmp)")
 
 

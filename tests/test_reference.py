@@ -740,6 +740,9 @@ def test_killed_reference_pour_resumes_to_the_same_end(tmp_path):
     assert whole["sittings"] == 1 and whole["wall_time_total_s"] == whole["wall_time_s"]
     assert (out / "final.dump").read_text() == (tmp_path / "whole" / "final.dump").read_text()
     assert (out / "dump.lammpstrj").read_text() == (tmp_path / "whole" / "dump.lammpstrj").read_text()
+    # the impact record went through the checkpoint: every fibre's touch as without the kill
+    assert (out / "impacts.csv").read_text() == (tmp_path / "whole" / "impacts.csv").read_text()
+    assert s["impact_fibres"] == 40
 
 
 def test_reference_refuses_beam_mode():

@@ -18,7 +18,8 @@ from .pool import SWEEP_FILE, run_dir, state_of
 from .sweep import ci95_half, load_sweep
 
 MEASURES = ("vf_sensor", "vf_larger", "vf_bed", "s2", "share_within_30_deg", "mean_angle_deg", "contacts_per_fibre",
-            "joint_bend_mean_deg", "joint_bent_share", "max_overlap_over_d", "simulated_time", "fill_end_time", "wall_time_total_s",
+            "joint_bend_mean_deg", "joint_bent_share", "impact_speed_median_m_s", "impact_tilt_median_deg",
+            "max_overlap_over_d", "simulated_time", "fill_end_time", "wall_time_total_s",
             "integrated_fibre_steps_per_s")
 
 

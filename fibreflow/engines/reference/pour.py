@@ -13,6 +13,7 @@ from ... import dumps, mechanics as mech
 from ... import rundir as rd
 from ...plan.fibre import fibre_spec
 from ...plan.fill import layout, place
+from ...plan.impact import ImpactRecord, write_csv as write_impacts
 from ...plan.feed import Feeder, TopMap, approach
 from ...plan.pour import feed_plan, layer_fibres, omega_limit_text, pour_plan
 from ...plan.rules import add_wall_time
@@ -82,6 +83,20 @@ def _speeds(state: State) -> tuple[float, float]:
     return ke, vmax
 
 
+def _fibre_motion(state: State, n_elem: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every fibre's centre velocity (its elements' mean: they weigh the same) and end-to-end axis."""
+    a, b = state.ends()
+    nf = state.n // n_elem
+    v = state.v.reshape(nf, n_elem, 3).mean(axis=1)
+    return v, b[n_elem - 1::n_elem] - a[::n_elem]
+
+
+def _impacts_entered(imp: ImpactRecord, state: State, n_elem: int, fibres) -> None:
+    v, ax = _fibre_motion(state, n_elem)
+    f = np.asarray(list(fibres), int)
+    imp.entered(f, state.step, v[f], ax[f])
+
+
 def _release(state: State, plan: dict, k: int, v_release: np.ndarray) -> None:
     """Layer k moved down to just above the bed, given its release velocity and made active."""
     layer = plan["layers"][k]
@@ -118,7 +133,8 @@ def top_map(state: State, plan: dict, v_fall: float | None = None, dt: float = 0
     return TopMap.of_points(plan["R"], feed["cell"], pts, z, falling)
 
 
-def _feed(state: State, m, plan: dict, feeder: Feeder, mon, vmax: float, chunk_time: float) -> None:
+def _feed(state: State, m, plan: dict, feeder: Feeder, mon, vmax: float, chunk_time: float,
+          imp: ImpactRecord) -> None:
     """Let the stream's or column's due fibres into the simulation, each on its own path."""
     due = feeder.due(state.step * plan["timestep"], chunk_time, lambda v, dt: top_map(state, plan, v, dt), vmax)
     for f, start, axis, vel in due:
@@ -131,6 +147,7 @@ def _feed(state: State, m, plan: dict, feeder: Feeder, mon, vmax: float, chunk_t
     if due:
         mon.entered_now(state.step)
         state.refresh()
+        _impacts_entered(imp, state, m.n_elem, [f for f, *_ in due])
 
 
 def drive(state: State, model, plan: dict, out: Path, v_release: np.ndarray, resume: dict | None, progress,
@@ -155,10 +172,16 @@ def drive(state: State, model, plan: dict, out: Path, v_release: np.ndarray, res
     if mon.fill_end_step is not None:
         state.prm[P_WLIM] = settle_limit
     feeder = Feeder(plan["feed"], mon.entered) if plan["feed"] and not plan["all_in"] else None
+    ne = model.n_elem
+    n_fibres = state.n // ne
+    imp = ImpactRecord.from_array(state.impact, plan["timestep"], mech.G_ACCEL) if len(state.impact) == n_fibres \
+        else ImpactRecord(n_fibres, plan["timestep"], mech.G_ACCEL)
     if not resume:
+        on = state.active.reshape(n_fibres, ne).any(axis=1)
+        _impacts_entered(imp, state, ne, np.flatnonzero(on))  # layer 1, or a column integrated throughout
         if feeder and mon.filling:
             with parts("fill"):
-                _feed(state, model, plan, feeder, mon, 0.0, 0.0)
+                _feed(state, model, plan, feeder, mon, 0.0, 0.0, imp)
         with parts("dumps"):
             dump.append_frame(out / rd.DUMP, state, box)
     status, reason = "max_time", "max_time reached before the bed was at rest"
@@ -168,6 +191,7 @@ def drive(state: State, model, plan: dict, out: Path, v_release: np.ndarray, res
         with parts("steps"):
             stepper.run(state, n)
         ke, vmax = _speeds(state)
+        imp.observe(state.step, state.active.reshape(n_fibres, ne).any(axis=1), *_fibre_motion(state, ne))
         ov, bend, twist = float(state.stats[0]), float(state.stats[2]), float(state.stats[3])
         ex["worst_bend"], ex["worst_twist"] = max(ex["worst_bend"], bend), max(ex["worst_twist"], twist)
         progress(state.step, state.step * plan["timestep"], ke, vmax, ov, mon.n_released)
@@ -186,10 +210,12 @@ def drive(state: State, model, plan: dict, out: Path, v_release: np.ndarray, res
         if mon.release_due(state.step, ke):
             with parts("fill"):
                 _release(state, plan, mon.layers_released, v_release)
+                lo, hi = plan["layers"][mon.layers_released]["fibres"]
+                _impacts_entered(imp, state, ne, range(lo, hi))
             mon.released(state.step)
         if feeder and mon.filling:
             with parts("fill"):
-                _feed(state, model, plan, feeder, mon, vmax, n * plan["timestep"])
+                _feed(state, model, plan, feeder, mon, vmax, n * plan["timestep"], imp)
         if mon.fill_over(state.step, ke, filling):
             state.prm[P_WLIM] = settle_limit  # from now on the settle limit
         if mon.settled(n, ke, vmax, filling):
@@ -199,13 +225,16 @@ def drive(state: State, model, plan: dict, out: Path, v_release: np.ndarray, res
             ck = mon.checkpoint("restart", ".npz", state.step)
             with parts("checkpoints"):
                 rd.rotate_checkpoint(out)
+                state.impact = imp.array()
                 state.save(out / ck["file"])
                 rd.write_json(out / rd.CHECKPOINT, ck)
     with parts("dumps"):
         if mon.chunks % plan["dump_chunks"] != 0:  # the last state is always in the dump
             dump.append_frame(out / rd.DUMP, state, box)
         dump.write_final(out / rd.FINAL_DUMP, state, box)
+    write_impacts(out / rd.IMPACTS, imp)
     res = mon.result(status, reason, state.step)
+    res.update(imp.summary())
     res["wall_parts_s"] = parts.rounded()
     res.update(stepper.summary())
     res.update(max_joint_bend_deg=math.degrees(ex["worst_bend"]), max_joint_twist_deg=math.degrees(ex["worst_twist"]))

@@ -37,6 +37,7 @@ class State:
     ub: np.ndarray | None = None
     stats: np.ndarray | None = None
     stale: bool = True  # the neighbour list and forces must be rebuilt before the next step
+    impact: np.ndarray | None = None  # (fibres, k) a pour's impact record (plan.impact), kept in checkpoints
 
     def __post_init__(self):
         n = len(self.x)
@@ -50,6 +51,8 @@ class State:
             self.whist = np.zeros((n, 4, 3))
         if self.stats is None:
             self.stats = np.zeros(kn.N_STATS)
+        if self.impact is None:  # none yet (or a checkpoint from before the record): the driver starts one
+            self.impact = np.zeros((0, 0))
         self.active = np.ascontiguousarray(self.active, np.uint8)
         self.mode = np.ascontiguousarray(self.mode, np.int8)
         self.joints = np.ascontiguousarray(np.asarray(self.joints, np.int64).reshape(-1, 2))
