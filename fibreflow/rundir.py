@@ -31,14 +31,15 @@ DUMP = "dump.lammpstrj"
 FINAL_DUMP = "final.dump"
 SNAPSHOT = "snapshot.png"
 IMPACTS = "impacts.csv"  # each fibre's speed and tilt at its first touch (plan.impact)
+IMPACT_SUFFIX = ".impact.npy"  # LAMMPS: the impact record at a checkpoint, beside its restart file
 # what a fresh pour removes first: the outputs of an earlier pour in the same directory (both engines)
 POUR_OUTPUTS = (CHECKPOINT, PREV_CHECKPOINT, DUMP, FINAL_DUMP, RESULT, IMPACTS, "restart.a", "restart.b", "restart.a.rigid",
-                "restart.b.rigid", "restart.a.npz", "restart.b.npz")
+                "restart.b.rigid", "restart.a.npz", "restart.b.npz", "restart.a" + IMPACT_SUFFIX, "restart.b" + IMPACT_SUFFIX)
 # every name fibreflow writes in a run directory (docs/files.md); anything else is someone else's
 OURS = re.compile(r"(in\.lammps|data\.fibres|rigid_bodies\.txt|rigid_parked\.txt|release_bodies\.txt|log\.lammps|"
                   r"scene\.toml|summary\.json|plan\.json|result\.json|checkpoint(\.prev|\.bad)?\.json|run\.(json|lock)|"
                   r"dump\.lammpstrj|final\.dump|snapshot\.(png|jpg)|results\.h5(\.tmp)?|run\.out|peak_mb\.\d+|"
-                  r"restart\.[ab](\.rigid|\.npz)?|release\.tmp(\.rigid)?|(log\.)?resume\d+\.lammps|pour_\w+\.lmp|"
+                  r"restart\.[ab](\.rigid|\.npz|\.impact\.npy)?|release\.tmp(\.rigid)?|(log\.)?resume\d+\.lammps|pour_\w+\.lmp|"
                   r"(bend|torsion)_\w+\.txt|(orientation|packing_vs_time|profiles|bed_side)\.png|orientation\.csv|impacts\.csv|"
                   r"\..+\.tmp|\.snapshot\.tmp\.png|\..*\.npz\.tmp)")
 

@@ -9,6 +9,10 @@ from fibreflow.plan.impact import ImpactRecord, read_csv, write_csv
 from fibreflow.run import run_scene
 from fibreflow.scene import resolve
 
+from .conftest import NEEDS_LAMMPS
+
+NEEDS_LAMMPS_OK = not NEEDS_LAMMPS.args[0]
+
 G, DT = 9.81, 1e-4
 
 
@@ -26,6 +30,12 @@ def test_a_fibre_in_free_flight_is_never_counted_as_touched():
         v = _free([0.1, 0.0, -0.4], 100 * k) + 1e-12
         assert rec.observe(100 * k, np.array([True]), v[None], ax) == 0
     assert rec.summary()["impact_fibres"] == 0 and math.isnan(rec.summary()["impact_speed_median_m_s"])
+
+
+def test_a_run_where_no_fibre_touched_reads_back_empty(tmp_path):
+    write_csv(tmp_path / "impacts.csv", ImpactRecord(2, DT, G))
+    t = read_csv(tmp_path / "impacts.csv")
+    assert all(len(v) == 0 for v in t.values())
 
 
 def test_the_touch_is_placed_at_the_middle_of_the_check_interval_that_saw_it():
@@ -62,12 +72,15 @@ def test_the_record_goes_through_a_checkpoint_and_a_csv_unchanged(tmp_path):
     assert t["speed_m_s"] == pytest.approx(rec.table()["speed_m_s"], rel=1e-5)
 
 
-def test_upright_fibres_dropped_one_length_meet_the_bed_at_free_fall_speed(tmp_path):
-    """Reference engine, four upright fibres let go one fibre length (0.1 m) above the bed under
+@pytest.mark.parametrize("engine", ["reference", "lammps"])
+def test_upright_fibres_dropped_one_length_meet_the_bed_at_free_fall_speed(tmp_path, engine):
+    """Both engines, four upright fibres let go one fibre length (0.1 m) above the bed under
     each at 0.4 m/s down: each touches at sqrt(0.4^2 + 2 g h), within g x half a check (the record's
     bound), standing upright (90 degrees from the horizontal, within the cone's 1 degree)."""
     h, u0, check = 0.1, 0.4, 0.01
-    raw = {"name": "drop", "scene": "pour", "engine": "reference", "seed": 2,
+    if engine == "lammps" and not NEEDS_LAMMPS_OK:
+        pytest.skip("this LAMMPS build lacks the styles fibreflow's decks use")
+    raw = {"name": "drop", "scene": "pour", "engine": engine, "seed": 2,
            "fibre": {"model": "rigid", "aspect_ratio": 10.0},
            "vessel": {"diameter": 0.21, "height": 1.0},
            "pour": {"count": 4, "drop_height": h / 0.1, "tilt_deg": 1.0, "horizontal_speed": 0.0,

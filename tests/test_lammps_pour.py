@@ -268,6 +268,8 @@ def test_kill_minus_9_then_run_the_directory_resumes_and_ends_as_an_uninterrupte
         # nothing lost, nothing twice: the same final state and the same dump frames as without the kill
         assert np.array_equal(a, b)
         assert (tmp_path / "k" / "dump.lammpstrj").read_bytes() == (tmp_path / "full" / "dump.lammpstrj").read_bytes()
+        # the impact record went through the checkpoint (restart.X.impact.npy): every touch as without the kill
+        assert (tmp_path / "k" / "impacts.csv").read_text() == (tmp_path / "full" / "impacts.csv").read_text()
     else:
         # rigid bodies restart from LAMMPS's text body file, rounded in the last digit, and the pour
         # is chaotic: the trajectories part, the bed is the same within its run-to-run scatter (its

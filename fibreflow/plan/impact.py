@@ -13,6 +13,7 @@ every chunk; ``array``/``from_array`` carry it through checkpoints."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 
@@ -106,8 +107,7 @@ def write_csv(path, rec: ImpactRecord) -> None:
 
 def read_csv(path) -> dict:
     """impacts.csv back as arrays (the keys of ``ImpactRecord.table``)."""
-    raw = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    if not raw.size:
-        raw = np.zeros((0, 5))
+    rows = Path(path).read_text().splitlines()[1:]
+    raw = np.array([r.split(",") for r in rows if r.strip()], float).reshape(-1, 5)
     return {"fibre": raw[:, 0].astype(int), "time_s": raw[:, 1], "speed_m_s": raw[:, 2], "vz_m_s": raw[:, 3],
             "tilt_deg": raw[:, 4]}

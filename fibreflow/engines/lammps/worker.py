@@ -104,6 +104,32 @@ def feed(lmp, plan: dict, feeder, mon, vmax: float, chunk_time: float, step: int
     return True
 
 
+def fibre_motion(lmp, plan: dict, mass: "np.ndarray | None" = None):
+    """Every fibre's centre velocity (mass-weighted over its spheres) and end-to-end axis, on every
+    rank (gather_atoms is collective; atoms come in id order, each fibre's spheres together)."""
+    import numpy as np
+
+    ns, nf = plan["spheres"], plan["n_fibres"]
+    x = np.array(lmp.gather_atoms("x", 1, 3), float).reshape(nf, ns, 3)
+    v = np.array(lmp.gather_atoms("v", 1, 3), float).reshape(nf, ns, 3)
+    if mass is None:
+        mass = np.array(lmp.gather_atoms("rmass", 1, 1), float).reshape(nf, ns)
+    vc = (v * mass[..., None]).sum(axis=1) / mass.sum(axis=1)[:, None]
+    return vc, x[:, -1] - x[:, 0], mass
+
+
+def in_simulation(plan: dict, mon) -> "np.ndarray":
+    """Which fibres are in the simulation: the stream's or column's entered ones, or the layers released."""
+    import numpy as np
+
+    on = np.zeros(plan["n_fibres"], bool)
+    if plan.get("feed"):
+        on[list(mon.entered)] = True
+    else:
+        on[: mon.n_released] = True
+    return on
+
+
 def fibre_energies(lmp):
     """Each fibre's kinetic energy now (the deck's compute wkefibre, one value per fibre, J)."""
     from lammps import LMP_STYLE_GLOBAL, LMP_TYPE_VECTOR
@@ -118,7 +144,7 @@ def drive(lmp, plan: dict, rank: int) -> dict:
     checkpoint starts with a full setup, as a resumed run does, so a resumed run repeats the
     uninterrupted one."""
     from fibreflow.plan.rules import PourMonitor, WallParts, pair_watch_needed
-    from fibreflow.rundir import CHECKPOINT, file_sha256, rotate_checkpoint, write_json
+    from fibreflow.rundir import CHECKPOINT, IMPACT_SUFFIX, IMPACTS, file_sha256, rotate_checkpoint, write_json
 
     d, R = plan["d"], plan["R"]
     mon = PourMonitor.resume(plan, plan.get("resume"))
@@ -144,6 +170,20 @@ def drive(lmp, plan: dict, rank: int) -> dict:
             lmp.command(f"include {plan['steps']['chunk']}")
             with parts("fill"):
                 feed(lmp, plan, feeder, mon, 0.0, 0.0, step, rank)
+    from fibreflow.plan.impact import ImpactRecord, write_csv as write_impacts
+
+    import numpy as np
+
+    from fibreflow.mechanics import G_ACCEL
+
+    imp = ImpactRecord(plan["n_fibres"], plan["timestep"], G_ACCEL)
+    resume = plan.get("resume")
+    if resume and Path(resume["file"] + IMPACT_SUFFIX).is_file():  # the record as at the checkpoint
+        imp = ImpactRecord.from_array(np.load(resume["file"] + IMPACT_SUFFIX), plan["timestep"], G_ACCEL)
+    vc, axes, mass = fibre_motion(lmp, plan)
+    was_in = in_simulation(plan, mon)
+    unseen = np.flatnonzero(was_in & np.isnan(imp.a[:, 0]))  # in from the start (layer 1, or the first entries)
+    imp.entered(unseen, step, vc[unseen], axes[unseen])
     watching = True  # the deck starts with the closest pair watched (pour.lmp.j2: v_ovpair)
     mon.extra.setdefault("pair_watch_steps", 0)  # steps it was watched, kept in checkpoints
     while step < plan["max_steps"]:
@@ -160,6 +200,9 @@ def drive(lmp, plan: dict, rank: int) -> dict:
         if watching:
             mon.extra["pair_watch_steps"] += step - start
         n_rel = mon.n_released
+        with parts("impacts"):
+            vc, axes, _ = fibre_motion(lmp, plan, mass)
+            imp.observe(step, was_in, vc, axes)
         ke = lmp.extract_compute("ke", 0, 0) / n_rel if n_rel else 0.0
         vmax = lmp.extract_compute("vmax", 0, 0)
         dmin = lmp.extract_compute("dmin", 0, 0)
@@ -193,6 +236,13 @@ def drive(lmp, plan: dict, rank: int) -> dict:
             with parts("fill"):
                 if feed(lmp, plan, feeder, mon, vmax, n * plan["timestep"], step, rank):
                     setup = True
+        now_in = in_simulation(plan, mon)
+        if (now_in & ~was_in).any():  # fibres let in at this check: their free flight starts here
+            with parts("impacts"):
+                vc, axes, _ = fibre_motion(lmp, plan, mass)
+                new = np.flatnonzero(now_in & ~was_in)
+                imp.entered(new, step, vc[new], axes[new])
+            was_in = now_in
         if mon.fill_over(step, ke, filling) and plan.get("omega_cap"):
             lmp.command(f"variable wlim equal {plan['wlim_settle']!r}")  # from now on the settle limit
         if mon.settled(n, ke, vmax, filling):
@@ -207,6 +257,8 @@ def drive(lmp, plan: dict, rank: int) -> dict:
                 lmp.command(f"include {plan['steps']['checkpoint']}")
                 if rank == 0:  # the restart's digest: a file corrupted later is told from a good one
                     ck["file_sha256"] = file_sha256(Path(ck["file"]))
+                    with open(ck["file"] + IMPACT_SUFFIX, "wb") as fh:  # before the checkpoint names it
+                        np.save(fh, imp.array())
                     write_json(Path(CHECKPOINT), ck)
             setup = True
         # the closest pair watched until the next check only where a contact could reach
@@ -219,6 +271,9 @@ def drive(lmp, plan: dict, rank: int) -> dict:
                 lmp.command(f"variable ovpair equal {'v_ovpair_on' if need else '0.0'}")
                 watching = need
     res = mon.result(status, reason, step)
+    res.update(imp.summary())
+    if rank == 0:
+        write_impacts(Path(IMPACTS), imp)
     res.pop("warnings")  # the LAMMPS engine's warnings reach summary.json from its output lines
     res["pair_watch_fraction"] = mon.extra["pair_watch_steps"] / step if step else 1.0
     res["wall_parts_s"] = parts.rounded()
