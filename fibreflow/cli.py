@@ -538,11 +538,19 @@ def _os_error(e: OSError, a) -> str:
     """An operating system's refusal in one line: the file, why, and what to do."""
     import errno
 
+    import os
+    import re
+
     where = f"{e.filename}: " if e.filename else (f"{a.out or a.scene}: " if a.cmd == "run" else "")
-    why = e.strerror or str(e)
+    why, code = e.strerror, e.errno
+    if code is None:  # HDF5's own report (h5py): the system's errno is inside its text, over several lines
+        m = re.search(r"errno = (\d+)", str(e))
+        code = int(m.group(1)) if m else None
+        why = f"{os.strerror(code)} ({' '.join(str(e).split())[:160]})" if code else None
+    why = " ".join((why or str(e)).split())  # one line
     todo = {errno.ENOSPC: "free some space", errno.EDQUOT: "free some space",
             errno.EACCES: "choose a folder you may write in (--out)", errno.EROFS: "choose a writable folder (--out)",
-            errno.EPERM: "choose a folder you may write in (--out)"}.get(e.errno, "")
+            errno.EPERM: "choose a folder you may write in (--out)"}.get(code, "")
     again = ""
     if a.cmd == "run":
         again = f"; what was computed is kept: `fibreflow run {a.out or a.scene}` goes on from its last checkpoint"

@@ -141,3 +141,18 @@ def test_a_full_disk_is_one_line_that_says_what_to_do(tmp_path):
         assert "No space left on device" in line and "free some space" in line and "goes on from" in line
     finally:
         subprocess.run(["umount", str(full)])
+
+
+def test_hdf5s_own_report_of_a_full_disk_is_one_line_with_the_reason_and_what_to_do():
+    """h5py raises OSError with no errno, the system's inside HDF5's text over several lines."""
+    from types import SimpleNamespace
+
+    from fibreflow.cli import _os_error
+
+    e = OSError("Can't close file (file write failed: time = Thu Dec 24 13:31:10 2026\n, filename = 'results.h5.tmp', "
+                "file descriptor = 7, errno = 28, error message = 'No space left on device', buf = 0x1, "
+                "total write size = 4096, bytes this sub-write = 4096, bytes actually written = "
+                "18446744073709551615, offset = 0)")
+    line = _os_error(e, SimpleNamespace(cmd="run", out="runs/out/x", scene="s.toml"))
+    assert "\n" not in line and line.startswith("runs/out/x: No space left on device")
+    assert "free some space" in line and "goes on from its last checkpoint" in line

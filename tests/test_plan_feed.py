@@ -71,11 +71,11 @@ def test_stream_fibres_enter_after_they_arrive_and_never_inside_another(monkeypa
     seen = []
     orig = rpour._feed
 
-    def watch(state, m, plan, feeder, mon, vmax, chunk_time):
+    def watch(state, m, plan, feeder, mon, vmax, chunk_time, *rest):
         before = set(mon.entered)
         a, b = state.ends()
         on = state.active.astype(bool)
-        orig(state, m, plan, feeder, mon, vmax, chunk_time)
+        orig(state, m, plan, feeder, mon, vmax, chunk_time, *rest)
         t = state.step * plan["timestep"]
         a2, b2 = state.ends()
         for f in [f for f in mon.entered if f not in before]:
@@ -130,9 +130,9 @@ def test_stream_never_lets_a_fibre_go_above_one_in_free_flight(monkeypatch, tmp_
     entries = []
     orig = rpour._feed
 
-    def watch(state, m, plan, feeder, mon, vmax, chunk_time):
+    def watch(state, m, plan, feeder, mon, vmax, chunk_time, *rest):
         before = set(mon.entered)
-        orig(state, m, plan, feeder, mon, vmax, chunk_time)
+        orig(state, m, plan, feeder, mon, vmax, chunk_time, *rest)
         a, b = state.ends()
         for f in [f for f in mon.entered if f not in before]:
             mine = slice(f * m.n_elem, (f + 1) * m.n_elem)
