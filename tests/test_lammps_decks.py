@@ -88,16 +88,18 @@ def test_no_deck_keeps_a_compute_that_would_tally_the_virial_or_energies(tmp_pat
     assert "ke" in ids and not ids & {"thermo_press", "thermo_pe"}, sorted(ids)
 
 
-@pytest.mark.parametrize("kind", ["bend", "torsion", "pour"])
+KINDS = ("bend", "torsion", "pour")
+
+
+@pytest.mark.parametrize("kind", KINDS)
 def test_base_case_deck_matches_reference(tmp_path, kind):
     s = make_scene(name="base_case", scene=kind)
     write_inputs(s, tmp_path)
     got = mask((tmp_path / rd.DECK).read_text())
     ref = REF / f"{kind}_base_case.lmp"
-    if os.environ.get("FIBREFLOW_UPDATE_REFERENCE") and got != ref.read_text():
-        ref.write_text(got)  # rewritten, never passed: the new reference is checked by a rerun without the variable
-        pytest.fail(f"{ref} rewritten from the rendered deck; review its diff and rerun without FIBREFLOW_UPDATE_REFERENCE")
-    assert got == ref.read_text(), f"rendered {kind} deck differs from {ref}; if intended, rerun with FIBREFLOW_UPDATE_REFERENCE=1"
+    # compared only: a deliberate template change regenerates them with the tool, never here
+    assert got == ref.read_text(), (f"rendered {kind} deck differs from {ref}; if intended, "
+                                    "`python -m tests.golden_decks.regenerate` and review the diff")
 
 
 def test_every_value_a_deck_uses_must_be_given():

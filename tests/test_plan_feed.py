@@ -151,8 +151,18 @@ def test_stream_never_lets_a_fibre_go_above_one_in_free_flight(monkeypatch, tmp_
 
 def _stream_as_python(feeder, t, tops):
     """The stream's attempts as plain Python and numpy, the way fibreflow ran them before they were
-    compiled (plan.feed._place): the oracle for the compiled loop, to the bit."""
-    from fibreflow.plan.feed import ATTEMPTS, _under
+    compiled (plan.feed._place): the oracle for the compiled loop, to the bit. Independent of the
+    compiled helpers: the cells under the axis from ``axis_points`` and the map's own ``cells_of``,
+    and the number of places tried as docs/model.md states it (the planned one and 19 others)."""
+    from fibreflow.plan.feed import axis_points
+
+    ATTEMPTS = 20
+
+    def _under(start, u, axis_length, cell, x0, y0, ground, fall):
+        s, pts = axis_points(start, u, axis_length, cell)
+        ci, cj = tops.cells_of(pts[:, :2])
+        rise = s * u[2]
+        return ci, cj, rise, (ground[ci, cj] - rise).max(), (fall[ci, cj] - rise).max()
 
     p, d = feeder.plan, feeder.d
     reach = d + tops.cell

@@ -362,6 +362,11 @@ def test_a_trend_is_held_only_beyond_the_scatter_of_the_seeds():
     assert "**within the scatter**" in aligned
     lines = trends([case(1, [0.40, 0.41, 0.39], [-0.4] * 3), case(3, [0.30, 0.31, 0.29], [-0.4] * 3)])
     assert "**not held**" in next(l for l in lines if "packs denser" in l)
+    # the right way but inside the seeds' scatter is not held either way: +0.01 against ± 0.18
+    lines = trends([case(1, [0.30, 0.31, 0.29], [-0.40, -0.30, -0.35]),
+                    case(3, [0.40, 0.41, 0.39], [-0.39, -0.29, -0.34])])
+    aligned = next(l for l in lines if "less aligned" in l)
+    assert "**within the scatter**" in aligned and "difference +0.01 ± 0.18" in aligned
     # 5 elements against 3: the paper's "no clear trend" holds within the scatter, not beyond it
     same = trends([case(3, [0.30, 0.31, 0.29], [-0.4] * 3), case(5, [0.31, 0.30, 0.30], [-0.4] * 3)])
     assert "**held**" in next(l for l in same if "n_elem 5" in l)
