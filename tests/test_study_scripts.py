@@ -114,3 +114,41 @@ def test_joint_stiffness_finds_the_factor_that_meets_the_paper_and_the_common_on
     factor, sse = js.common_factor(means)
     assert factor == pytest.approx(meets, rel=0.02) and sse == pytest.approx(0.0, abs=1e-5)
     assert math.isnan(js.interpolate(means[js.CELLS[0]], js.PAPER[js.CELLS[0]] + 1.0))  # beyond the range: none
+
+
+def test_fill_energy_reports_each_fill_with_its_seeds_interval_or_the_borrowed_scatter(tmp_path):
+    """Hand-made summaries: a fill with two seeds gets their t interval, a fill with one seed the
+    cell's own scatter (Table 1's and 4's sd) times 1.96, marked; flexible minus rigid beside it."""
+    import json
+
+    from scipy import stats
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import fill_energy as fe
+    finally:
+        sys.path.pop(0)
+    sweep = tmp_path / "fill_energy"
+    sweep.mkdir()
+    (sweep / "sweep.toml").write_text('name = "fill_energy"\n[[case]]\nlabel = "flex up 1 L"\n[[case]]\n'
+                                      'label = "rigid up 1 L"\n')
+    runs = {"flex-up-1-L_s1": (0.36, -0.1), "flex-up-1-L_s2": (0.38, 0.1), "rigid-up-1-L_s1": (0.25, -0.3)}
+    for name, (vf, s2) in runs.items():
+        (sweep / name).mkdir()
+        (sweep / name / "summary.json").write_text(json.dumps(
+            {"status": "settled", "vf_sensor": vf, "vf_bed": vf - 0.05, "s2": s2, "share_within_30_deg": 0.5,
+             "impact_speed_median_m_s": 2.0, "impact_tilt_median_deg": 86.0, "max_overlap_over_d": 0.08,
+             "wall_time_total_s": 100.0}))
+    head = "case,engine,settled,vf_sensor_sd,vf_bed_sd,s2_sd,share_within_30_deg_sd\n"
+    for table, case, sd in (("table4", "aspect_ratio20_diameter0.41_count1000_n_elem3", 0.01),
+                            ("table1_rigid", "aspect_ratio20_diameter0.41_count700", 0.02)):
+        (tmp_path / table).mkdir()
+        (tmp_path / table / "cases.csv").write_text(head + f"{case},reference,5,{sd},{sd},{sd},{sd}\n")
+    text = fe.report(sweep, tmp_path)
+    h = stats.t.ppf(0.975, 1) * (0.02 / math.sqrt(2)) / math.sqrt(2)  # sd of (0.36, 0.38) is 0.02 / sqrt 2
+    flex = _row(text, "up 1 L")
+    assert flex[1] == "flex" and flex[2] == "2" and flex[3] == f"0.370 ± {h:.3f}"
+    rigid = next(l for l in text.splitlines() if l.startswith("| up 1 L | rigid"))
+    assert f"0.250 ± {1.96 * 0.02:.3f}*" in rigid
+    versus = [l for l in text.splitlines() if l.startswith("| up 1 L |")][-1]
+    assert f"+0.120 ± {math.hypot(h, 1.96 * 0.02):.3f}" in versus and "+0.009" in versus and "+0.012" in versus
