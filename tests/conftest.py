@@ -54,3 +54,19 @@ NEEDS_LAMMPS = pytest.mark.skipif(
     not lammps_has(("atom", "bpm/sphere"), ("bond", "bpm/rotational"), ("pair", "granular"), ("fix", "rigid/small"),
                    ("fix", "wall/gran/region")),
     reason="this LAMMPS build lacks the BPM, GRANULAR or RIGID styles fibreflow's decks use")
+
+
+# a sweep's base scene for the tests of the study machinery (test_sweep_runs, test_collect,
+# test_compare, test_bench): layered, six fibres in a vessel narrow enough that none rolls on the
+# floor for long (the paper has no rolling friction: in a 0.21 m vessel one fibre of two seeds
+# rolled until max_time)
+SWEEP_BASE = 'name = "b"\nscene = "pour"\nengine = "reference"\n[fibre]\naspect_ratio = 10.0\n[vessel]\n' \
+             'diameter = 0.08\nheight = 1.0\n[pour]\ncount = 6\nfill = "layers"\n[run]\nmax_time = 6.0\n'
+
+
+def sweep_file(tmp_path, body):
+    """A sweep file named "sw" over SWEEP_BASE, with ``body`` (seeds, tables, cases)."""
+    (tmp_path / "base.toml").write_text(SWEEP_BASE)
+    p = tmp_path / "s.toml"
+    p.write_text('name = "sw"\nbase = "base.toml"\n' + body)
+    return p
