@@ -328,9 +328,12 @@ def resolve(raw: dict, source: str | None = None) -> Scene:
                 raise SceneError(f"[[{shown(name)}]] is not a known section; known: "
                                  + ", ".join(f"[{s}]" for s in SCHEMA if s))
             if name not in keys:
+                # a sweep file given where a scene is expected: say what it is and where it goes
+                hint = ("; this looks like a sweep file (it has base =): `fibreflow sweep FILE --plan` checks it, "
+                        "`fibreflow sweep FILE` runs it") if section == "" and name == "base" else ""
                 raise SceneError(f"{_where(section, shown(name))} is not a known key; known keys of "
                                  f"{'the top level' if not section else '[' + section + ']'}: "
-                                 + ", ".join(keys))
+                                 + ", ".join(keys) + hint)
         data[section] = out
     scene = Scene(data, source)
     check_consistency(scene)

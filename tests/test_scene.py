@@ -12,6 +12,8 @@ GOOD = 'name = "ok"\nscene = "bend"\n'
 BAD = [
     ("missing name", 'scene = "bend"\n', ["name is missing"]),
     ("unknown top-level key", GOOD + "colour = 1\n", ["colour is not a known key"]),
+    ("a sweep file given as a scene", GOOD + 'base = "x.toml"\n', ["base is not a known key", "looks like a sweep file",
+                                                                  "fibreflow sweep FILE --plan"]),
     ("unknown section", GOOD + "[fibres]\nn_elem = 3\n", ["[fibres] is not a known section"]),
     ("unknown key in a section", GOOD + "[fibre]\nlength = 0.2\n", ["fibre.length is not a known key"]),
     ("wrong scene", 'name = "x"\nscene = "shake"\n', ["scene = 'shake'", "'pour', 'bend', 'torsion'"]),
