@@ -152,6 +152,26 @@ def report(d: Path, tables: Path) -> str:
             row += ["–", "–"]
         row.append("yes" if all(meets) and None not in meets else ("no" if False in meets else "–"))
         lines.append("| " + " | ".join(row) + " |")
+    base = "stream"
+    if ("flex", base) in cell:
+        lines += ["", "## How much of the gap each fill closes", "",
+                  "Against the default stream (every direction, 0.2 L above the bed): the change in each cell's sensor "
+                  "cell, and that change as a share of the stream's gap to the paper (flexible 0.361, rigid 0.238; a "
+                  "share above 100% overshoots). Half-widths: the two runs' intervals in quadrature, over the gap.", "",
+                  "| fill | flexible: change | share of its gap | rigid: change | share of its gap |",
+                  "|---|---|---|---|---|"]
+        for f in fills:
+            if f == base:
+                continue
+            row = [f]
+            for model in ("flex", "rigid"):
+                if (model, f) in cell and (model, base) in cell:
+                    (m, h, _), (m0, h0, _) = cell[(model, f)][0]["vf_sensor"], cell[(model, base)][0]["vf_sensor"]
+                    gap, hd = PAPER[model] - m0, math.hypot(h, h0)
+                    row += [f"{m - m0:+.3f} ± {hd:.3f}", f"{100 * (m - m0) / gap:.0f}% ± {100 * hd / abs(gap):.0f}%"]
+                else:
+                    row += ["–", "–"]
+            lines.append("| " + " | ".join(row) + " |")
     lines += ["", "Scatter borrowed for one seed (sd over 5 seeds, default stream): " + "; ".join(
         f"{m}: sensor {sc[m]['vf_sensor']:.3f}, S {sc[m]['s2']:.3f}" for m in sc) + "."]
     return "\n".join(lines) + "\n"
