@@ -20,6 +20,21 @@ pytestmark = NEEDS_LAMMPS
 
 PAPER_OMEGA = {"rigid": (4 * math.pi, 0.2 * math.pi), "flexible": (4 * math.pi, 4 * math.pi)}
 
+# test_small_pour_settles_in_the_vessel's scene (30 fibres, lambda 10, 0.21 m vessel, the default
+# stream) at seeds 3-6, rigid / joints / beam, measured on main at 4e7e0ef (2026-12-24): the table
+# the test's bounds come from
+SMALL_STREAM_SEEDS = {
+    "s2": [-0.476, -0.471, -0.457, -0.480, -0.459, -0.479, -0.451, -0.484, -0.487, -0.484, -0.436, -0.483],
+    "share_within_30_deg": [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.967, 1.0],
+    "vf_sensor": [0.319, 0.344, 0.335, 0.329, 0.386, 0.337, 0.319, 0.339, 0.396, 0.420, 0.263, 0.421],
+}
+
+
+def _band(values, k=3.0):
+    """The seeds' range widened by k of their standard deviations each way."""
+    sd = float(np.std(values, ddof=1))
+    return min(values) - k * sd, max(values) + k * sd
+
 
 @pytest.mark.parametrize("fibre", [{"model": "rigid"}, {"flex_mode": "joints"}, {"flex_mode": "beam"}],
                          ids=["rigid", "joints", "beam"])
@@ -48,8 +63,13 @@ def test_small_pour_settles_in_the_vessel(tmp_path, fibre):
 
     assert Image.open(tmp_path / out["snapshot"]).size[0] > 600
     # the run is analysed at its end: results.h5 and the headline numbers
-    assert 0.0 < out["vf_sensor"] < 0.9 and 0.0 < out["vf_bed"] < 0.9 and out["vf_sensor_err"] >= 0
-    assert -0.5 <= out["s2"] <= 1.0 and 0 <= out["mean_angle_deg"] <= 90 and out["contacts_per_fibre"] > 0
+    assert out["vf_sensor_err"] >= 0 and out["contacts_per_fibre"] > 0
+    # a stream lays a shallow bed down flat: the bounds are the 12 runs of SMALL_STREAM_SEEDS widened
+    # by 3 of their standard deviations (the rule, in code), so a change that stood fibres up fails
+    lo_vf, hi_vf = _band(SMALL_STREAM_SEEDS["vf_sensor"])
+    assert lo_vf < out["vf_sensor"] < hi_vf and 0.0 < out["vf_bed"] < out["vf_sensor"] + 0.1
+    assert out["s2"] < _band(SMALL_STREAM_SEEDS["s2"])[1]
+    assert out["share_within_30_deg"] > _band(SMALL_STREAM_SEEDS["share_within_30_deg"])[0]
     import h5py
 
     with h5py.File(tmp_path / "results.h5") as h5:
