@@ -302,7 +302,11 @@ def _cmd_sweep(a) -> int:
         print(f"\ninterrupted; the same command resumes the sweep: `{_sweep_command(a)}`", file=sys.stderr)
         return 130
     print("runs: " + ", ".join(f"{v} {k}" for k, v in sorted(counts.items())))
-    return 0 if not counts.get("failed") else 1
+    left = counts.get("new", 0) + counts.get("started", 0)
+    if left:  # never 0 with work undone: runs another fibreflow held, or that were not made to the end
+        print(f"{left} run(s) not finished (in use by another fibreflow run, or stopped): the same command goes "
+              f"on with them: `{_sweep_command(a)}`", file=sys.stderr)
+    return 1 if counts.get("failed") or left else 0
 
 
 def _bench_command(a) -> str:
@@ -607,6 +611,9 @@ def main(argv: list[str] | None = None) -> int:
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, _terminate)
+    from .lifetime import end_with_parent
+
+    end_with_parent()  # a sweep's run: SIGTERM (as Ctrl-C, above) should its pool be killed outright
     a = build_parser().parse_args(argv)
     saved = sys.stdout, sys.stderr
     threads = os.environ.get("NUMBA_NUM_THREADS")

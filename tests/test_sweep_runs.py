@@ -300,6 +300,71 @@ def test_a_killed_sweep_stops_its_runs_at_a_checkpoint_and_resumes(tmp_path):
     assert again.returncode == 0 and "runs: 3 done" in again.stdout, again.stdout + again.stderr
 
 
+def test_a_sweep_killed_outright_takes_its_runs_with_it_and_goes_on(tmp_path):
+    """SIGKILL of the pool alone (no chance to stop its runs): each run, in a session of its own,
+    still ends (SIGTERM from the kernel when its parent dies: fibreflow.lifetime) with its checkpoint,
+    holding nothing, ready to go on."""
+    import time
+
+    from fibreflow import rundir as rd
+    from fibreflow.studies.pool import state_of
+
+    # runs that cannot come to rest before a minute of simulated time: an orphan would hold its
+    # directory long after the pool was killed
+    p = sweep_file(tmp_path, 'seeds = [1, 2]\n[set]\n"run.checkpoint_interval" = 0.02\n"run.max_time" = 60.0\n'
+                             '"settle.hold_time" = 50.0\n')
+    cli = [sys.executable, "-m", "fibreflow.cli"]
+    out = tmp_path / "out"
+    proc = subprocess.Popen(cli + ["sweep", str(p), "--out", str(out)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    first = out / "sw" / "base_s1"
+    deadline = time.time() + 300
+    while time.time() < deadline and not (first / "checkpoint.json").exists():
+        time.sleep(0.05)
+    assert (first / "checkpoint.json").exists(), "the first run wrote no checkpoint"
+    proc.kill()
+    proc.wait()
+    deadline = time.time() + 20
+    while time.time() < deadline and rd.in_use(first):
+        time.sleep(0.1)
+    assert not rd.in_use(first), "the run went on as an orphan after its pool was killed"
+    assert state_of(first) == "started"  # stopped at a checkpoint, not finished by an orphan
+
+
+def test_a_sweep_that_leaves_runs_unfinished_does_not_exit_0(tmp_path, capsys):
+    """A run another fibreflow holds is left to it: the sweep says how many are not finished and how
+    to go on, with exit 1, never 0."""
+    from fibreflow import rundir as rd
+    from fibreflow.cli import main
+    from fibreflow.studies.pool import prepare, run_dir
+
+    p = sweep_file(tmp_path, 'seeds = [1, 2]\n')
+    sw, out = load_sweep(p), tmp_path / "out"
+    prepare(sw, out)
+    with rd.Held(run_dir(out, sw, sw.runs[0])):
+        rc = main(["sweep", str(p), "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 1 and "1 run(s) not finished" in err and "the same command goes on" in err, err
+
+
+def test_a_finished_pour_whose_analysis_was_killed_is_not_done(tmp_path):
+    """A summary written, then the analysis killed: the pool runs it again (which only analyses)."""
+    import json
+
+    from fibreflow import rundir as rd
+    from fibreflow.studies.pool import state_of
+
+    d = tmp_path / "run"
+    d.mkdir()
+    (d / rd.FINAL_DUMP).write_text("")
+    (d / rd.SUMMARY).write_text(json.dumps({"status": "settled", "resolved_scene": {"scene": "pour"}}))
+    assert state_of(d) == "started"
+    (d / rd.SUMMARY).write_text(json.dumps({"status": "settled", "resolved_scene": {"scene": "pour"}, "vf_sensor": 0.3}))
+    assert state_of(d) == "done"
+    (d / rd.SUMMARY).write_text(json.dumps({"status": "settled", "resolved_scene": {"scene": "bend"}}))
+    assert state_of(d) == "done"
+
+
 def test_kept_runs_made_before_a_scene_key_was_added_count_as_done(tmp_path):
     """A bench or sweep put back from runs/results (scene.toml and summary.json only) whose scenes were
     written before a key was added (here fibre.mode_damping, added 2026-12-23) counts as finished:

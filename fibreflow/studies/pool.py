@@ -14,6 +14,7 @@ from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from pathlib import Path
 
 from .. import rundir as rd
+from ..lifetime import child_env
 from .sweep import Sweep
 
 # measured throughput for the plan's cost estimate (benchmarks/engines.py, one core): fibre-steps
@@ -27,13 +28,17 @@ def run_dir(out: Path, sweep: Sweep, run) -> Path:
 
 
 def state_of(d: Path) -> str:
-    """done, failed, started (a checkpoint or partial files) or new."""
+    """done, failed, started (a checkpoint or partial files, or a finished pour not yet analysed) or new."""
     try:
         s = rd.read_summary(d)
     except Exception:  # a summary cut short: run it again from its checkpoint
         s = None
     if s:
-        return "failed" if s.get("status") == "failed" else "done"
+        if s.get("status") == "failed":
+            return "failed"
+        if "vf_sensor" not in s and (d / rd.FINAL_DUMP).exists() and (s.get("resolved_scene") or {}).get("scene") == "pour":
+            return "started"  # the pour finished but its analysis did not (killed in it): `fibreflow run` makes it
+        return "done"
     # between rotating the last checkpoint and writing the next, only the previous one is there
     return "started" if (d / rd.CHECKPOINT).exists() or (d / rd.PREV_CHECKPOINT).exists() else "new"
 
@@ -152,7 +157,10 @@ def run_pool(sweep: Sweep, out: Path, jobs: int = 1, ranks: int = 1, retry_faile
         if retry_failed and state_of(d) == "failed":
             cmd.append("--force")
         with open(d / "run.out", "a") as fh:
-            p = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, start_new_session=True)
+            # its own session (Ctrl-C reaches the pool, which stops each run at a checkpoint), and
+            # ending with the pool should the pool itself be killed outright (fibreflow.lifetime)
+            p = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, start_new_session=True,
+                                 env=child_env())
             procs[d] = p
             rc = p.wait()
         procs.pop(d, None)

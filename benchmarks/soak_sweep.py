@@ -1,0 +1,147 @@
+"""A sweep under kills (issue 36): a 40-run sweep of small reference-engine pours run once without
+interruption, then again into a second directory while its pool and its workers are killed outright
+(SIGKILL) at random moments, the same command started again after each kill until the sweep
+finishes; the two collected tables must be equal to the bit in every measured column (wall times
+and sittings aside).
+
+    python benchmarks/soak_sweep.py --out runs/out/soak_sweep --report runs/results/soak_sweep.md
+
+The kills are drawn from the seed: which process (the pool, one worker, or both at once), and when
+(0.5-4 s after the sitting starts). Exits 1 if a run is missing, failed or differs.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+BASE = '''name = "soak"
+scene = "pour"
+engine = "reference"
+[fibre]
+aspect_ratio = 10.0
+[vessel]
+diameter = 0.21
+height = 1.0
+[pour]
+count = 20
+[run]
+max_time = 4.0
+checkpoint_interval = 0.05
+'''
+SWEEP = '''name = "soak_sweep"
+base = "base.toml"
+seeds = [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]
+[grid]
+"contact.friction" = [0.1, 0.2, 0.3, 0.4]
+'''
+NOT_COMPARED = {"dir", "wall_time_total_s", "wall_time_s", "sittings", "integrated_fibre_steps_per_s", "state"}
+
+
+def sweep_cmd(f: Path, out: Path) -> list[str]:
+    return [sys.executable, "-m", "fibreflow", "sweep", str(f), "--out", str(out), "--jobs", "2"]
+
+
+def children(pid: int) -> list[int]:
+    """The pool's runs (`fibreflow run DIR`), started from its threads."""
+    out = []
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            out += [int(p) for p in (task / "children").read_text().split()]
+        except OSError:
+            pass
+    return out
+
+
+def table(sweep_dir: Path) -> dict:
+    subprocess.run([sys.executable, "-m", "fibreflow", "collect", str(sweep_dir)], check=True, capture_output=True)
+    with open(sweep_dir / "runs.csv") as fh:
+        return {(r["case"], r["seed"]): {k: v for k, v in r.items() if k not in NOT_COMPARED} for r in csv.DictReader(fh)}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", type=Path, default=Path("runs/out/soak_sweep"))
+    ap.add_argument("--seed", type=int, default=36)
+    ap.add_argument("--report", type=Path)
+    a = ap.parse_args(argv)
+    rng = np.random.default_rng(a.seed)
+    shutil.rmtree(a.out, ignore_errors=True)
+    a.out.mkdir(parents=True)
+    (a.out / "base.toml").write_text(BASE)
+    f = a.out / "sweep.toml"
+    f.write_text(SWEEP)
+    t0 = time.perf_counter()
+    r = subprocess.run(sweep_cmd(f, a.out / "whole"), capture_output=True, text=True)
+    if r.returncode:
+        raise SystemExit(f"the uninterrupted sweep failed: {r.stdout[-500:]}{r.stderr[-500:]}")
+    whole_s = time.perf_counter() - t0
+    kills = []
+    for sitting in range(1, 121):
+        p = subprocess.Popen(sweep_cmd(f, a.out / "killed"), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                             text=True, start_new_session=True)
+        wait = float(rng.uniform(0.5, 4.0))
+        what = ("pool", "worker", "both")[rng.integers(3)]
+        try:
+            out, _ = p.communicate(timeout=wait)
+            if p.returncode == 0:
+                kills.append((sitting, "finished", "", ""))
+                break
+            kills.append((sitting, f"exit {p.returncode}", "", out.strip().splitlines()[-1:]))
+            break
+        except subprocess.TimeoutExpired:
+            pass
+        workers = children(p.pid)
+        if what == "worker" and workers:
+            victims = [int(rng.choice(workers))]
+        elif what == "both":
+            victims = [p.pid, *workers]
+        else:
+            victims = [p.pid]
+        for v in victims:
+            try:
+                os.kill(v, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        if p.pid not in victims:  # a worker killed: the pool goes on; let it, then stop the sitting outright
+            time.sleep(float(rng.uniform(0.2, 1.0)))
+            os.killpg(p.pid, signal.SIGKILL)
+        p.wait()
+        # what a killed pool leaves: its workers end with it (their own sessions, a parent-death signal)
+        time.sleep(0.5)
+        kills.append((sitting, f"killed the {what} after {wait:.1f} s", len(workers), ""))
+    a_tab, b_tab = table(a.out / "whole" / "soak_sweep"), table(a.out / "killed" / "soak_sweep")
+    missing = sorted(set(a_tab) - set(b_tab))
+    bad = [k for k in a_tab if k in b_tab and a_tab[k] != b_tab[k]]
+    unfinished = [k for k, r in b_tab.items() if r["status"] != a_tab.get(k, {}).get("status")]
+    ok = not missing and not bad and not unfinished and kills and kills[-1][1] == "finished"
+    lines = ["# A sweep under kills (issue 36)", "",
+             f"Generated by `python benchmarks/soak_sweep.py --seed {a.seed}`: a sweep of {len(a_tab)} small "
+             "reference-engine pours (20 fibres, λ 10, 0.21 m vessel, 4 frictions × 10 seeds, 2 workers) run once without "
+             f"interruption ({whole_s:.0f} s), then again while its pool and workers were killed outright at "
+             "random moments, the same command started again after each kill until it finished. The collected "
+             "`runs.csv` of the two compared column by column (wall times and sittings aside).", "",
+             f"**{'Equal to the bit' if ok else 'NOT equal'}**: {len(b_tab)} of {len(a_tab)} runs, "
+             f"{len(bad)} differing, {len(missing)} missing, {len(unfinished)} with another status; "
+             f"{sum(1 for k in kills if k[1].startswith('killed'))} kills over {len(kills)} sittings.", "",
+             "| sitting | what happened | workers then |", "|---|---|---|"]
+    lines += [f"| {s} | {w} | {n} |" for s, w, n, _ in kills]
+    if bad or missing:
+        lines += ["", "Differing or missing: " + ", ".join(f"{c} seed {s}" for c, s in bad + missing)]
+    text = "\n".join(lines) + "\n"
+    if a.report:
+        a.report.write_text(text)
+    print(text, end="")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
