@@ -70,3 +70,12 @@ def sweep_file(tmp_path, body):
     p = tmp_path / "s.toml"
     p.write_text('name = "sw"\nbase = "base.toml"\n' + body)
     return p
+
+
+def seed_band(values, k=3.0):
+    """A tolerance from a committed table of seeds: their range widened by k of their standard
+    deviations each way (the rule the tests that use it state beside their table)."""
+    import numpy as np
+
+    sd = float(np.std(values, ddof=1))
+    return min(values) - k * sd, max(values) + k * sd

@@ -13,7 +13,7 @@ from fibreflow.dumps import LAMMPS_COLUMNS, read_frame as read_dump_frame
 from fibreflow.run import run_scene
 from fibreflow.scene import SceneError, resolve
 
-from .conftest import NEEDS_LAMMPS, R, pour_scene
+from .conftest import NEEDS_LAMMPS, R, pour_scene, seed_band
 
 pytestmark = NEEDS_LAMMPS
 
@@ -29,11 +29,7 @@ SMALL_STREAM_SEEDS = {
     "vf_sensor": [0.319, 0.344, 0.335, 0.329, 0.386, 0.337, 0.319, 0.339, 0.396, 0.420, 0.263, 0.421],
 }
 
-
-def _band(values, k=3.0):
-    """The seeds' range widened by k of their standard deviations each way."""
-    sd = float(np.std(values, ddof=1))
-    return min(values) - k * sd, max(values) + k * sd
+_band = seed_band
 
 
 @pytest.mark.parametrize("fibre", [{"model": "rigid"}, {"flex_mode": "joints"}, {"flex_mode": "beam"}],

@@ -23,6 +23,8 @@ from fibreflow.geometry import closest_params, contact_kind, segment_segment_clo
 from fibreflow.run import run_scene
 from fibreflow.scene import load_scene, resolve
 
+from .conftest import seed_band
+
 RUNS = Path(__file__).parents[1] / "runs"
 
 
@@ -656,9 +658,15 @@ def _pour_raw(name, model="flexible", count=30, **over):
     return raw
 
 
-def test_reference_pour_settles_and_is_analysed(tmp_path):
-    from fibreflow.plan.fibre import fibre_body
+# test_reference_pour_settles_and_is_analysed's scene (60 fibres of 3 elements, lambda 10, 0.21 m
+# vessel, the default stream) at seeds 4-11, measured on main at 08d9f5c (2026-12-24): the table the
+# test's bounds come from (tests/conftest.py: seed_band)
+REF_POUR_SEEDS = {"bed_height": [0.0438, 0.0474, 0.0369, 0.0410, 0.0396, 0.0465, 0.0459, 0.0369],
+                  "vf_bed": [0.296, 0.267, 0.327, 0.312, 0.315, 0.274, 0.274, 0.340],
+                  "s2": [-0.441, -0.433, -0.437, -0.452, -0.450, -0.440, -0.457, -0.458]}
 
+
+def test_reference_pour_settles_and_is_analysed(tmp_path):
     sc = resolve(_pour_raw("refpour", count=60))
     s = run_scene(sc, tmp_path)
     assert s["status"] == "settled", s.get("reason")
@@ -668,10 +676,12 @@ def test_reference_pour_settles_and_is_analysed(tmp_path):
                 "peak_memory_mb"):
         assert key in s
     assert 20.0 < s["peak_memory_mb"] < 4096.0
-    # the bed holds the fibres' volume at a packing fraction between 0.1 and 0.6
-    vol = 60 * fibre_body(sc["fibre"]).volume / (math.pi * 0.105**2)
-    assert vol / 0.6 < s["bed_height"] + 0.05 < vol / 0.1 + 0.1
-    assert 0.1 < s["vf_bed"] < 0.6
+    # the bed: bounds from REF_POUR_SEEDS, their range widened by 3 of their standard deviations
+    lo, hi = seed_band(REF_POUR_SEEDS["bed_height"])
+    assert lo < s["bed_height"] < hi
+    lo, hi = seed_band(REF_POUR_SEEDS["vf_bed"])
+    assert lo < s["vf_bed"] < hi
+    assert s["s2"] < seed_band(REF_POUR_SEEDS["s2"])[1]  # a stream lays the bed down flat
     assert (tmp_path / "results.h5").exists() and (tmp_path / "snapshot.png").exists()
     import h5py
     with h5py.File(tmp_path / "results.h5") as h5:  # one sitting: its wall time is the run's
