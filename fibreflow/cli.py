@@ -541,8 +541,6 @@ def build_parser() -> argparse.ArgumentParser:
 def _os_error(e: OSError, a) -> str:
     """An operating system's refusal in one line: the file, why, and what to do."""
     import errno
-
-    import os
     import re
 
     where = f"{e.filename}: " if e.filename else (f"{a.out or a.scene}: " if a.cmd == "run" else "")

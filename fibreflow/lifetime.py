@@ -17,17 +17,23 @@ def child_env(env: dict | None = None) -> dict:
     return {**(os.environ if env is None else env), PARENT_ENV: str(os.getpid())}
 
 
+def signal_on_parent_death(sig: int) -> bool:
+    """Ask the kernel for ``sig`` when this process's parent dies (Linux's PR_SET_PDEATHSIG);
+    False where it cannot be asked."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(sig))  # PR_SET_PDEATHSIG
+        return True
+    except (OSError, AttributeError):
+        return False
+
+
 def end_with_parent() -> None:
     """In the child: if started with ``child_env``, SIGTERM when that parent dies; and if it has
     died already (between the fork and now), SIGTERM now. Elsewhere than Linux, nothing."""
     want = os.environ.pop(PARENT_ENV, None)
-    if not want:
-        return
-    try:
-        import ctypes
-
-        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
+    if not want or not signal_on_parent_death(signal.SIGTERM):
         return
     if str(os.getppid()) != want:  # the parent went before the request was made
         os.kill(os.getpid(), signal.SIGTERM)

@@ -6,6 +6,7 @@ import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -25,6 +26,19 @@ def test_every_shipped_sweep_file_expands(path):
     assert sw.runs and sw.name == path.stem
     names = [r.dirname for r in sw.runs]
     assert len(set(names)) == len(names)
+
+
+def _first_checkpoint(out: Path) -> Path:
+    """The sweep's first run directory, once its first checkpoint is written. The run may start
+    late: once, in CI's second pass, it began 2 min after the sweep."""
+    import time
+
+    first = out / "sw" / "base_s1"
+    deadline = time.time() + 300
+    while time.time() < deadline and not (first / "checkpoint.json").exists():
+        time.sleep(0.05)
+    assert (first / "checkpoint.json").exists(), "the first run wrote no checkpoint"
+    return first
 
 
 def test_grid_zip_cases_and_seeds_expand_with_readable_names(tmp_path):
@@ -243,12 +257,7 @@ def test_a_sweep_started_in_the_background_still_stops_its_runs_at_a_checkpoint(
     proc = subprocess.Popen([sys.executable, "-m", "fibreflow.cli", "sweep", str(p), "--out", str(out)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
-    first = out / "sw" / "base_s1"
-    # the sweep's first run may start late: once, in CI's second pass, it began 2 min after the sweep
-    deadline = time.time() + 300
-    while time.time() < deadline and not (first / "checkpoint.json").exists():
-        time.sleep(0.05)
-    assert (first / "checkpoint.json").exists(), "the run wrote no checkpoint"
+    first = _first_checkpoint(out)
     proc.send_signal(signal.SIGTERM)
     assert proc.wait(timeout=90) == 130
     # the run itself said it was interrupted: it handled its SIGINT (a run killed after the minute
@@ -280,12 +289,7 @@ def test_a_killed_sweep_stops_its_runs_at_a_checkpoint_and_resumes(tmp_path):
     out = tmp_path / "out"
     proc = subprocess.Popen(cli + ["sweep", str(p), "--out", str(out)], stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
-    first = out / "sw" / "base_s1"
-    # the sweep's first run may start late: once, in CI's second pass, it began 2 min after the sweep
-    deadline = time.time() + 300
-    while time.time() < deadline and not (first / "checkpoint.json").exists():
-        time.sleep(0.05)
-    assert (first / "checkpoint.json").exists(), "the first run wrote no checkpoint"
+    first = _first_checkpoint(out)
     proc.send_signal(signal.SIGTERM)
     err = proc.communicate(timeout=90)[1]
     # the interrupt's code and a line saying how to resume, not a traceback
@@ -317,11 +321,7 @@ def test_a_sweep_killed_outright_takes_its_runs_with_it_and_goes_on(tmp_path):
     out = tmp_path / "out"
     proc = subprocess.Popen(cli + ["sweep", str(p), "--out", str(out)], stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
-    first = out / "sw" / "base_s1"
-    deadline = time.time() + 300
-    while time.time() < deadline and not (first / "checkpoint.json").exists():
-        time.sleep(0.05)
-    assert (first / "checkpoint.json").exists(), "the first run wrote no checkpoint"
+    first = _first_checkpoint(out)
     proc.kill()
     proc.wait()
     deadline = time.time() + 20

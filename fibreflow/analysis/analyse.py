@@ -147,15 +147,16 @@ def analyse(rundir: Path, every_frame: bool = True, workers: int = 1) -> dict:
         fx.attrs.update({"mean_bend_deg": flex["mean_bend_deg"], "share_bent": flex["share_bent"],
                          "bent_deg": BENT_DEG, "n_joints": flex["n_joints"]})
         if (rundir / rd.IMPACTS).exists():  # the engine's record of how each fibre met the bed
-            from ..plan.impact import read_csv
+            from ..plan.impact import read_csv, summarise
 
             imp = read_csv(rundir / rd.IMPACTS)
             ig = h5.create_group("impact")
             for k, unit in (("fibre", "1"), ("time_s", "s"), ("speed_m_s", "m/s"), ("vz_m_s", "m/s"),
                             ("tilt_deg", "deg")):
                 ig.create_dataset(k, data=imp[k]).attrs["unit"] = unit
-            ig.attrs.update({"speed_median_m_s": float(np.median(imp["speed_m_s"])) if len(imp["fibre"]) else np.nan,
-                             "tilt_median_deg": float(np.median(imp["tilt_deg"])) if len(imp["fibre"]) else np.nan})
+            med = summarise(imp)
+            ig.attrs.update({"speed_median_m_s": med["impact_speed_median_m_s"],
+                             "tilt_median_deg": med["impact_tilt_median_deg"]})
         perf = h5.create_group("performance")
         for k in ("wall_time_s", "wall_time_total_s", "sittings", "atom_steps_per_s", "steps", "timestep",
                   "simulated_time", "ranks", "n_atoms", "n_fibres", "status"):

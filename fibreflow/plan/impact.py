@@ -87,11 +87,16 @@ class ImpactRecord:
 
     def summary(self) -> dict:
         """summary.json's medians and how many fibres touched down (NaN medians for none)."""
-        t = self.table()
-        n = len(t["fibre"])
-        med = (lambda x: float(np.median(x)) if n else math.nan)
-        return {"impact_fibres": n, "impact_speed_median_m_s": med(t["speed_m_s"]),
-                "impact_tilt_median_deg": med(t["tilt_deg"])}
+        return summarise(self.table())
+
+
+def summarise(t: dict) -> dict:
+    """How many fibres of a record's table (``ImpactRecord.table``, ``read_csv``) touched down, and
+    their median speed and tilt (NaN for none)."""
+    n = len(t["fibre"])
+    med = (lambda x: float(np.median(x)) if n else math.nan)
+    return {"impact_fibres": n, "impact_speed_median_m_s": med(t["speed_m_s"]),
+            "impact_tilt_median_deg": med(t["tilt_deg"])}
 
 
 def write_csv(path, rec: ImpactRecord) -> None:

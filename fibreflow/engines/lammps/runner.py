@@ -36,14 +36,13 @@ STOP_GRACE_S = 30.0  # what a worker told to stop is given to end its chunk befo
 
 
 def _die_with_parent() -> None:
-    """In the child before exec (Linux): SIGKILL when the process that started it dies."""
-    try:
-        import ctypes
-        import signal
+    """In the child before exec (Linux): SIGKILL when the process that started it dies (elsewhere,
+    the session's group stop below still holds)."""
+    import signal
 
-        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):  # not Linux: the session's group stop below still holds
-        pass
+    from ...lifetime import signal_on_parent_death
+
+    signal_on_parent_death(signal.SIGKILL)
 
 
 def stop_group(p: subprocess.Popen, grace: float = STOP_GRACE_S) -> None:
