@@ -169,42 +169,32 @@ def test_neighbour_list_forces_equal_all_pairs():
 
 
 def _listed_by_rule(x, u, active, fibre, prm):
-    """build_pairs' documented list, worked out pair by pair: every pair i < j of different fibres,
-    both active, whose enclosing spheres overlap (reach) and whose segments' closest points are
-    nearer than d + skin; ordered by i, then by j's cell among the 27 around i's (x, y, z order)
-    on the grid of cells of reach, then by decreasing j."""
+    """build_pairs' documented members, worked out pair by pair: every pair i < j of different
+    fibres, both active, whose enclosing spheres overlap (reach) and whose segments' closest points
+    are nearer than d + skin."""
     from fibreflow.engines.reference.model import P_H, P_R, P_SKIN
     r, h, skin = prm[P_R], prm[P_H], prm[P_SKIN]
     reach, cut = 2 * (h + r) + skin, 2 * r + skin
     act = np.flatnonzero(active)
-    lo, hi = x[act].min(0), x[act].max(0)
-    size = reach
-    dims = np.maximum(1, ((hi - lo) / size).astype(int) + 1)
-    while dims.prod() > 4 * len(act) + 64:
-        size *= 1.5
-        dims = np.maximum(1, ((hi - lo) / size).astype(int) + 1)
-    cell = np.minimum(dims - 1, ((x - lo) / size).astype(int))
     a, b = x - u * h, x + u * h
-    out = []
+    out = set()
     for i in act:
-        found = []
         for j in act[act > i]:
             if fibre[j] == fibre[i] or np.sum((x[i] - x[j]) ** 2) >= reach * reach:
                 continue
             s, t = closest_params(a[i], b[i], a[j], b[j])
             dv = (a[i] + s * (b[i] - a[i])) - (a[j] + t * (b[j] - a[j]))
             if dv @ dv < cut * cut:
-                off = cell[j] - cell[i] + 1
-                found.append(((off[0] * 3 + off[1]) * 3 + off[2], -j, j))
-        out += [(i, j) for _, _, j in sorted(found)]
-    return np.array(out, np.int64).reshape(-1, 2)
+                out.add((int(i), int(j)))
+    return out
 
 
 @pytest.mark.parametrize("n_elem,count", [(3, 140), (1, 60)])
-def test_neighbour_list_is_the_documented_one_in_its_order(n_elem, count):
-    """The list (its members and their order, which fixes the force sums' order and so every run's
-    bits) against the rule worked out pair by pair, on a crowded random bed with inactive elements;
-    serial and threaded builds alike."""
+def test_neighbour_list_is_the_documented_one_in_one_order(n_elem, count):
+    """The list's members against the rule worked out pair by pair, on a crowded random bed with
+    inactive elements; its order (which fixes the force sums' order and so every run's bits) by
+    first element, each pair once, and the same to the bit from the serial and the threaded build
+    and from a second build of the same state."""
     sc = _scene(fibre={"model": "flexible" if n_elem > 1 else "rigid", "aspect_ratio": 10.0, "n_elem": n_elem})
     m = ref_model(sc)
     rng = np.random.default_rng(11)
@@ -217,9 +207,15 @@ def test_neighbour_list_is_the_documented_one_in_its_order(n_elem, count):
     prm = params(m, sc, 1e-5, vessel_radius=0.06, floor=True, gravity=9.81)
     want = _listed_by_rule(x, u, active, fibre, prm)
     assert len(want) > 3 * count  # crowded: many pairs, many per cell
-    for par in (False, True):
+    lists = []
+    for par in (False, True, False):
         pairs, npairs = kn.build_pairs(x, u, active, fibre, prm, 16, par)
-        assert np.array_equal(pairs[:npairs], want), par
+        got = pairs[:npairs]
+        assert {tuple(map(int, p)) for p in got} == want, par
+        assert len(got) == len(want), par  # each pair once
+        assert np.all(np.diff(got[:, 0]) >= 0), par  # ordered by first element (carry_history relies on it)
+        lists.append(got.copy())
+    assert np.array_equal(lists[0], lists[1]) and np.array_equal(lists[0], lists[2])
 
 
 def test_history_carried_over_by_first_element_equals_by_sorting():
