@@ -7,7 +7,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from .errors import FibreflowError
+from .errors import FibreflowError, shown
 from .scene import SceneError, base_case_toml, load_scene
 from .studies.beside import KNOWN as KNOWN_BESIDE
 from .studies.peers import KNOWN as KNOWN_PEERS
@@ -280,6 +280,17 @@ def _cmd_sweep(a) -> int:
     if a.hours is not None and not (math.isfinite(a.hours) and MIN_HOURS <= a.hours <= MAX_HOURS):
         raise SceneError(f"--hours = {a.hours}: allowed: a number of hours from {MIN_HOURS} (one minute) to "
                          f"{MAX_HOURS} (a year) a task")
+    import re
+
+    for opt, value in (("--partition", a.partition), ("--account", a.account)):
+        if value is not None and not re.fullmatch(r"[A-Za-z0-9_.,-]{1,64}", value):
+            raise SceneError(f"{opt} = {shown(repr(value))}: allowed: a Slurm name, 1-64 of letters, digits, '_', "
+                             "'.', '-' (a partition list separated by commas)")
+    if a.max_running is not None and a.max_running < 1:
+        raise SceneError(f"--max-running = {a.max_running}: allowed: an integer >= 1 (array tasks running at once)")
+    if a.stop_before is not None and not 10 <= a.stop_before <= 86400:
+        raise SceneError(f"--stop-before = {a.stop_before}: allowed: an integer from 10 to 86400 (seconds before "
+                         "the time limit)")
     est = estimate_s(sw)
     pairs = len(sw.case_engines)
     shape = (f"{len(sw.cases)} cases x {len(a.engine or sw.engines)} engine(s)" if pairs == len(sw.cases) * len(
@@ -293,7 +304,8 @@ def _cmd_sweep(a) -> int:
     if a.emit == "slurm":
         from .studies.pool import emit_slurm
 
-        path = emit_slurm(sw, Path(a.out), ranks=a.np, mem_mb=a.mem_mb, hours=a.hours)
+        path = emit_slurm(sw, Path(a.out), ranks=a.np, mem_mb=a.mem_mb, hours=a.hours, partition=a.partition,
+                          account=a.account, max_running=a.max_running, stop_before_s=a.stop_before)
         print(f"wrote {path}: submit it with `sbatch {path}`; then `fibreflow collect {path.parent}`")
         return 0
     try:
@@ -490,6 +502,12 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--emit", choices=("slurm",), help="write a Slurm job-array script instead of running")
     q.add_argument("--mem-mb", type=int, default=2048, help="--emit slurm: memory per task, MB")
     q.add_argument("--hours", type=float, help="--emit slurm: time limit per task (default: from the plan)")
+    q.add_argument("--partition", help="--emit slurm: the partition (or partitions, separated by commas)")
+    q.add_argument("--account", help="--emit slurm: the account charged")
+    q.add_argument("--max-running", type=int, help="--emit slurm: at most this many array tasks at once")
+    q.add_argument("--stop-before", type=int, metavar="SECONDS",
+                   help="--emit slurm: stop at the last checkpoint and requeue this long before the time limit "
+                        "(default: 120, at most a quarter of the limit)")
     q.set_defaults(func=_cmd_sweep)
     q = command("bench", "speed against error: every fidelity point of a bench file, timed, with its error "
                          "against the finest (docs/bench.md)")

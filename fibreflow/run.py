@@ -27,6 +27,10 @@ def run_scene(scene: Scene, out: Path, ranks: int = 1, force: bool = False, log=
     its last usable checkpoint; ``force`` starts over."""
     out = Path(out)
     check(scene)
+    if scene.data[""]["engine"] == "lammps":  # the launcher and LAMMPS build settings, before anything is written
+        from .engines.lammps.launch import check as check_launch
+
+        check_launch(ranks)
     with rd.Held(out):  # one process at a time in a run directory
         return _run_held(scene, out, ranks, force, log)
 

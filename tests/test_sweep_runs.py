@@ -14,6 +14,8 @@ from fibreflow.studies.sweep import SweepError, ci95_half, load_sweep, subset
 
 from .conftest import SWEEP_BASE as BASE, sweep_file
 
+ROOT = Path(__file__).resolve().parents[1]
+
 
 SHIPPED = sorted((__import__("pathlib").Path(__file__).parents[1] / "runs" / "sweeps").glob("*.toml"))
 
@@ -243,6 +245,49 @@ def test_a_sweep_runs_as_a_slurm_job_array(tmp_path):
     assert {p.name for p in kept.iterdir()} >= {"sweep.toml", "base_scene.toml", "runs.csv", "cases.csv", "base_s1"}
     assert {p.name for p in (kept / "base_s1").iterdir()} == {"scene.toml", "summary.json", "orientation.csv"}
     assert len(list(csv.DictReader(open(d / "runs.csv")))) == 2
+
+
+@pytest.mark.slurm
+def test_a_two_task_pour_cut_by_its_time_limit_requeues_and_finishes(tmp_path):
+    """Against a real Slurm with CPU binding (tools/slurm_local.sh): a LAMMPS pour on 2 ranks, its
+    array task asking for 2 tasks and its worker started by srun on them, needs more than one
+    2-minute sitting (15 s simulated). Signalled before the limit, the script stops the run at its last checkpoint
+    and requeues the task; the requeued task resumes it, until it finishes. The bed is then the
+    same to the bit as an uninterrupted 2-rank run's through the wheel's mpiexec (the ranks'
+    domains are the same, and a resume repeats the run's steps exactly: docs/model.md)."""
+    import shutil
+    import time
+
+    from fibreflow.run import run_scene
+
+    if not shutil.which("sbatch"):
+        pytest.skip("no Slurm here: tools/slurm_local.sh installs and starts a one-node one")
+    p = tmp_path / "s.toml"
+    p.write_text(f'name = "sw"\nbase = "{ROOT / "runs" / "pour_small.toml"}"\nseeds = [1]\n[set]\n'
+                 '"pour.count" = 150\n"run.max_time" = 15.0\n"run.checkpoint_interval" = 0.05\n'
+                 # never at rest (its bounds out of reach): the run goes on to max_time, several sittings
+                 '"settle.ke_per_fibre" = 1e-30\n"settle.max_speed" = 1e-30\n"settle.quiet_ke_per_fibre" = 0.0\n')
+    cli = [sys.executable, "-m", "fibreflow.cli"]
+    r = subprocess.run(cli + ["sweep", str(p), "--out", str(tmp_path / "out"), "--emit", "slurm", "--np", "2",
+                              "--hours", "0.034", "--stop-before", "30"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    d = tmp_path / "out" / "sw"
+    script = (d / "slurm_array.sh").read_text()
+    assert "#SBATCH --ntasks=2\n" in script and "#SBATCH --time=00:02:00\n" in script
+    job = subprocess.run(["sbatch", "--parsable", str(d / "slurm_array.sh")], capture_output=True, text=True,
+                         check=True).stdout.strip().split(";")[0]
+    deadline = time.time() + 1800
+    while time.time() < deadline and subprocess.run(["squeue", "-h", "-j", job], capture_output=True,
+                                                    text=True).stdout.strip():
+        time.sleep(5)
+    logs = "".join(f.read_text() for f in d.glob("slurm-*.out"))
+    assert "the task is requeued" in logs and "(restart 1)" in logs, logs
+    s = json.loads((d / "base_s1" / "summary.json").read_text())
+    assert s["status"] == "max_time" and s["fibres_released"] == 150, logs
+    assert s["sittings"] >= 2 and s["launcher"].startswith("srun --mpi=pmi2"), s["launcher"]
+    plain = run_scene(load_sweep(p).runs[0].scene, tmp_path / "plain", ranks=2)
+    assert plain["status"] == "max_time" and plain["steps"] == s["steps"]
+    assert (d / "base_s1" / "final.dump").read_bytes() == (tmp_path / "plain" / "final.dump").read_bytes()
 
 
 def test_a_sweep_started_in_the_background_still_stops_its_runs_at_a_checkpoint(tmp_path):

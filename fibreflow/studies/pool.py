@@ -219,10 +219,17 @@ def run_pool(sweep: Sweep, out: Path, jobs: int = 1, ranks: int = 1, retry_faile
     return counts
 
 
-def emit_slurm(sweep: Sweep, out: Path, ranks: int = 1, mem_mb: int = 2048, hours: float | None = None) -> Path:
+def emit_slurm(sweep: Sweep, out: Path, ranks: int = 1, mem_mb: int = 2048, hours: float | None = None,
+               partition: str | None = None, account: str | None = None, max_running: int | None = None,
+               stop_before_s: int | None = None) -> Path:
     """A Slurm job-array script for the sweep (templates/slurm_array.sh.j2) in its directory, with the
     list of run directories it takes one by one; the time limit per task is the plan's upper bound
-    for the costliest run (or ``hours``)."""
+    for the costliest run (or ``hours``). A LAMMPS run on ``ranks`` ranks asks for that many tasks
+    (on any nodes; its worker is started by srun), a reference run for one task of ``ranks`` CPUs (its
+    threads); a sweep of both engines for ``ranks`` tasks on one node, which serves either. Slurm
+    signals the script ``stop_before_s`` before the limit (default: 120 s, at most a quarter of
+    the limit): the run stops at its last checkpoint and the task is requeued to resume from it.
+    ``max_running`` caps the array's tasks running at once."""
     import sys
 
     from .. import __version__
@@ -234,9 +241,23 @@ def emit_slurm(sweep: Sweep, out: Path, ranks: int = 1, mem_mb: int = 2048, hour
     worst = max(run_cost_s(r) for r in sweep.runs) / ranks
     limit = hours * 3600 if hours else max(600.0, 1.5 * worst)
     h, rem = divmod(int(limit), 3600)
+    engines = {r.engine for r in sweep.runs}
+    if ranks > 1 and engines == {"lammps"}:
+        tasks, cpus = ranks, 1
+    elif ranks > 1 and "lammps" in engines:
+        tasks, cpus = ranks, 1  # one node (below), where the reference runs' threads have the tasks' CPUs
+    else:
+        tasks, cpus = 1, ranks
+    stop = stop_before_s if stop_before_s is not None else int(min(120.0, limit / 4))
+    if stop > limit / 2:
+        from .sweep import SweepError
+
+        raise SweepError(f"--stop-before = {stop}: allowed: at most half the time limit per task ({int(limit)} s); "
+                         "a longer limit (--hours) or a shorter stop")
     text = environment().get_template("slurm_array.sh.j2").render(
-        name=sweep.name, n_runs=len(dirs), ranks=ranks, time=f"{h:02d}:{rem // 60:02d}:00", mem_mb=mem_mb,
-        sweep_dir=str(base), python=sys.executable, version=__version__)
+        name=sweep.name, n_runs=len(dirs), ranks=ranks, tasks=tasks, cpus=cpus, time=f"{h:02d}:{rem // 60:02d}:00",
+        mem_mb=mem_mb, sweep_dir=str(base), python=sys.executable, version=__version__, partition=partition,
+        account=account, max_running=max_running, stop_before_s=stop, one_node=len(engines) > 1 and ranks > 1)
     path = base / "slurm_array.sh"
     rd.atomic_write(path, text)
     path.chmod(0o755)

@@ -81,10 +81,12 @@ def base_summary(scene: Scene, system, ctx: dict, meta: dict, ranks: int) -> dic
 
     m = meta["model"]
     warn = check_fixed_step(scene["run"], meta["timestep_limits"])
+    from .launch import describe
+
     return ({"timestep_warning": warn} if warn else {}) | rd.summary_head(scene, "lammps", m.kind, system.n_fibres, system.n_atoms, len(system.bonds), m.contact_k,
                            m.notes, ranks, {"lammps": lammps_version()},
                            timestep=ctx["timestep"], timestep_governs=meta["timestep_governs"],
-                           timestep_limits=meta["timestep_limits"])
+                           timestep_limits=meta["timestep_limits"]) | {"launcher": describe(ranks)}
 
 
 def resumable(out: Path, scene: Scene, log=None) -> dict | None:

@@ -1,4 +1,4 @@
-"""Loading liblammps from the PyPI wheel without LD_LIBRARY_PATH."""
+"""Loading liblammps from the PyPI wheel without LD_LIBRARY_PATH (or a site build: launch.py)."""
 from __future__ import annotations
 
 import ctypes
@@ -22,7 +22,12 @@ def mpi_library() -> Path | None:
 
 @lru_cache(maxsize=1)
 def preload_mpi() -> bool:
-    """Load libmpi globally so that ``import lammps`` resolves it. Idempotent."""
+    """Load libmpi globally so that ``import lammps`` resolves it. Idempotent. Not with a site build
+    (FIBREFLOW_LAMMPS=site): its own MPI comes with it, through the site's library path."""
+    from .launch import lammps_setting
+
+    if lammps_setting() == "site":
+        return False
     path = mpi_library()
     if path is None or not path.exists():
         return False
@@ -38,11 +43,14 @@ def bin_dir() -> Path:
 
 
 def new_lammps(args: list[str] | None = None):
-    """A LAMMPS instance with the given command-line arguments."""
+    """A LAMMPS instance with the given command-line arguments (MPI started with it; its shared
+    memory's names removed at once: unlink_mpi_shm)."""
     preload_mpi()
     import lammps
 
-    return lammps.lammps(cmdargs=list(args or []))
+    lmp = lammps.lammps(cmdargs=list(args or []))
+    unlink_mpi_shm()
+    return lmp
 
 
 def lammps_version() -> str:
@@ -58,3 +66,32 @@ def has_style(category: str, name: str) -> bool:
         return bool(lmp.has_style(category, name))
     finally:
         lmp.close()
+
+
+SHM_PREFIX = "/dev/shm/mpich_shm_"  # MPICH's node-local segment, one per node of an MPI world
+
+
+def unlink_mpi_shm() -> list[str]:
+    """Remove the names of the MPICH shared-memory segments this process has mapped. Call it once
+    MPI is initialised (LAMMPS started): MPICH's start-up ends with every rank of a node attached,
+    so the memory stays theirs and is freed when the last of them exits, however it ends. Left
+    named, a rank killed (Ctrl-C, a requeue, a timeout) leaks its segment in /dev/shm until the node
+    reboots, and a Slurm step of the same job and step id (a requeued task) finds the stale one of
+    the same name and fails in MPI_Init. Returns the names removed."""
+    import os
+
+    try:
+        with open("/proc/self/maps") as fh:
+            names = {line.split(None, 5)[5].strip() for line in fh if SHM_PREFIX in line}
+    except OSError:  # not Linux: nothing fibreflow knows to clean
+        return []
+    gone = []
+    for name in sorted(n.removesuffix(" (deleted)") for n in names):
+        try:
+            os.unlink(name)
+            gone.append(name)
+        except FileNotFoundError:  # another rank of this node was first
+            pass
+        except OSError:
+            pass
+    return gone

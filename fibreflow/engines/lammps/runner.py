@@ -1,5 +1,5 @@
-"""Running rendered decks with LAMMPS: one rank or several through the mpich wheel's mpiexec,
-always in a subprocess with a timeout (an error on one rank must never hang the run)."""
+"""Running rendered decks with LAMMPS: one rank or several through the mpich wheel's mpiexec (or
+the launcher that launch.py is told of), always in a subprocess with a timeout (an error on one rank must never hang the run)."""
 from __future__ import annotations
 
 import os
@@ -45,19 +45,20 @@ def _die_with_parent() -> None:
     signal_on_parent_death(signal.SIGKILL)
 
 
-def stop_group(p: subprocess.Popen, grace: float = STOP_GRACE_S) -> None:
+def stop_group(p: subprocess.Popen, grace: float = STOP_GRACE_S, first: int | None = None) -> None:
     """Stop a worker started in its own session, with everything it started (mpiexec's proxies and
-    ranks): SIGINT to the group, then SIGKILL if it is still there after ``grace`` seconds."""
+    ranks): SIGINT (or ``first``) to the group, then SIGKILL if it is still there after ``grace`` seconds."""
     import signal
 
-    for sig, wait in ((signal.SIGINT, grace), (signal.SIGKILL, 5.0)):
+    first = signal.SIGINT if first is None else first
+    for sig, wait in ((first, grace), (signal.SIGKILL, 5.0)):
         try:
             os.killpg(p.pid, sig)
         except (ProcessLookupError, PermissionError):
             return
         try:
             p.wait(timeout=wait)
-            if sig == signal.SIGINT:  # the leader is gone; take any straggler of its group with it
+            if sig == first:  # the leader is gone; take any straggler of its group with it
                 os.killpg(p.pid, signal.SIGKILL)
             return
         except subprocess.TimeoutExpired:
@@ -67,10 +68,11 @@ def stop_group(p: subprocess.Popen, grace: float = STOP_GRACE_S) -> None:
 
 
 def worker_command(deck: str, log: str, ranks: int = 1, plan: str | None = None) -> list[str]:
+    """The worker's command line, on ``ranks`` ranks through the launcher of fibreflow.engines.lammps.launch."""
+    from .launch import prefix
+
     cmd = [sys.executable, "-m", "fibreflow.engines.lammps.worker", deck, log] + ([plan] if plan else [])
-    if ranks > 1:
-        cmd = [str(bin_dir() / "mpiexec"), "-n", str(ranks)] + cmd
-    return cmd
+    return prefix(ranks, bin_dir()) + cmd
 
 
 def last_error(log_path: Path) -> str:
@@ -186,7 +188,9 @@ def run_deck(rundir: Path, deck: str, log: str, ranks: int = 1, timeout: float =
         stderr = p.stderr.read()
         rc = p.wait()
     except BaseException:  # Ctrl-C, SIGTERM (as KeyboardInterrupt) or an error here: no worker left behind
-        stop_group(p)
+        from .launch import stop_signal
+
+        stop_group(p, first=stop_signal(ranks))
         raise
     finally:
         killer.cancel()

@@ -287,7 +287,7 @@ def main(argv: list[str]) -> int:
     from fibreflow.engines.lammps.lib import new_lammps
     from fibreflow.engines.lammps.runner import RANKS_ENV, WORKER_FAILED
 
-    lmp = new_lammps(["-log", log, "-screen", "none", "-nocite"])
+    lmp = new_lammps(["-log", log, "-screen", "none", "-nocite"])  # nothing left in /dev/shm, however it ends
     rank = lmp.extract_setting("world_rank")
     finished = False
     try:
