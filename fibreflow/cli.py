@@ -391,18 +391,28 @@ def _cmd_collect(a) -> int:
 
 
 def _cmd_export(a) -> int:
-    from .export import export_vtk
+    from .export import export_ovito, export_vtk
 
+    if a.vtk and a.ovito and a.out:
+        raise SceneError("--out with both --vtk and --ovito: allowed: one format with --out, or no --out "
+                         "(DIR/vtk and DIR/ovito)")
     if len(a.dirs) > 1 and a.out:
-        raise SceneError("--out with several run directories: allowed: one directory, or no --out (each gets DIR/vtk)")
+        raise SceneError("--out with several run directories: allowed: one directory, or no --out (each gets "
+                         "DIR/vtk or DIR/ovito)")
     for d in a.dirs:
         _run_dir(d)
         try:
-            paths = export_vtk(Path(d), Path(a.out) if a.out else None)
+            if a.vtk or not a.ovito:
+                paths = export_vtk(Path(d), Path(a.out) if a.out else None)
+                print(f"{d}: {len(paths)} files in {paths[-1].parent}; open {paths[-2]} (the time series) and "
+                      f"{paths[-1].name} in ParaView")
+            if a.ovito:
+                paths = export_ovito(Path(d), Path(a.out) if a.out else None)
+                print(f"{d}: {', '.join(map(str, paths))}: open in OVITO and set the particle shape to "
+                      "Spherocylinder (Particle types panel): one per element, its orientation and shape read "
+                      "from the file")
         except (OSError, ValueError) as e:
             raise SceneError(str(e)) from None
-        print(f"{d}: {len(paths)} files in {paths[-1].parent}; open {paths[-2]} (the time series) and "
-              f"{paths[-1].name} in ParaView")
     return 0
 
 
@@ -445,7 +455,8 @@ EXAMPLES = {
              "  fibreflow bench --report-only           the report over the runs finished so far",
     "collect": "example:\n  fibreflow collect runs/out/table4_small --keep runs/results/table4_small",
     "compare": "example:\n  fibreflow compare runs/out/table4_small   report.md and figures beside the paper's Table 4",
-    "export": "example:\n  fibreflow export runs/out/pour_small --vtk   then open runs/out/pour_small/vtk/fibres.pvd in ParaView",
+    "export": "examples:\n  fibreflow export runs/out/pour_small --vtk     then open runs/out/pour_small/vtk/fibres.pvd in ParaView\n"
+              "  fibreflow export runs/out/pour_small --ovito   then open runs/out/pour_small/ovito/fibres.dump in OVITO",
     "paper": "example:\n  fibreflow paper          rewrite runs/results/paper_comparison.md after a study is kept",
     "plot": "example:\n  fibreflow plot runs/out/pour_small       packing against time, profiles, orientation, side view",
 }
@@ -535,11 +546,14 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--keep", metavar="DEST", help="also copy the light files (CSVs, report, figures, each run's "
                    "scene and summary) into DEST, e.g. runs/results/NAME")
     q.set_defaults(func=_cmd_collect)
-    q = command("export", "a run's beds for ParaView: one polyline per fibre (radius, id, element, velocity, "
-                          "direction), every dump frame as a time series (.pvd), the vessel as a surface")
+    q = command("export", "a run's beds for ParaView (one polyline per fibre with radius, id, element, velocity, "
+                          "direction; every dump frame as a time series; the vessel) or OVITO (one spherocylinder "
+                          "per element)")
     q.add_argument("dirs", nargs="+", metavar="RUN_DIR", help="run directories of pours")
-    q.add_argument("--vtk", action="store_true", help="VTK XML files (.vtu, .pvd): the format written (the default)")
-    q.add_argument("--out", help="the folder to write (default RUN_DIR/vtk)")
+    q.add_argument("--vtk", action="store_true", help="VTK XML files (.vtu, .pvd) for ParaView (the default)")
+    q.add_argument("--ovito", action="store_true", help="LAMMPS dump text for OVITO: one spherocylinder per element "
+                                                        "(orientation, aspherical shape), frames with their time")
+    q.add_argument("--out", help="the folder to write (default RUN_DIR/vtk or RUN_DIR/ovito)")
     q.set_defaults(func=_cmd_export)
     q = command("paper", "the page of how well fibreflow reproduces the paper, every table cell, from the "
                          "committed studies (runs/results/paper_comparison.md and .png)")

@@ -17,6 +17,41 @@ LAMMPS_COLUMNS = "id mol type elem x y z vx vy vz radius released"
 #: element rows (reference engine): centre, axis end points a and b, velocity of the centre
 REFERENCE_COLUMNS = "id mol type elem x y z ax ay az bx by bz vx vy vz radius released"
 ENDS = ("ax", "ay", "az", "bx", "by", "bz")
+#: each frame may begin with LAMMPS's "ITEM: UNITS" (LAMMPS: the first frame a dump command
+#: writes; the reference engine: every frame) and "ITEM: TIME" (every frame, s) before its TIMESTEP
+UNITS = "si"
+UNITS_ITEM, TIME_ITEM, STEP_ITEM = b"ITEM: UNITS\n", b"ITEM: TIME\n", b"ITEM: TIMESTEP\n"
+
+
+def _frame_start(buf: bytes, pos: int) -> tuple[str | None, float | None, int]:
+    """(units, time, where the TIMESTEP item starts) of a frame beginning at ``pos``: its optional
+    UNITS and TIME items read and passed over. ValueError if either is malformed."""
+    units = time = None
+    if buf.startswith(UNITS_ITEM, pos):
+        nl = buf.index(b"\n", pos + len(UNITS_ITEM))
+        units = buf[pos + len(UNITS_ITEM):nl].decode().strip()
+        pos = nl + 1
+    if buf.startswith(TIME_ITEM, pos):
+        nl = buf.index(b"\n", pos + len(TIME_ITEM))
+        time = float(buf[pos + len(TIME_ITEM):nl])
+        pos = nl + 1
+    return units, time, pos
+
+
+def _next_frame(buf: bytes, pos: int) -> int:
+    """Where the next frame after ``pos`` (a line start) begins, its UNITS and TIME items included,
+    or the end of ``buf``. Found from its TIMESTEP item and looked back from there (a search for
+    the rarer items would run on to the end of the file for every frame)."""
+    nxt = buf.find(b"\n" + STEP_ITEM, pos - 1)
+    if nxt < 0:
+        return len(buf)
+    start = nxt + 1
+    for item in (TIME_ITEM, UNITS_ITEM):  # each a name line and one value line just before
+        prev = buf.rfind(b"\n", max(pos - 1, 0), start - 1)  # the start of the value line
+        head = buf.rfind(b"\n", max(pos - 1, 0), prev) if prev >= 0 else -1
+        if prev >= 0 and head >= pos - 1 and buf.startswith(item, head + 1) and head + 1 + len(item) == prev + 1:
+            start = head + 1
+    return start
 
 
 def columns(path: Path) -> list[str]:
@@ -26,6 +61,23 @@ def columns(path: Path) -> list[str]:
             if line.startswith("ITEM: ATOMS"):
                 return line.split()[2:]
     raise ValueError(f"{path}: no ITEM: ATOMS line: not a dump file")
+
+
+def first_frame_text(path: Path) -> str:
+    """The first frame of a dump file from its TIMESTEP item on, as plain LAMMPS dump text (its
+    UNITS and TIME items left out): for readers that expect a frame to begin with TIMESTEP."""
+    with open(path, "rb") as fh:
+        _, _, at = _frame_start(fh.read(4096), 0)
+        fh.seek(at)
+        head = [fh.readline() for _ in range(9)]
+        try:
+            n = int(head[3])
+        except (IndexError, ValueError):
+            from .errors import RunFileError
+
+            raise RunFileError(f"{path}: its first frame's header is incomplete: not a dump fibreflow wrote") from None
+        rows = [fh.readline() for _ in range(n)]
+    return b"".join(head + rows).decode()
 
 
 def read_frame(path: Path) -> tuple[list[str], np.ndarray]:
@@ -64,20 +116,30 @@ def truncate(path: Path, before_step: int) -> int:
     path = Path(path)
     if not path.exists():
         return 0
-    lines = path.read_text().splitlines(keepends=True)
-    keep, i, frames = 0, 0, 0
-    while i < len(lines) and lines[i].startswith("ITEM: TIMESTEP"):
+    buf = path.read_bytes()
+    keep, pos, frames = 0, 0, 0
+    while pos < len(buf):
         try:
-            step = int(lines[i + 1])
-            n = int(lines[i + 3])
+            _, _, at = _frame_start(buf, pos)
+            if not buf.startswith(STEP_ITEM, at):
+                break
+            lines = buf[at:].split(b"\n", 9)
+            step, n = int(lines[1]), int(lines[3])
         except (IndexError, ValueError):
             break
-        end = i + 9 + n
-        if step >= before_step or end > len(lines) or not lines[end - 1].endswith("\n"):
+        rows_at = at + sum(len(line) + 1 for line in lines[:9])
+        end = rows_at
+        for _ in range(n):
+            nl = buf.find(b"\n", end)
+            if nl < 0:
+                end = -1
+                break
+            end = nl + 1
+        if step >= before_step or end < 0 or rows_at > len(buf):
             break
-        i = keep = end
+        pos = keep = end
         frames += 1
-    atomic_write(path, "".join(lines[:keep]))
+    atomic_write(path, buf[:keep].decode())
     return frames
 
 
@@ -104,6 +166,8 @@ class Frame:
     columns: list
     start: int
     end: int
+    time: float | None = None  # the frame's ITEM: TIME, s (None: a dump without it)
+    units: str | None = None  # the dump's ITEM: UNITS as last given at or before this frame
 
 
 def index(path: Path, n_atoms: int | None = None) -> list[Frame]:
@@ -118,9 +182,16 @@ def index(path: Path, n_atoms: int | None = None) -> list[Frame]:
         buf = path.read_bytes()
     except OSError as e:
         raise RunFileError(f"{path}: cannot be read as a dump: {e}") from None
-    frames, pos, line = [], 0, 1
+    frames, pos, line, units = [], 0, 1, None
     while pos < len(buf):
-        if not buf.startswith(b"ITEM: TIMESTEP\n", pos):
+        try:
+            said, time, at = _frame_start(buf, pos)
+        except ValueError:
+            raise RunFileError(f"{path}: the UNITS or TIME item at line {line} is malformed") from None
+        units = said if said is not None else units
+        line += buf.count(b"\n", pos, at)
+        pos = at
+        if not buf.startswith(STEP_ITEM, pos):
             raise RunFileError(f"{path}: line {line} is not the start of a frame: not a dump fibreflow wrote")
         head, rows_at = [], pos
         for _ in range(9):
@@ -138,8 +209,7 @@ def index(path: Path, n_atoms: int | None = None) -> list[Frame]:
         except (IndexError, ValueError, UnicodeDecodeError):
             raise RunFileError(f"{path}: the frame at line {line} is cut short (its header is incomplete); "
                                "a run killed while writing it resumes with `fibreflow run DIR`") from None
-        nxt = buf.find(b"ITEM: TIMESTEP\n", rows_at)
-        end = len(buf) if nxt < 0 else nxt
+        end = _next_frame(buf, rows_at)
         block = buf[rows_at:end]
         whole = block.count(b"\n")
         # fields per row: single spaces between them is what both engines write (a C count); anything
@@ -152,7 +222,7 @@ def index(path: Path, n_atoms: int | None = None) -> list[Frame]:
         if n_atoms is not None and n != n_atoms:
             raise RunFileError(f"{path}: the frame of step {step} holds {n} of the run's {n_atoms} atoms (or "
                                "elements): not this run's dump")
-        frames.append(Frame(step, n, box, cols, rows_at, end))
+        frames.append(Frame(step, n, box, cols, rows_at, end, time, units))
         pos, line = end, line + 9 + n
     if not frames:
         raise RunFileError(f"{path}: no frame")

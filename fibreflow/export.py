@@ -1,9 +1,11 @@
-"""``fibreflow export DIR --vtk``: a run's beds for ParaView, as VTK XML files written with numpy
+"""``fibreflow export DIR --vtk`` (and ``--ovito``): a run's beds for ParaView, as VTK XML files written with numpy
 (no VTK needed to write them): one polyline per fibre through its axis points (a LAMMPS chain's
 sphere centres, a spherocylinder element's two ends), with its radius, fibre id, element, velocity
 and axis direction as point data and its fibre id and central element's angle to the horizontal as
 cell data; one file per dump frame and the final state, gathered in a ``.pvd`` time series that
-ParaView opens as one dataset; the vessel's wall and floor as a surface (docs/files.md, "Export")."""
+ParaView opens as one dataset; the vessel's wall and floor as a surface. For OVITO, one row per
+element as a spherocylinder (orientation quaternion and aspherical shape) in LAMMPS dump text,
+each frame headed by its units and simulated time (docs/files.md, "Export")."""
 from __future__ import annotations
 
 import base64
@@ -155,3 +157,86 @@ def export_vtk(rundir: Path, out: Path | None = None) -> list[Path]:
     # the wall up to 1.5 times the bed's highest point (the vessel itself is tall, mostly empty)
     rd.atomic_write(out / "vessel.vtu", vessel_vtu(R, min(scene["vessel"]["height"], 1.5 * top if top > 0 else R)))
     return written + [out / "fibres.pvd", out / "vessel.vtu"]
+
+
+OVITO_COLUMNS = ("id mol type elem x y z quatw quati quatj quatk shapex shapey shapez vx vy vz radius released")
+
+
+def axis_quaternion(u: np.ndarray) -> np.ndarray:
+    """(w, i, j, k) of the rotation taking the z axis onto each unit axis u (n x 3), the shortest
+    one; u and -u are the same spherocylinder, so u is taken with u_z >= 0 (no singular turn)."""
+    u = np.where(u[:, 2:3] < 0, -u, u)
+    q = np.column_stack([1.0 + u[:, 2], -u[:, 1], u[:, 0], np.zeros(len(u))])
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def element_rows(cols: list[str], data: np.ndarray) -> dict:
+    """Every element of a frame (parked fibres' too, so that each frame has the same rows), in
+    fibre then element order: its centre, axis ends a and b, velocity, radius, released. A LAMMPS
+    chain's element runs from its first to its last sphere (by id); a rigid fibre is one element."""
+    col = {c: data[:, i] for i, c in enumerate(cols)}
+    mol, elem = col["mol"].astype(np.int64), col["elem"].astype(np.int64)
+    released = col["released"] if "released" in col else np.ones(len(data))
+    v = np.column_stack([col[c] for c in ("vx", "vy", "vz")])
+    if "ax" in col:  # the reference engine's rows are elements already
+        order = np.lexsort((elem, mol))
+        a = np.column_stack([col[c] for c in ("ax", "ay", "az")])[order]
+        b = np.column_stack([col[c] for c in ("bx", "by", "bz")])[order]
+        return {"mol": mol[order], "elem": elem[order], "a": a, "b": b, "x": 0.5 * (a + b), "v": v[order],
+                "radius": col["radius"][order], "released": released[order]}
+    order = np.lexsort((col["id"], elem, mol))
+    mol, elem, v, released = mol[order], elem[order], v[order], released[order]
+    x = np.column_stack([col[c] for c in ("x", "y", "z")])[order]
+    start = np.flatnonzero(np.r_[True, (mol[1:] != mol[:-1]) | (elem[1:] != elem[:-1])])
+    last = np.r_[start[1:], len(mol)] - 1
+    count = (last - start + 1)[:, None]
+    a, b = x[start], x[last]
+    return {"mol": mol[start], "elem": elem[start], "a": a, "b": b, "x": 0.5 * (a + b),
+            "v": np.add.reduceat(v, start, axis=0) / count, "radius": col["radius"][order][start],
+            "released": released[start]}
+
+
+def ovito_frame(step: int, time: float, box: np.ndarray, cols: list[str], data: np.ndarray) -> str:
+    """One frame of element rows as OVITO draws spherocylinders: LAMMPS's quatw quati quatj quatk
+    (the rotation of the local z axis onto the element's axis) and shapex shapey shapez (radius,
+    radius, the length of the cylindrical part), which OVITO maps to Orientation and Aspherical
+    Shape on import, under ITEM: UNITS and ITEM: TIME."""
+    e = element_rows(cols, data)
+    axis = e["b"] - e["a"]
+    length = np.linalg.norm(axis, axis=1)
+    u = np.divide(axis, length[:, None], out=np.tile([0.0, 0.0, 1.0], (len(axis), 1)), where=length[:, None] > 0)
+    n = len(length)
+    table = np.column_stack([np.arange(1, n + 1), e["mol"], np.ones(n), e["elem"], e["x"], axis_quaternion(u),
+                             e["radius"], e["radius"], length, e["v"], e["radius"], e["released"]])
+    head = [f"ITEM: UNITS\n{dumps.UNITS}\nITEM: TIME\n{float(time)!r}\nITEM: TIMESTEP\n{step}\n"
+            f"ITEM: NUMBER OF ATOMS\n{n}\nITEM: BOX BOUNDS ff ff ff"]
+    head += [f"{float(lo)!r} {float(hi)!r}" for lo, hi in box]
+    head.append(f"ITEM: ATOMS {OVITO_COLUMNS}")
+    fmt = " ".join(["%d %d %d %d"] + ["%.17g"] * 14 + ["%d"])
+    return "\n".join(head + [fmt % tuple(row) for row in table]) + "\n"
+
+
+def export_ovito(rundir: Path, out: Path | None = None) -> list[Path]:
+    """Write DIR/ovito/ (or ``out``): fibres.dump (every frame of dump.lammpstrj) and
+    fibres_final.dump (final.dump), one row per element (ovito_frame). Returns them."""
+    from .scene import load_scene
+
+    rundir = Path(rundir)
+    scene = load_scene(rundir / rd.SCENE)
+    if scene.kind != "pour":
+        raise ValueError(f"{rundir}: export is for pour runs; this is a {scene.kind} run")
+    if not (rundir / rd.FINAL_DUMP).exists() and not (rundir / rd.DUMP).exists():
+        raise FileNotFoundError(f"{rundir}: no dumps; run the scene first")
+    dt = (rd.read_summary(rundir) or {}).get("timestep", 1.0)
+    out = Path(out) if out else rundir / "ovito"
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for src, name in ((rundir / rd.DUMP, "fibres.dump"), (rundir / rd.FINAL_DUMP, "fibres_final.dump")):
+        if not src.exists():
+            continue
+        buf = src.read_bytes()
+        text = "".join(ovito_frame(fr.step, fr.time if fr.time is not None else fr.step * dt, fr.box, fr.columns,
+                                   dumps.rows(buf, fr)) for fr in dumps.index(src))
+        rd.atomic_write(out / name, text)
+        written.append(out / name)
+    return written

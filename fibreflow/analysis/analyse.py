@@ -27,13 +27,13 @@ def universe(path: Path, dt: float, n_atoms: int | None = None):
     Every frame is checked whole (and, if given, of ``n_atoms`` rows) as it opens: a RunFileError."""
     import MDAnalysis as mda
 
-    from .reader import FibreDumpReader
+    from .reader import FibreDumpParser, FibreDumpReader
 
     frames = dumps.index(path, n_atoms)  # read once: checked here, then the reader's map of the file
     extra = ["elem", "released"] + [c for c in dumps.ENDS if c in frames[0].columns]
     with warnings.catch_warnings():  # masses are guessed as 1: fibreflow never uses them
         warnings.simplefilter("ignore")
-        return mda.Universe(str(path), topology_format="LAMMPSDUMP", format=FibreDumpReader,
+        return mda.Universe(str(path), topology_format=FibreDumpParser, format=FibreDumpReader,
                             additional_columns=extra, dt=dt, frames=frames)
 
 

@@ -4,7 +4,8 @@ MDAnalysis's LAMMPSDUMP reader splits every row in a Python loop, about 0.5 s fo
 frame: most of a 1000-fibre analysis. This one is that reader with the rows of a frame parsed in C
 through ``fibreflow.dumps.index`` and ``dumps.rows``, and gives the same Timestep: positions (float32,
 moved to the box origin as MDAnalysis does), velocities, the extra columns in ``ts.data``, rows in id
-order, ``ts.data["step"]`` and ``["time"]``."""
+order, ``ts.data["step"]`` and ``["time"]`` (the frame's TIME item, s; else step x dt). Its
+topology parser, FibreDumpParser, passes over the UNITS and TIME items as that reader does."""
 from __future__ import annotations
 
 import mmap
@@ -12,8 +13,21 @@ import mmap
 import numpy as np
 from MDAnalysis.coordinates.LAMMPS import DumpReader
 from MDAnalysis.lib.util import store_init_arguments
+from MDAnalysis.topology.LAMMPSParser import LammpsDumpParser
 
 from .. import dumps
+
+
+class FibreDumpParser(LammpsDumpParser):
+    """MDAnalysis's LAMMPS dump topology (ids, types, mol as residues) from the first frame, its
+    UNITS and TIME items passed over (MDAnalysis's own parser takes a frame's first line for the
+    TIMESTEP item)."""
+    format = "FIBREDUMP"
+
+    def parse(self, **kwargs):
+        import io
+
+        return LammpsDumpParser(io.StringIO(dumps.first_frame_text(self.filename))).parse(**kwargs)
 
 
 class FibreDumpReader(DumpReader):
@@ -76,7 +90,7 @@ class FibreDumpReader(DumpReader):
         if not all(c in col for c in "xyz"):
             raise ValueError(f"{self.filename}: no x y z columns (a fibreflow dump has them unscaled)")
         ts.data["step"] = fr.step
-        ts.data["time"] = fr.step * ts.dt
+        ts.data["time"] = fr.time if fr.time is not None else fr.step * ts.dt  # the frame's own TIME item
         lo, hi = fr.box[:, 0], fr.box[:, 1]
         ts.dimensions = (*(hi - lo), 90.0, 90.0, 90.0)
         data = dumps.rows(self._buf, fr)
