@@ -5,6 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).parents[1]
@@ -152,3 +153,44 @@ def test_fill_energy_reports_each_fill_with_its_seeds_interval_or_the_borrowed_s
     assert f"0.250 ± {1.96 * 0.02:.3f}*" in rigid
     versus = [l for l in text.splitlines() if l.startswith("| up 1 L |")][-1]
     assert f"+0.120 ± {math.hypot(h, 1.96 * 0.02):.3f}" in versus and "+0.009" in versus and "+0.012" in versus
+
+
+def test_flexible_gap_gives_each_levers_change_its_interval_and_share_of_the_gap(tmp_path):
+    """Hand-made kept studies: the base case's default stream (5 seeds) with a lever of 3 seeds gets
+    Welch's interval and its share of the gap to the paper; a one-seed lever the default seeds'
+    scatter, marked; a lever not kept yet says so; flexible minus rigid S at the same fill."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import flexible_gap as fg
+    finally:
+        sys.path.pop(0)
+    from scipy import stats
+
+    def kept(study, rows):
+        (tmp_path / study).mkdir(exist_ok=True)
+        with open(tmp_path / study / "runs.csv", "a") as fh:
+            if fh.tell() == 0:
+                fh.write("case,engine,seed,status,vf_sensor,vf_bed,s2,share_within_30_deg\n")
+            for case, seed, vf, s2 in rows:
+                fh.write(f"{case},reference,{seed},settled,{vf},{vf - 0.05},{s2},0.9\n")
+
+    base = [0.290, 0.292, 0.294, 0.296, 0.298]
+    kept("table4", [(fg.DEFAULT["flex"][1][0], i + 1, v, -0.40) for i, v in enumerate(base)])
+    kept("table1_rigid", [(fg.DEFAULT["rigid"][1][0], i + 1, v - 0.08, -0.35) for i, v in enumerate(base)])
+    kept("fill_energy", [("flex every 3 L", 1, 0.320, -0.41), ("rigid every 3 L", 1, 0.230, -0.30)])
+    kept("fill_energy", [("flex every 10 L", 1, 0.340, -0.42)])
+    kept("fill_candidate", [("n3 l20", 2, 0.344, -0.42), ("n3 l20", 3, 0.348, -0.42)])
+    kept("joint_stiffness", [("l20_n3_E1", 1, 0.284, -0.39), ("l20_n3_E1", 2, 0.286, -0.39)])
+    text = fg.report(tmp_path)
+    rows = [[c.strip() for c in line.strip("|").split("|")] for line in text.splitlines() if line.startswith("|")]
+    cand = next(r for r in rows if r[0] == "fill energy" and "the candidate fill" in r[1])
+    va, vb = np.var([0.340, 0.344, 0.348], ddof=1) / 3, np.var(base, ddof=1) / 5
+    df = (va + vb) ** 2 / (va ** 2 / 2 + vb ** 2 / 4)
+    h = stats.t.ppf(0.975, df) * math.sqrt(va + vb)
+    assert cand[2] == "3" and cand[8] == f"+0.050 ± {h:.3f}" and cand[9] == f"{0.050 / 0.067:.0%}"
+    one = next(r for r in rows if r[1] == "every direction, 3 L (3.5 m/s)")
+    borrowed = stats.t.ppf(0.975, 4) * np.std(base, ddof=1) * math.sqrt(1 + 1 / 5)
+    assert one[8] == f"+0.026 ± {borrowed:.3f}*"
+    assert next(r for r in rows if r[1] == "E, G x0.3 (default fill)")[3] == "not run yet"
+    same = next(r for r in rows if r[0] == "every direction, 3 L")
+    assert same[1] == "1 / 1" and same[4].startswith("-0.11 ±")  # -0.41 against -0.30
