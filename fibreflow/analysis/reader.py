@@ -13,21 +13,37 @@ import mmap
 import numpy as np
 from MDAnalysis.coordinates.LAMMPS import DumpReader
 from MDAnalysis.lib.util import store_init_arguments
-from MDAnalysis.topology.LAMMPSParser import LammpsDumpParser
+from MDAnalysis.core.topology import Topology
+from MDAnalysis.core.topologyattrs import Atomids, Atomtypes, Masses, Resids, Resnums, Segids
+from MDAnalysis.topology.base import TopologyReaderBase
 
 from .. import dumps
 
 
-class FibreDumpParser(LammpsDumpParser):
-    """MDAnalysis's LAMMPS dump topology (ids, types, mol as residues) from the first frame, its
-    UNITS and TIME items passed over (MDAnalysis's own parser takes a frame's first line for the
-    TIMESTEP item)."""
+class FibreDumpParser(TopologyReaderBase):
+    """The topology of a fibreflow dump from its first frame: atom ids and types, every fibre
+    (``mol``) a residue, masses 1 (fibreflow never uses them), rows in id order as the reader
+    gives them. Its own, not MDAnalysis's LAMMPSDUMP parser: that one passes no UNITS or TIME
+    item, and before MDAnalysis 2.9 it made one residue of every atom."""
     format = "FIBREDUMP"
 
     def parse(self, **kwargs):
         import io
 
-        return LammpsDumpParser(io.StringIO(dumps.first_frame_text(self.filename))).parse(**kwargs)
+        text = dumps.first_frame_text(self.filename).splitlines()
+        cols = text[8].split()[2:]
+        data = np.loadtxt(io.StringIO("\n".join(text[9:])), ndmin=2) if len(text) > 9 else np.zeros((0, len(cols)))
+        col = {c: data[:, i] for i, c in enumerate(cols)}
+        order = np.argsort(col["id"], kind="stable")
+        ids = col["id"][order].astype(np.int64)
+        types = col["type"][order].astype(np.int64).astype(str).astype(object) if "type" in col \
+            else np.full(len(ids), "1", dtype=object)
+        mol = col["mol"][order].astype(np.int64) if "mol" in col else np.ones(len(ids), np.int64)
+        resids, residx = np.unique(mol, return_inverse=True)
+        return Topology(len(ids), len(resids), 1,
+                        attrs=[Atomids(ids), Atomtypes(types), Masses(np.ones(len(ids)), guessed=True),
+                               Resids(resids), Resnums(resids.copy()), Segids(np.array(["SYSTEM"], dtype=object))],
+                        atom_resindex=residx)
 
 
 class FibreDumpReader(DumpReader):
