@@ -36,7 +36,8 @@ def parts(st: State, calls: int) -> None:
     st.run(5, par=False)
     st.run(5, par=True)
     x, u, p, v, L, w, prm = st.x, st.u, st.p, st.v, st.L, st.w, st.prm
-    act, jact = kn.active_lists(st.active, st.joints)
+    act, jact = kn.active_lists(st.active, st.joints, True)  # the awake: what the steps integrate
+    wake = np.zeros(st.n, np.uint8)
     npairs, pairs, n_el, nj = st.npairs, st.pairs, st.n, st.joints.shape[0]
     phist, whist, stats = st.phist.copy(), st.whist.copy(), st.stats.copy()
     Fb, Tb, eb, ob = np.empty((2 * npairs, 3)), np.empty((2 * npairs, 3)), np.empty(npairs), np.empty(npairs)
@@ -48,11 +49,12 @@ def parts(st: State, calls: int) -> None:
         g = {name: getattr(kn, f"_{name}_{'par' if par else 'ser'}")
              for name in ("pair_loop", "wall_loop", "joint_loop", "kick_drift", "kick_limit")}
         return {
-            "contact loop": lambda: g["pair_loop"](x, u, v, w, st.active, pairs, npairs, phist, prm, Fb, Tb, eb, ob),
+            "contact loop": lambda: g["pair_loop"](x, u, v, w, st.active, pairs, npairs, phist, prm, Fb, Tb, eb, ob,
+                                                       wake),
             "wall loop": lambda: g["wall_loop"](x, u, v, w, act, whist, prm, F, T, ew, ow),
             "joint loop": lambda: g["joint_loop"](x, u, p, v, w, jact, st.joints, prm, Fj, Tj, ej, jw),
             "force evaluation": lambda: kn._forces(x, u, p, v, L, w, st.active, act, jact, st.mode, pairs, npairs,
-                                                   phist, whist, st.joints, prm, F, T, stats, par),
+                                                   phist, whist, st.joints, prm, F, T, stats, par, wake),
             "first kick, drift": lambda: g["kick_drift"](x, u, p, v, L, w, F, T, xb, ub, act, st.mode, prm, 0.0),
             "second kick": lambda: g["kick_limit"](v, L, u, F, T, act, st.mode, prm, 0.0),
         }

@@ -308,6 +308,20 @@ def claim(rundir: Path, scene, force: bool = False, check_only: bool = False) ->
     foreign = [n for n in entries if not OURS.fullmatch(n)]
     if owner is not None and owner["scene_sha256"] == mine["scene_sha256"]:
         return "same"
+    from .scene import same_but_newer_keys
+
+    if owner is not None and same_but_newer_keys(owner["scene"], scene):
+        # this very run, written before keys added since (at their defaults here): its records
+        # take the scene as written now, so that its checkpoint and summary count as this scene's
+        if not check_only:
+            write_json(rundir / OWNER, mine)
+            if (rundir / SCENE).exists():
+                atomic_write(rundir / SCENE, scene.to_toml())
+            summary = read_summary(rundir) if (rundir / SUMMARY).exists() else None
+            if isinstance(summary, dict) and same_but_newer_keys(summary.get("resolved_scene"), scene):
+                summary["resolved_scene"] = scene.to_dict()
+                write_json(rundir / SUMMARY, summary)
+        return "same"
     if owner is None and set(entries) <= {"run.out", LOCK}:  # empty (a sweep's log and the lock aside)
         if not check_only:
             write_json(rundir / OWNER, mine)

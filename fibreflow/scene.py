@@ -7,6 +7,8 @@ the allowed range, before anything is rendered. The key reference is docs/scene.
 """
 from __future__ import annotations
 
+import json
+
 import copy
 import math
 import re
@@ -111,6 +113,16 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                   "ends as max_time (exit 0) instead of incomplete (exit 1)"),
         "profile": Key("bool", False, doc="pour on LAMMPS: LAMMPS prints its timing breakdown after every chunk "
                        "and summary.json sums it (lammps_sections_s); the physics is the same"),
+        "sleep": Key("bool", False, doc="pour on the reference engine: a fibre at rest sleeps (not integrated, its "
+                     "contacts with other sleepers skipped) until an awake fibre pushes it harder than "
+                     "run.sleep_wake_force or strikes it faster than twice run.sleep_speed (docs/reference.md, "
+                     "\"Sleeping fibres\")"),
+        "sleep_speed": _f(0.005, 0.0, 10.0, "run.sleep: a fibre is quiet while its fastest point moves slower than "
+                          "this, m/s", lo_open=True),
+        "sleep_hold_time": _f(0.05, 0.0, 100.0, "run.sleep: a fibre sleeps once it, and every awake fibre it "
+                              "touches, has been quiet this long (at the checks), s"),
+        "sleep_wake_force": _f(5.0, 0.0, 1e6, "run.sleep: a contact force on a sleeping fibre above this many of "
+                               "its own weights wakes it", lo_open=True),
     },
     "vessel": {
         "diameter": _f(0.41, 1e-4, 100.0, "inner diameter of the cylindrical vessel, m"),
@@ -363,10 +375,25 @@ def check_consistency(s: Scene) -> None:
     if md != "auto" and md > 0 and not (s.kind == "pour" and beam_chain(f)):
         raise SceneError(f"fibre.mode_damping = {md!r}: only a beam chain's pour has this drag (here: "
                          f"{s.kind}, {f['model'] if f['model'] == 'rigid' else f['flex_mode']}); allowed here: 'auto' or 0")
+    if s["run"]["sleep"] and (s.kind != "pour" or s.data[""]["engine"] != "reference"):
+        raise SceneError(f"run.sleep = true: fibres sleep only in a pour on the reference engine (here: {s.kind} on "
+                         f"{s.data['']['engine']}); allowed here: false")
     p = s["pour"]
     if s.kind == "pour" and p["fill"] == "layers" and tilt_deg(p) > 30.0:
         raise SceneError(f"pour.tilt_deg = {p['tilt_deg']!r}: a layer of fibres tilted more than 30 degrees does not "
                          "fit its hexagonal grid; allowed with fill = 'layers': [0, 30]")
+
+
+def same_but_newer_keys(old: dict, scene: "Scene") -> bool:
+    """Whether ``old`` (a resolved scene as an earlier fibreflow wrote it) is ``scene`` but for keys
+    added since, which ``scene`` holds at their defaults: the same run, written before those keys
+    existed (each new key's default keeps the behaviour there was before it)."""
+    if not isinstance(old, dict):
+        return False
+    try:
+        return resolve(json.loads(json.dumps(old))).to_dict() == scene.to_dict()
+    except (SceneError, TypeError, ValueError):
+        return False
 
 
 def beam_chain(fibre: dict) -> bool:

@@ -91,3 +91,26 @@ def test_every_result_names_the_commit_that_made_it(tmp_path):
     assert json.loads((tmp_path / "run" / "summary.json").read_text())["versions"]["fibreflow_commit"] == got
     with h5py.File(tmp_path / "run" / "results.h5") as h5:
         assert h5.attrs["fibreflow_commit"] == got == h5.attrs["run_fibreflow_commit"]
+
+
+def test_ci_installs_the_lowest_versions_pyproject_allows():
+    """.ci/lowest.txt pins every dependency with a lower bound (pyproject's own and its test extra's)
+    at that bound, no more and no other: CI's third pass tests the bounds users may install."""
+    import re
+
+    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    bounds = {}
+    for req in cfg["dependencies"] + cfg["optional-dependencies"]["test"]:
+        m = re.fullmatch(r"([A-Za-z0-9_.-]+)(\[[^\]]*\])?\s*>=\s*([0-9.]+)(;.*)?", req.strip())
+        if m and not m.group(4):  # a bound for this Python (tomli's marker is for older ones)
+            bounds[m.group(1).lower()] = m.group(3)
+    pins = {}
+    for line in (ROOT / ".ci" / "lowest.txt").read_text().splitlines():
+        line = line.split("#")[0].strip()
+        if line:
+            name, version = line.split("==")
+            pins[name.lower()] = version
+    assert set(pins) == set(bounds), (set(pins) ^ set(bounds))
+    for name, low in bounds.items():
+        norm = lambda v: tuple(int(x) for x in v.split("."))  # noqa: E731
+        assert norm(pins[name]) == norm(low) + (0,) * (len(norm(pins[name])) - len(norm(low))), (name, pins[name], low)

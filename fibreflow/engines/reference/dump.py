@@ -12,7 +12,7 @@ from ... import dumps
 def frame_text(state, box: np.ndarray) -> str:
     a, b = state.ends()
     return dumps.frame_text(state.step, box, np.arange(1, state.n + 1), state.fibre, state.elem, state.x, a, b,
-                            state.v, state.prm[1], state.active)
+                            state.v, state.prm[1], (state.active > 0).astype(np.uint8))  # asleep (2) is released
 
 
 def append_frame(path: Path, state, box: np.ndarray) -> None:

@@ -6,7 +6,14 @@ Element i is the spherocylinder of radius r around the segment x_i -/+ h u_i. Ve
 3-tuples inside the loops, so nothing is allocated per pair. Modes: 0 free, 1 held still, 2 turned
 about its own axis at the parameter P_WDRIVE (rad/s). Stats, per call: 0 worst overlap / d,
 1 worst joint opening / (d/2), 2 worst joint bend (rad), 3 worst joint twist (rad), 4 elastic
-energy (J), 5 neighbour builds, 6 contacts."""
+energy (J), 5 neighbour builds, 6 contacts.
+
+Sleep: ``active`` is 0 for an element not in the simulation, 1 awake, 2 asleep (its fibre at rest:
+kept where it is, not integrated, its floor and wall contacts and joints not evaluated, its
+contacts with other sleepers skipped with their tangential history kept). A contact with an awake
+element is evaluated as ever; a force of more than P_WAKE on the sleeper, or contact points moving
+apart or together faster than P_WAKEV, flags it in ``wake``, and ``advance`` returns at the end of
+that step for the driver to wake its fibre."""
 from __future__ import annotations
 
 import math
@@ -17,7 +24,7 @@ from numba import njit, prange
 
 from ...geometry import closest_params
 from .model import (P_CB, P_CJ, P_CTOR, P_CV, P_CW, P_DT, P_FLOOR, P_G, P_GN, P_GW, P_H, P_IAX, P_ITR, P_K,
-                    P_KB, P_KJ, P_KT, P_KTOR, P_M, P_MU, P_MUW, P_R, P_SKIN, P_VR, P_WDRIVE, P_WLIM)
+                    P_KB, P_KJ, P_KT, P_KTOR, P_M, P_MU, P_MUW, P_R, P_SKIN, P_VR, P_WAKE, P_WAKEV, P_WDRIVE, P_WLIM)
 
 N_STATS = 7
 
@@ -256,15 +263,19 @@ def _near_parallel_pair(k, i, j, si, sj, c1, c2, wgt, dwds, x, u, v, w, phist, p
     return u1 + wgt * (u2 - u1) + 0.5 * prm[P_KT] * _dot(xi, xi)
 
 
-def _pair_loop_py(x, u, v, w, active, pairs, npairs, phist, prm, Fb, Tb, eb, ob):
+def _pair_loop_py(x, u, v, w, active, pairs, npairs, phist, prm, Fb, Tb, eb, ob, wake):
     """Each listed pair k (elements i < j): its contact force and torques written to rows 2k (on i)
     and 2k + 1 (on j) of Fb and Tb, its elastic energy to eb[k] and its overlap / d to ob[k] (-1.0
-    when apart, the rows then untouched). The loop's body is written out, not a call: a call with
-    this many arrays costs more than the contact itself."""
+    when apart, the rows then untouched). Two sleepers are skipped, their history kept; a sleeper
+    pushed by more than P_WAKE by an awake element is flagged in ``wake``. The loop's body is
+    written out, not a call: a call with this many arrays costs more than the contact itself."""
     for k in prange(npairs):
         i, j = pairs[k, 0], pairs[k, 1]
         if not (active[i] and active[j]):
             phist[k, 0] = phist[k, 1] = phist[k, 2] = 0.0
+            eb[k], ob[k] = 0.0, -1.0
+            continue
+        if active[i] == 2 and active[j] == 2:  # both asleep: nothing moves, the history waits
             eb[k], ob[k] = 0.0, -1.0
             continue
         r, h, d = prm[P_R], prm[P_H], 2.0 * prm[P_R]
@@ -303,6 +314,13 @@ def _pair_loop_py(x, u, v, w, active, pairs, npairs, phist, prm, Fb, Tb, eb, ob)
             e = _near_parallel_pair(k, i, j, si, sj, c1, c2, wgt, dwds, x, u, v, w, phist, prm, Fb, Tb)
             if e >= 0.0:
                 eb[k], ob[k] = e, delta / d
+                if active[i] != active[j]:  # one asleep: pushed hard, or struck, it wakes
+                    cp = _mul(_add(c1, c2), 0.5)
+                    vr = _sub(_add(_row(v, i), _cross(_row(w, i), _sub(cp, xi_))),
+                              _add(_row(v, j), _cross(_row(w, j), _sub(cp, xj_))))
+                    if (Fb[si, 0] ** 2 + Fb[si, 1] ** 2 + Fb[si, 2] ** 2 > prm[P_WAKE] ** 2
+                            or _dot(vr, vr) > prm[P_WAKEV] ** 2):
+                        wake[i if active[i] == 2 else j] = 1
                 continue
         cp = _mul(_add(c1, c2), 0.5)
         ri, rj = _sub(cp, xi_), _sub(cp, xj_)
@@ -315,6 +333,8 @@ def _pair_loop_py(x, u, v, w, active, pairs, npairs, phist, prm, Fb, Tb, eb, ob)
         _addto(Tb, si, _cross(ri, f))
         _addto(Tb, sj, _cross(rj, _mul(f, -1.0)))
         eb[k], ob[k] = e, delta / d
+        if active[i] != active[j] and (_dot(f, f) > prm[P_WAKE] ** 2 or _dot(vr, vr) > prm[P_WAKEV] ** 2):
+            wake[i if active[i] == 2 else j] = 1  # one asleep: pushed hard, or struck, it wakes
 
 
 def _wall_loop_py(x, u, v, w, act, whist, prm, F, T, ew, ow):
@@ -437,22 +457,41 @@ _omegas_par, _omegas_ser = _twins(_omegas_py)
 
 
 @njit(cache=True)
-def active_lists(active, joints):
-    """(the active elements, the joints between two active ones), each in increasing order: the
-    parallel loops share these out evenly (a pour's active elements are the first ones)."""
+def active_lists(active, joints, awake=False):
+    """(the elements in the simulation, the joints between two of them), each in increasing order:
+    the parallel loops share these out evenly (a pour's active elements are the first ones). With
+    ``awake``, only the awake ones (active 1): those integrated, with walls and joints evaluated."""
     act = np.empty(active.shape[0], np.int64)
     n = 0
     for i in range(active.shape[0]):
-        if active[i]:
+        if active[i] == 1 or (active[i] and not awake):
             act[n] = i
             n += 1
     jact = np.empty(joints.shape[0], np.int64)
     nj = 0
     for q in range(joints.shape[0]):
-        if active[joints[q, 0]] and active[joints[q, 1]]:
+        a, b = active[joints[q, 0]], active[joints[q, 1]]
+        if (a == 1 and b == 1) or (a and b and not awake):
             jact[nj] = q
             nj += 1
     return act[:n], jact[:nj]
+
+
+@njit(cache=True)
+def touching(x, u, pairs, npairs, prm):
+    """Which listed pairs are in contact now (axis segments closer than d): for the driver's sleep
+    rule at a check."""
+    r, h = prm[P_R], prm[P_H]
+    d2 = (2.0 * r) ** 2
+    out = np.zeros(npairs, np.bool_)
+    for k in range(npairs):
+        i, j = pairs[k, 0], pairs[k, 1]
+        ai, bi = _sub(_row(x, i), _mul(_row(u, i), h)), _add(_row(x, i), _mul(_row(u, i), h))
+        aj, bj = _sub(_row(x, j), _mul(_row(u, j), h)), _add(_row(x, j), _mul(_row(u, j), h))
+        s, t = closest_params(ai, bi, aj, bj)
+        dv = _sub(_add(ai, _mul(_sub(bi, ai), s)), _add(aj, _mul(_sub(bj, aj), t)))
+        out[k] = _dot(dv, dv) < d2
+    return out
 
 
 @njit(cache=True)
@@ -461,7 +500,7 @@ def _body_forces(v, w, active, mode, prm, F, T):
     mg = prm[P_M] * prm[P_G]
     cv, cw = prm[P_CV], prm[P_CW]
     for i in range(v.shape[0]):
-        if active[i]:
+        if active[i] == 1:
             F[i, 2] -= mg
             if cv > 0.0 and mode[i] == 0:
                 F[i, 0] -= cv * v[i, 0]
@@ -482,13 +521,15 @@ def compute_forces(x, u, p, v, L, w, active, mode, pairs, npairs, phist, whist, 
         _omegas_par(L, u, w, prm)
     else:
         _omegas_ser(L, u, w, prm)
-    act, jact = active_lists(active, joints)
-    _forces(x, u, p, v, L, w, active, act, jact, mode, pairs, npairs, phist, whist, joints, prm, F, T, stats, par)
+    act, jact = active_lists(active, joints, True)
+    wake = np.zeros(active.shape[0], np.uint8)
+    _forces(x, u, p, v, L, w, active, act, jact, mode, pairs, npairs, phist, whist, joints, prm, F, T, stats, par,
+            wake)
 
 
 @njit(cache=True)
 def _forces(x, u, p, v, L, w, active, act, jact, mode, pairs, npairs, phist, whist, joints, prm, F, T, stats,
-            par):
+            par, wake):
     """compute_forces at known angular velocities w. Contacts, walls and joints are computed (in
     parallel with ``par``) each into its own rows; the sums onto elements, and of the energy, are
     then made in one fixed order (pairs in list order, then each element's walls, then joints,
@@ -506,9 +547,9 @@ def _forces(x, u, p, v, L, w, active, act, jact, mode, pairs, npairs, phist, whi
     eb = np.empty(npairs)
     ob = np.empty(npairs)
     if par:
-        _pair_loop_par(x, u, v, w, active, pairs, npairs, phist, prm, Fb, Tb, eb, ob)
+        _pair_loop_par(x, u, v, w, active, pairs, npairs, phist, prm, Fb, Tb, eb, ob, wake)
     else:
-        _pair_loop_ser(x, u, v, w, active, pairs, npairs, phist, prm, Fb, Tb, eb, ob)
+        _pair_loop_ser(x, u, v, w, active, pairs, npairs, phist, prm, Fb, Tb, eb, ob, wake)
     # the sums written out here and for the joints: a helper taking four arrays per contact costs
     # more than the sum (see _pair_loop_py)
     for k in range(npairs):
@@ -833,17 +874,22 @@ def _rebuild(x, u, active, fibre, pairs, npairs, phist, xb, ub, prm, stats, par)
 
 @njit(cache=True)
 def advance(nsteps, x, u, p, v, L, w, F, T, active, mode, fibre, joints, pairs, npairs, phist, whist,
-            xb, ub, prm, stats, rebuild, par=False):
-    """nsteps of kick-drift-kick. F and T hold the forces of the current state on entry and on
+            xb, ub, prm, stats, rebuild, par, wake):
+    """Up to nsteps of kick-drift-kick. F and T hold the forces of the current state on entry and on
     return. The neighbour list is rebuilt when an end point may have moved half the skin (and at
-    once if ``rebuild``). With ``par`` the loops run on numba's threads (the same result to the
-    bit). Returns (pairs, npairs, phist)."""
+    once if ``rebuild`` is 2; the forces alone are computed again if it is 1). With ``par`` the
+    loops run on numba's threads (the same result to the bit). Returns at the end of the first step
+    that flags a sleeping element in ``wake`` (zeroed on entry), for the driver to wake its fibre.
+    Returns (pairs, npairs, phist, steps done)."""
     half = 0.5 * prm[P_DT]
     skin = prm[P_SKIN]
-    act, jact = active_lists(active, joints)  # fixed within a call: only the driver releases elements
-    if rebuild:
+    act, jact = active_lists(active, joints, True)  # fixed within a call: the driver releases and wakes
+    wake[:] = 0
+    if rebuild == 2:
         pairs, npairs, phist = _rebuild(x, u, active, fibre, pairs, npairs, phist, xb, ub, prm, stats, par)
+    if rebuild > 0:
         compute_forces(x, u, p, v, L, w, active, mode, pairs, npairs, phist, whist, joints, prm, F, T, stats, par)
+    done = 0
     for _ in range(nsteps):
         if par:
             moved = _kick_drift_par(x, u, p, v, L, w, F, T, xb, ub, act, mode, prm, half)
@@ -852,10 +898,13 @@ def advance(nsteps, x, u, p, v, L, w, F, T, active, mode, fibre, joints, pairs, 
         if moved > 0.5 * skin:
             pairs, npairs, phist = _rebuild(x, u, active, fibre, pairs, npairs, phist, xb, ub, prm, stats, par)
         _forces(x, u, p, v, L, w, active, act, jact, mode, pairs, npairs, phist, whist, joints, prm, F, T, stats,
-                par)
+                par, wake)
         if par:
             _kick_limit_par(v, L, u, F, T, act, mode, prm, half)
         else:
             _kick_limit_ser(v, L, u, F, T, act, mode, prm, half)
+        done += 1
+        if (prm[P_WAKE] > 0.0 or prm[P_WAKEV] > 0.0) and wake.any():
+            break
     _omegas_ser(L, u, w, prm)  # angular velocities of the state returned (end of the last step)
-    return pairs, npairs, phist
+    return pairs, npairs, phist, done

@@ -14,8 +14,10 @@ from ...scene import Scene
 
 # indices into the float parameter vector the kernels take
 (P_DT, P_R, P_H, P_M, P_IAX, P_ITR, P_K, P_KT, P_GN, P_GW, P_MU, P_MUW, P_VR, P_FLOOR, P_G,
- P_KJ, P_CJ, P_KB, P_CB, P_KTOR, P_CTOR, P_WLIM, P_CV, P_CW, P_SKIN, P_WDRIVE) = range(26)
-N_PARAMS = 26
+ P_KJ, P_CJ, P_KB, P_CB, P_KTOR, P_CTOR, P_WLIM, P_CV, P_CW, P_SKIN, P_WDRIVE, P_WAKE, P_WAKEV) = range(28)
+N_PARAMS = 28
+# P_WAKE, P_WAKEV: the contact force (N) and the contact points' relative speed (m/s) from an awake
+# element above which a sleeping one wakes; 0, 0: no fibre sleeps
 
 
 @dataclass

@@ -19,7 +19,8 @@ from ...plan.pour import feed_plan, layer_fibres, omega_limit_text, pour_plan
 from ...plan.rules import add_wall_time
 from ...scene import Scene
 from . import dump
-from .model import P_WLIM, choose_timestep, params, ref_model
+from . import kernels as kn
+from .model import P_WAKE, P_WAKEV, P_WLIM, choose_timestep, params, ref_model
 from .state import State, fibre_elements
 
 
@@ -62,6 +63,11 @@ def initial_state(scene: Scene):
         lo, hi = layer["fibres"][0] * ne, layer["fibres"][1] * ne  # element index range [lo, hi)
         layer.update(elements=[int(lo), int(hi)], zmin=float(min(a[lo:hi, 2].min(), b[lo:hi, 2].min())))
     plan = pour_plan(scene, spec, dt)
+    if run["sleep"]:  # docs/reference.md, "Sleeping fibres"
+        plan["sleep"] = {"speed": run["sleep_speed"], "hold_time": run["sleep_hold_time"],
+                         "wake_force": run["sleep_wake_force"] * m.body.mass * mech.G_ACCEL}
+        state.prm[P_WAKE] = plan["sleep"]["wake_force"]
+        state.prm[P_WAKEV] = 2.0 * run["sleep_speed"]  # struck: contact points moving twice as fast as a quiet fibre's
     plan.update({
         "layers": layers, "feed": feed,
         "warn_bend": math.radians(run["warn_joint_bend_deg"]), "warn_twist": math.radians(run["warn_joint_twist_deg"]),
@@ -81,6 +87,31 @@ def _speeds(state: State) -> tuple[float, float]:
     # the fastest point of an element is at most |v| + |w| h (its end)
     vmax = float((np.linalg.norm(state.v, axis=1) + np.linalg.norm(w, axis=1) * h)[a].max()) if a.any() else 0.0
     return ke, vmax
+
+
+def fall_asleep(state: State, n_elem: int, rule: dict, elapsed: float) -> int:
+    """run.sleep at a check, ``elapsed`` s after the last: an awake fibre is quiet while its fastest
+    point is slower than rule["speed"]; one that is quiet and touches no awake fibre that is not has
+    its quiet time grow by ``elapsed`` (else it starts again from 0); once that reaches
+    rule["hold_time"] it sleeps. Returns the fibres put to sleep."""
+    nf = state.n // n_elem
+    on = state.active.reshape(nf, n_elem)
+    awake = (on == 1).all(axis=1)
+    fast = (np.linalg.norm(state.v, axis=1) + np.linalg.norm(state.omega(), axis=1) * state.prm[2])
+    quiet = awake & (fast.reshape(nf, n_elem).max(axis=1) < rule["speed"])
+    restless = awake & ~quiet
+    touch = kn.touching(state.x, state.u, state.pairs, state.npairs, state.prm)
+    fi = state.fibre[state.pairs[:state.npairs, 0][touch]] - 1
+    fj = state.fibre[state.pairs[:state.npairs, 1][touch]] - 1
+    unsettled = np.zeros(nf, bool)
+    unsettled[fi[restless[fj]]] = True
+    unsettled[fj[restless[fi]]] = True
+    ok = quiet & ~unsettled
+    held = np.where(ok, state.quiet.reshape(nf, n_elem)[:, 0] + elapsed, 0.0)
+    state.quiet[:] = np.repeat(held, n_elem)
+    fall = np.flatnonzero(ok & (held >= rule["hold_time"] - 1e-12))
+    state.sleep_fibres(fall + 1)
+    return len(fall)
 
 
 def _fibre_motion(state: State, n_elem: int) -> tuple[np.ndarray, np.ndarray]:
@@ -221,6 +252,8 @@ def drive(state: State, model, plan: dict, out: Path, v_release: np.ndarray, res
         if mon.settled(n, ke, vmax, filling):
             status, reason = "settled", ""
             break
+        if plan.get("sleep"):
+            fall_asleep(state, ne, plan["sleep"], n * plan["timestep"])
         if mon.checkpoint_due(state.step):
             ck = mon.checkpoint("restart", ".npz", state.step)
             with parts("checkpoints"):
@@ -235,6 +268,8 @@ def drive(state: State, model, plan: dict, out: Path, v_release: np.ndarray, res
     write_impacts(out / rd.IMPACTS, imp)
     res = mon.result(status, reason, state.step)
     res.update(imp.summary())
+    if plan.get("sleep"):
+        res.update(sleep_share=round(state.slept / state.live, 4) if state.live else 0.0, wakes=int(state.wakes))
     res["wall_parts_s"] = parts.rounded()
     res.update(stepper.summary())
     res.update(max_joint_bend_deg=math.degrees(ex["worst_bend"]), max_joint_twist_deg=math.degrees(ex["worst_twist"]))

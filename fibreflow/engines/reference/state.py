@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from . import kernels as kn
-from .model import P_H, P_IAX, P_ITR, P_M, RefModel
+from .model import N_PARAMS, P_H, P_IAX, P_ITR, P_M, RefModel
 
 
 @dataclass
@@ -21,7 +21,7 @@ class State:
     L: np.ndarray  # (N, 3) angular momenta about the centre, space frame, kg m^2/s
     fibre: np.ndarray  # (N,) fibre id (1-based)
     elem: np.ndarray  # (N,) element index in the fibre (1-based)
-    active: np.ndarray  # (N,) uint8: 1 once released (in contact, integrated)
+    active: np.ndarray  # (N,) uint8: 1 once released (in contact, integrated), 2 asleep (run.sleep), 0 not yet
     mode: np.ndarray  # (N,) int8: 0 free, 1 held, 2 turned about its axis
     joints: np.ndarray  # (J, 2) element indices joined (end b of the first to end a of the second)
     prm: np.ndarray  # kernel parameters (model.params)
@@ -36,8 +36,12 @@ class State:
     xb: np.ndarray | None = None
     ub: np.ndarray | None = None
     stats: np.ndarray | None = None
-    stale: bool = True  # the neighbour list and forces must be rebuilt before the next step
+    stale: int = 2  # before the next step: 2 rebuild the neighbour list and forces, 1 the forces, 0 nothing
     impact: np.ndarray | None = None  # (fibres, k) a pour's impact record (plan.impact), kept in checkpoints
+    quiet: np.ndarray | None = None  # (N,) run.sleep: how long each element's fibre has been quiet, s
+    slept: int = 0  # run.sleep: element-steps spent asleep
+    live: int = 0  # element-steps of elements in the simulation (awake or asleep)
+    wakes: int = 0  # run.sleep: fibres woken
 
     def __post_init__(self):
         n = len(self.x)
@@ -53,6 +57,12 @@ class State:
             self.stats = np.zeros(kn.N_STATS)
         if self.impact is None:  # none yet (or a checkpoint from before the record): the driver starts one
             self.impact = np.zeros((0, 0))
+        if self.quiet is None:
+            self.quiet = np.zeros(n)
+        self.prm = np.asarray(self.prm, float)
+        if len(self.prm) < N_PARAMS:  # a checkpoint from before a parameter existed: it is off (0)
+            self.prm = np.concatenate([self.prm, np.zeros(N_PARAMS - len(self.prm))])
+        self.wake = np.zeros(n, np.uint8)  # the kernels' flags of sleepers to wake (scratch, not saved)
         self.active = np.ascontiguousarray(self.active, np.uint8)
         self.mode = np.ascontiguousarray(self.mode, np.int8)
         self.joints = np.ascontiguousarray(np.asarray(self.joints, np.int64).reshape(-1, 2))
@@ -64,17 +74,47 @@ class State:
 
     def run(self, nsteps: int, par: bool = False) -> None:
         """nsteps of the integrator; stats[0:4] keep the worst values since the last reset. With
-        ``par`` on numba's threads (numba.set_num_threads), the same to the bit (threads.py)."""
-        self.pairs, self.npairs, self.phist = kn.advance(
-            int(nsteps), self.x, self.u, self.p, self.v, self.L, self.w, self.F, self.T, self.active, self.mode,
-            self.fibre, self.joints, self.pairs, self.npairs, self.phist, self.whist, self.xb, self.ub,
-            self.prm, self.stats, self.stale, bool(par))
-        self.stale = False
-        self.step += int(nsteps)
+        ``par`` on numba's threads (numba.set_num_threads), the same to the bit (threads.py). A
+        sleeping fibre pushed awake (kernels.py, "Sleep") is woken at the end of that step and the
+        steps go on with it."""
+        left = int(nsteps)
+        first = True
+        while left > 0 or first:  # run(0): the forces of the state as it is (after a change, rebuilt)
+            first = False
+            asleep, live = int(np.count_nonzero(self.active == 2)), int(np.count_nonzero(self.active))
+            self.pairs, self.npairs, self.phist, done = kn.advance(
+                left, self.x, self.u, self.p, self.v, self.L, self.w, self.F, self.T, self.active, self.mode,
+                self.fibre, self.joints, self.pairs, self.npairs, self.phist, self.whist, self.xb, self.ub,
+                self.prm, self.stats, int(self.stale), bool(par), self.wake)
+            self.stale = 0
+            self.step += int(done)
+            left -= int(done)
+            self.slept += asleep * int(done)
+            self.live += live * int(done)
+            if self.wake.any():
+                self.wake_fibres(np.unique(self.fibre[self.wake > 0]))
+
+    def wake_fibres(self, fibres) -> None:
+        """Wake these fibres (ids): every element of each is integrated again from the next step,
+        at rest where it slept; the forces on them are computed again first."""
+        on = np.isin(self.fibre, fibres) & (self.active == 2)
+        if on.any():
+            self.active[on] = 1
+            self.quiet[on] = 0.0
+            self.wakes += len(np.unique(self.fibre[on]))
+            self.stale = max(int(self.stale), 1)
+
+    def sleep_fibres(self, fibres) -> None:
+        """Put these fibres (ids) to sleep: their elements stop where they are, at rest."""
+        on = np.isin(self.fibre, fibres) & (self.active == 1)
+        self.active[on] = 2
+        self.v[on] = 0.0
+        self.L[on] = 0.0
+        self.w[on] = 0.0
 
     def refresh(self) -> None:
         """After a change made from outside (release, mode, velocities): rebuild at the next run."""
-        self.stale = True
+        self.stale = 2
 
     # ---------------------------------------------------------------- derived quantities
     def omega(self) -> np.ndarray:
@@ -109,7 +149,7 @@ class State:
     def save(self, path: Path, extra: dict | None = None) -> None:
         """All arrays (and ``extra`` counters) to an .npz, written to a temporary name and renamed."""
         path = Path(path)
-        data = {f.name: getattr(self, f.name) for f in fields(self)}
+        data = {f.name: getattr(self, f.name) for f in fields(self)}  # wake: scratch, not a field
         data = {k: np.asarray(v) for k, v in data.items()}
         tmp = path.with_name(f".{path.name}.tmp")
         with open(tmp, "wb") as fh:
@@ -122,9 +162,10 @@ class State:
     def load(cls, path: Path) -> "State":
         with np.load(path) as z:
             kw = {k: z[k] for k in z.files}
-        for k in ("step", "npairs"):
-            kw[k] = int(kw[k])
-        kw["stale"] = bool(kw["stale"])
+        for k in ("step", "npairs", "slept", "live", "wakes"):
+            if k in kw:
+                kw[k] = int(kw[k])
+        kw["stale"] = 2 if kw["stale"].dtype == bool and bool(kw["stale"]) else int(kw["stale"])  # bool before sleep
         return cls(**kw)
 
 

@@ -51,7 +51,7 @@ class ThreadChoice:
         return self.current
 
     def run(self, state, nsteps: int) -> None:
-        size = int(state.active.sum())
+        size = int(state.active.astype(bool).sum())
         par = self._mode(size)
         t0 = time.perf_counter()
         state.run(nsteps, par=par)

@@ -1,0 +1,134 @@
+"""Sleeping fibres on the reference engine (run.sleep; kernels.py "Sleep", docs/reference.md
+"Sleeping fibres"): a sleeper is held exactly where it is until pushed or struck awake; the
+mechanism leaves a pour where nothing sleeps the same to the bit; a pour with sleepers is the same
+on one thread and two and resumes bit for bit; it is refused where it does not exist."""
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from fibreflow.engines.reference.model import P_WAKE, P_WAKEV, params, ref_model
+from fibreflow.engines.reference.state import State, fibre_elements
+from fibreflow.run import run_scene
+from fibreflow.scene import SceneError, resolve
+
+
+def _pour(name, count=40, **run):
+    return {"name": name, "scene": "pour", "engine": "reference", "seed": 4,
+            "fibre": {"model": "flexible", "aspect_ratio": 10.0, "n_elem": 3},
+            "vessel": {"diameter": 0.21, "height": 1.0}, "pour": {"count": count},
+            "run": {"max_time": 3.0, "omega_limit_fill": 4 * math.pi, "omega_limit_settle": 4 * math.pi,
+                    "checkpoint_interval": 0.05, "dump_interval": 0.1, **run}}
+
+
+# loose enough that fibres of a small pour do sleep (and are woken) within its 3 s
+SLEEPY = {"sleep": True, "sleep_speed": 0.05, "sleep_hold_time": 0.02}
+
+
+def _two_fibres(wake: bool):
+    """A fibre lying asleep on the floor and a second one falling crosswise onto its middle."""
+    sc = resolve({"name": "s", "scene": "pour", "engine": "reference", "fibre": {"aspect_ratio": 10.0, "n_elem": 3},
+                  "vessel": {"diameter": 0.3, "height": 1.0}, "pour": {"count": 2}})
+    m = ref_model(sc)
+    L = 3 * m.L_e
+    starts = np.array([[-L / 2, 0.0, m.r], [0.0, -L / 2, m.r + 1.2 * m.d]])  # 2 mm apart
+    axes = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    el = fibre_elements(m, starts, axes, np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -0.5]]))
+    n = len(el["x"])
+    st = State(active=np.ones(n), mode=np.zeros(n), prm=params(m, sc, 2e-6, vessel_radius=0.15, floor=True,
+                                                                gravity=9.81), **el)
+    st.prm[P_WAKE], st.prm[P_WAKEV] = (5 * m.body.mass * 9.81, 0.01) if wake else (1e30, 1e30)
+    st.sleep_fibres([1])
+    return st
+
+
+def test_a_sleeper_is_held_exactly_until_something_strikes_it_awake():
+    held = _two_fibres(wake=False)
+    x0 = held.x[:3].copy()
+    held.run(10000)  # 20 ms: the falling fibre lands on the sleeper (4 ms) and bounces off it
+    assert np.array_equal(held.x[:3], x0) and np.all(held.active[:3] == 2) and held.wakes == 0
+    assert held.v[3:, 2].max() > 0.0, "the falling fibre has not come back up off the sleeper"
+    woken = _two_fibres(wake=True)
+    woken.run(10000)
+    assert np.all(woken.active == 1) and woken.wakes == 1
+    assert np.abs(woken.x[:3] - x0).max() > 1e-7, "the struck fibre did not move once woken"
+    assert 0 < woken.slept < 3 * 10000 and woken.live == 6 * 10000  # 3 elements asleep until the strike
+
+
+def test_a_pour_where_nothing_sleeps_is_the_pour_without_sleep_to_the_bit(tmp_path):
+    off = run_scene(resolve(_pour("off")), tmp_path / "off")
+    # sleep on, but a speed no fibre is ever slower than: every sleep path runs, nothing sleeps
+    on = run_scene(resolve(_pour("on", sleep=True, sleep_speed=1e-12)), tmp_path / "on")
+    assert on["sleep_share"] == 0.0 and on["wakes"] == 0 and on["steps"] == off["steps"]
+    assert (tmp_path / "on" / "final.dump").read_text() == (tmp_path / "off" / "final.dump").read_text()
+
+
+def test_a_sleeping_pour_is_the_same_on_one_thread_and_two(tmp_path):
+    one = run_scene(resolve(_pour("one", **SLEEPY)), tmp_path / "one", ranks=1)
+    two = run_scene(resolve(_pour("one", **SLEEPY)), tmp_path / "two", ranks=2)
+    assert one["sleep_share"] > 0.05 and one["wakes"] > 0, (one["sleep_share"], one["wakes"])
+    assert (one["steps"], one["sleep_share"], one["wakes"]) == (two["steps"], two["sleep_share"], two["wakes"])
+    assert (tmp_path / "one" / "final.dump").read_text() == (tmp_path / "two" / "final.dump").read_text()
+
+
+def test_a_killed_sleeping_pour_resumes_to_the_same_end(tmp_path):
+    raw = _pour("resume", **SLEEPY)
+    whole = run_scene(resolve(raw), tmp_path / "whole")
+    out = tmp_path / "killed"
+    scene_file = tmp_path / "resume.toml"
+    scene_file.write_text(resolve(raw).to_toml())
+    proc = subprocess.Popen([sys.executable, "-m", "fibreflow.cli", "run", str(scene_file), "--out", str(out)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline and not (out / "checkpoint.json").exists():
+        time.sleep(0.05)
+    time.sleep(1.0)  # past the first sleepers
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (out / "summary.json").exists(), "the run finished before it could be killed"
+    s = run_scene(resolve(raw), out)
+    assert s["sittings"] == 2 and s["status"] == whole["status"] and s["steps"] == whole["steps"]
+    assert (s["sleep_share"], s["wakes"]) == (whole["sleep_share"], whole["wakes"])
+    assert (out / "final.dump").read_text() == (tmp_path / "whole" / "final.dump").read_text()
+
+
+@pytest.mark.parametrize("raw,where", [
+    ({"name": "x", "scene": "pour", "engine": "lammps", "run": {"sleep": True}}, "pour on lammps"),
+    ({"name": "x", "scene": "bend", "engine": "reference", "run": {"sleep": True}}, "bend on reference"),
+])
+def test_sleep_is_refused_where_fibres_cannot_sleep(raw, where):
+    with pytest.raises(SceneError, match=f"run.sleep = true: fibres sleep only in a pour on the reference engine "
+                                         f"\\(here: {where}\\); allowed here: false"):
+        resolve(raw)
+
+
+def test_a_run_written_before_keys_added_since_is_the_same_run(tmp_path):
+    """A run directory whose records lack keys fibreflow has added since (here the sleep keys, at
+    their defaults) is this scene's: a finished run is not run again, and its records take the
+    scene as written now; a run that differs in a key it had is still refused."""
+    from fibreflow.errors import RunFileError
+
+    sc = resolve(_pour("old", count=6, max_time=0.3, allow_partial_fill=True))
+    first = run_scene(sc, tmp_path / "r")
+    new_keys = [k for k in sc.to_dict()["run"] if k.startswith("sleep")]
+    assert new_keys
+    for name in ("run.json", "summary.json"):
+        rec = json.loads((tmp_path / "r" / name).read_text())
+        scene = rec["scene"] if name == "run.json" else rec["resolved_scene"]
+        for k in new_keys:
+            scene["run"].pop(k)
+        if name == "run.json":
+            rec["scene_sha256"] = "0" * 16
+        (tmp_path / "r" / name).write_text(json.dumps(rec))
+    again = run_scene(sc, tmp_path / "r")
+    assert again.get("_skipped") and again["steps"] == first["steps"]
+    assert json.loads((tmp_path / "r" / "run.json").read_text())["scene"] == sc.to_dict()
+    other = resolve(_pour("old", count=6, max_time=0.4, allow_partial_fill=True))
+    with pytest.raises(RunFileError, match="holds a run of another scene"):
+        run_scene(other, tmp_path / "r")
