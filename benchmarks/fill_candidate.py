@@ -118,7 +118,7 @@ def report(d: Path, tables: Path, extra: Path | None) -> str:
              f"|candidate − paper| ≤ {TOLERANCE} or twice its half-width.", "",
              "| cell | paper | default stream | candidate | seeds | − paper | within | S default | S candidate | within 30° |",
              "|---|---|---|---|---|---|---|---|---|---|"]
-    within = 0
+    within = within_band = 0
     measured = 0
     s_of: dict = {}
     flat_rigid = []
@@ -136,18 +136,21 @@ def report(d: Path, tables: Path, extra: Path | None) -> str:
         s2, _ = mean_ci([g["s2"] for g in got])
         share, _ = mean_ci([g["share_within_30_deg"] for g in got])
         dev = vf - pp[cell]
-        ok = abs(dev) <= TOLERANCE or (math.isfinite(h) and abs(dev) <= 2 * h)
+        close = abs(dev) <= TOLERANCE
+        ok = close or (math.isfinite(h) and abs(dev) <= 2 * h)
         within += ok
+        within_band += close
         s_of[cell] = s2
         if m == "rigid":
             flat_rigid.append((lam, s2, share))
         hs = f" ± {h:.3f}" if math.isfinite(h) else ""
         lines.append(f"| {name} | {pp[cell]:.3f} | {base['vf_sensor']:.3f} ± {base['vf_sensor_ci95']:.3f} | "
-                     f"{vf:.3f}{hs} | {len(got)} | {dev:+.3f} | {'yes' if ok else 'no'} | {base['s2']:.2f} | "
+                     f"{vf:.3f}{hs} | {len(got)} | {dev:+.3f} | {'yes' if close else ('by its interval' if ok else 'no')} | {base['s2']:.2f} | "
                      f"{s2:.2f} | {share:.2f} |")
     lines += ["", f"**{within} of the {measured} cells measured are within** (the issue asks for at least 10 of 12; "
-              f"{12 - measured} not run yet). The default stream's own: "
-              f"{sum(abs(df[c]['vf_sensor'] - pp[c]) <= TOLERANCE for c in CELLS)} of 12.", ""]
+              f"{12 - measured} not run yet); **{within_band} within {TOLERANCE}** of the paper, the rest only by "
+              "their interval, which with 2 or 3 seeds is wide (t = 12.7 or 4.3). The default stream's own: "
+              f"{sum(abs(df[c]['vf_sensor'] - pp[c]) <= TOLERANCE for c in CELLS)} of 12 within {TOLERANCE}.", ""]
     for lam in (10, 20, 30):
         if ("rigid", lam) in s_of:
             flex = [f"{m} {s_of[(m, lam)] - s_of[('rigid', lam)]:+.2f}" for m in ("n3", "n5") if (m, lam) in s_of]

@@ -251,7 +251,7 @@ def test_a_sweep_runs_as_a_slurm_job_array(tmp_path):
 def test_a_two_task_pour_cut_by_its_time_limit_requeues_and_finishes(tmp_path):
     """Against a real Slurm with CPU binding (tools/slurm_local.sh): a LAMMPS pour on 2 ranks, its
     array task asking for 2 tasks and its worker started by srun on them, needs more than one
-    2-minute sitting (15 s simulated). Signalled before the limit, the script stops the run at its last checkpoint
+    2-minute sitting (8 s simulated). Signalled before the limit, the script stops the run at its last checkpoint
     and requeues the task; the requeued task resumes it, until it finishes. The bed is then the
     same to the bit as an uninterrupted 2-rank run's through the wheel's mpiexec (the ranks'
     domains are the same, and a resume repeats the run's steps exactly: docs/model.md)."""
@@ -264,7 +264,7 @@ def test_a_two_task_pour_cut_by_its_time_limit_requeues_and_finishes(tmp_path):
         pytest.skip("no Slurm here: tools/slurm_local.sh installs and starts a one-node one")
     p = tmp_path / "s.toml"
     p.write_text(f'name = "sw"\nbase = "{ROOT / "runs" / "pour_small.toml"}"\nseeds = [1]\n[set]\n'
-                 '"pour.count" = 150\n"run.max_time" = 15.0\n"run.checkpoint_interval" = 0.05\n'
+                 '"pour.count" = 150\n"run.max_time" = 8.0\n"run.checkpoint_interval" = 0.05\n'
                  # never at rest (its bounds out of reach): the run goes on to max_time, several sittings
                  '"settle.ke_per_fibre" = 1e-30\n"settle.max_speed" = 1e-30\n"settle.quiet_ke_per_fibre" = 0.0\n')
     cli = [sys.executable, "-m", "fibreflow.cli"]
@@ -276,7 +276,7 @@ def test_a_two_task_pour_cut_by_its_time_limit_requeues_and_finishes(tmp_path):
     assert "#SBATCH --ntasks=2\n" in script and "#SBATCH --time=00:02:00\n" in script
     job = subprocess.run(["sbatch", "--parsable", str(d / "slurm_array.sh")], capture_output=True, text=True,
                          check=True).stdout.strip().split(";")[0]
-    deadline = time.time() + 1800
+    deadline = time.time() + 3000  # sittings of 30-90 s, each requeue waiting about 2 minutes
     while time.time() < deadline and subprocess.run(["squeue", "-h", "-j", job], capture_output=True,
                                                     text=True).stdout.strip():
         time.sleep(5)

@@ -2,6 +2,7 @@
 and the headline numbers into summary.json."""
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import warnings
@@ -35,6 +36,18 @@ def universe(path: Path, dt: float, n_atoms: int | None = None):
         warnings.simplefilter("ignore")
         return mda.Universe(str(path), topology_format=FibreDumpParser, format=FibreDumpReader,
                             additional_columns=extra, dt=dt, frames=frames)
+
+
+@contextlib.contextmanager
+def _os_errors_of_hdf5():
+    """A system error inside HDF5 as the OSError it is: some HDF5 releases (1.14) report a write
+    that failed when the file is closed (a full disk) as a RuntimeError carrying the errno."""
+    try:
+        yield
+    except RuntimeError as e:
+        if "errno =" in str(e):
+            raise OSError(str(e)) from None
+        raise
 
 
 def final_bed_height(rundir: Path) -> float:
@@ -105,7 +118,7 @@ def analyse(rundir: Path, every_frame: bool = True, workers: int = 1) -> dict:
     import h5py
 
     tmp = rundir / (RESULTS + ".tmp")
-    with h5py.File(tmp, "w") as h5:
+    with _os_errors_of_hdf5(), h5py.File(tmp, "w") as h5:
         from ..provenance import commit
 
         made_by = summary.get("versions", {})
