@@ -79,13 +79,19 @@ def runs(results: Path, study: str, case: str, engine: str = "reference") -> lis
         return []
     with open(path) as fh:
         rows = [r for r in csv.DictReader(fh) if r["case"] == case and r["engine"] == engine]
-    return [{k: float(r[k]) for k in MEASURES} for r in rows if r.get("status") == "settled" and r.get("vf_sensor")]
+    return [{"seed": int(r["seed"]), **{k: float(r[k]) for k in MEASURES}} for r in rows
+            if r.get("status") == "settled" and r.get("vf_sensor")]
 
 
 def pooled(results: Path, sources) -> list[dict]:
-    out = []
+    """The runs of several studies' cases of one scene, each seed once (the first source's: the
+    candidate sweep's seed 1 and fill_energy's "every 10 L" seed 1 are the same run)."""
+    out, seen = [], set()
     for study, case in sources:
-        out += runs(results, study, case)
+        for r in runs(results, study, case):
+            if r["seed"] not in seen:
+                seen.add(r["seed"])
+                out.append(r)
     return out
 
 

@@ -193,3 +193,18 @@ def test_a_killed_two_rank_worker_leaves_no_shared_memory_behind(tmp_path):
     time.sleep(0.5)
     left = set(shm.glob("mpich_shm_*")) - before
     assert not left, f"left in /dev/shm: {sorted(map(str, left))}"
+
+
+def test_a_site_lammps_that_cannot_load_is_refused_before_anything_is_written(tmp_path):
+    """FIBREFLOW_LAMMPS=site where no site build is on the library path (the PyPI wheel's lammps
+    module alone, without its libmpi preloaded): one line naming the variable and what to do, exit
+    2, no run directory (in a fresh process: this one has MPI loaded already)."""
+    env = {k: v for k, v in os.environ.items() if k not in ("LD_LIBRARY_PATH", launch.LAUNCHER_ENV)}
+    env[launch.LAMMPS_ENV] = "site"
+    scene = tmp_path / "s.toml"
+    scene.write_text(pour_scene(count=4).to_toml())
+    r = subprocess.run([sys.executable, "-m", "fibreflow", "run", str(scene), "--out", str(tmp_path / "run")],
+                       env=env, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert f"{launch.LAMMPS_ENV}=site: the lammps module cannot be loaded" in r.stderr
+    assert not (tmp_path / "run").exists()

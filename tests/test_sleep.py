@@ -78,22 +78,30 @@ def test_a_sleeping_pour_is_the_same_on_one_thread_and_two(tmp_path):
 
 
 def test_a_killed_sleeping_pour_resumes_to_the_same_end(tmp_path):
-    raw = _pour("resume", **SLEEPY)
+    # at rest by the settle rule only once every fibre sleeps (its kinetic energy then exactly 0):
+    # a long run, so the kill finds it running
+    raw = {**_pour("resume", **SLEEPY), "settle": {"ke_per_fibre": 1e-30, "max_speed": 1e-30, "quiet_ke_per_fibre": 0.0}}
     whole = run_scene(resolve(raw), tmp_path / "whole")
     out = tmp_path / "killed"
     scene_file = tmp_path / "resume.toml"
     scene_file.write_text(resolve(raw).to_toml())
     proc = subprocess.Popen([sys.executable, "-m", "fibreflow.cli", "run", str(scene_file), "--out", str(out)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.time() + 120
-    while time.time() < deadline and not (out / "checkpoint.json").exists():
+    half = whole["steps"] // 2  # killed past its middle, with fibres asleep in the checkpoint
+    deadline = time.time() + 300
+    while time.time() < deadline and proc.poll() is None:
+        try:
+            if json.loads((out / "checkpoint.json").read_text())["step"] >= half:
+                break
+        except (OSError, ValueError, KeyError):  # not there yet, or being rotated
+            pass
         time.sleep(0.05)
-    time.sleep(1.0)  # past the first sleepers
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     assert not (out / "summary.json").exists(), "the run finished before it could be killed"
     s = run_scene(resolve(raw), out)
-    assert s["sittings"] == 2 and s["status"] == whole["status"] and s["steps"] == whole["steps"]
+    assert s["sittings"] == 2 and s["resumed_from_step"] >= half and s["status"] == whole["status"]
+    assert s["steps"] == whole["steps"]
     assert (s["sleep_share"], s["wakes"]) == (whole["sleep_share"], whole["wakes"])
     assert (out / "final.dump").read_text() == (tmp_path / "whole" / "final.dump").read_text()
 

@@ -158,7 +158,8 @@ def test_fill_energy_reports_each_fill_with_its_seeds_interval_or_the_borrowed_s
 def test_flexible_gap_gives_each_levers_change_its_interval_and_share_of_the_gap(tmp_path):
     """Hand-made kept studies: the base case's default stream (5 seeds) with a lever of 3 seeds gets
     Welch's interval and its share of the gap to the paper; a one-seed lever the default seeds'
-    scatter, marked; a lever not kept yet says so; flexible minus rigid S at the same fill."""
+    scatter, marked; a lever not kept yet says so; a seed in two studies counts once; flexible minus
+    rigid S at the same fill."""
     sys.path.insert(0, str(ROOT / "benchmarks"))
     try:
         import flexible_gap as fg
@@ -179,7 +180,7 @@ def test_flexible_gap_gives_each_levers_change_its_interval_and_share_of_the_gap
     kept("table1_rigid", [(fg.DEFAULT["rigid"][1][0], i + 1, v - 0.08, -0.35) for i, v in enumerate(base)])
     kept("fill_energy", [("flex every 3 L", 1, 0.320, -0.41), ("rigid every 3 L", 1, 0.230, -0.30)])
     kept("fill_energy", [("flex every 10 L", 1, 0.340, -0.42)])
-    kept("fill_candidate", [("n3 l20", 2, 0.344, -0.42), ("n3 l20", 3, 0.348, -0.42)])
+    kept("fill_candidate", [("n3 l20", 1, 0.340, -0.42), ("n3 l20", 2, 0.344, -0.42), ("n3 l20", 3, 0.348, -0.42)])
     kept("joint_stiffness", [("l20_n3_E1", 1, 0.284, -0.39), ("l20_n3_E1", 2, 0.286, -0.39)])
     text = fg.report(tmp_path)
     rows = [[c.strip() for c in line.strip("|").split("|")] for line in text.splitlines() if line.startswith("|")]

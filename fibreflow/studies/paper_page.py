@@ -127,7 +127,48 @@ def page(results: Path) -> tuple[str, list[dict]]:
     for name, cases in studies.items():
         lines += [f"### {name} (`runs/results/{name}/`)", ""] + (trends(cases) or ["- none of the paper's trends is "
                                                                                 "tested by these cases"]) + [""]
+    lines += variant_lines(results)
     return "\n".join(lines).rstrip() + "\n", points
+
+
+# fills and settings the paper leaves open, run on Table 4's cells: name -> what it sets
+VARIANTS = {"fill_candidate": "fibres in every direction let go 2 m above the bed under them (about 6.3 m/s at "
+                              "impact, as from the paper's tall column), the contact stiffness x20 to hold the "
+                              "overlap below 0.1 d, the automatic step (`runs/sweeps/fill_candidate.toml`, "
+                              "`runs/results/fill_candidate.md`)"}
+
+
+def variant_lines(results: Path) -> list[str]:
+    """Table 4's cells on each committed variant: the reference engine's mean against the paper,
+    with the same verdict as above (its stiffness is part of the variant, not a varied key)."""
+    rows = [r for r in paper_rows() if r["table"] == "table4" and r["measure"] == "sensor_cell"
+            and r["model"] in ("rigid", "flexible")]
+    out = []
+    for name, what in VARIANTS.items():
+        if not (Path(results) / name / "sweep.toml").is_file():
+            continue
+        cases = [c for c in gather(Path(results) / name) if c["engine"] == "reference"]
+        body, n_ok, n_judged, n_band = [], 0, 0, 0
+        for r in rows:
+            c = next((c for c in cases if c["values"]["vf_sensor"]
+                      and matches({**c["ident"], "varied": "none", "value": None}, [r])), None)
+            table, cell = _cell(r)
+            m, h, text = _value(c, "sensor_cell")
+            diff = m - float(r["vf"])
+            word = verdict(diff, h)
+            if word != "not run":
+                n_judged += 1
+                n_ok += word == "agrees"
+                n_band += abs(diff) <= TOLERANCE
+            d = f"{diff:+.3f}" + (f" ± {h:.3f}" if math.isfinite(h) else "") if math.isfinite(diff) else "-"
+            body.append(f"| {table} | {cell} | {float(r['vf']):.3f} | {text} | {d} | {word} |")
+        out += [f"## A variant the paper leaves open: {name}", "",
+                f"{what[0].upper()}{what[1:]}. The default fill's cells are the table above.", "",
+                f"**{n_ok} of {n_judged} cells agree** (the same rule); {n_band} of them within ±{TOLERANCE}, the "
+                "others only through their interval, which is wide while a cell has few seeds.", "",
+                "| table | cell | paper | reference engine | reference − paper | verdict |", "|---|---|---|---|---|---|",
+                *body, ""]
+    return out
 
 
 def figure(points: list[dict], path: Path) -> Path:

@@ -70,7 +70,17 @@ def check(ranks: int) -> None:
     ``ranks`` ranks."""
     from .lib import bin_dir
 
-    lammps_setting()
+    if lammps_setting() == "site":
+        from .lib import new_lammps
+
+        try:  # the site's build, with its libraries, must load here too (an instance: its import is lazy)
+            new_lammps(["-log", "none", "-screen", "none", "-nocite"]).close()
+        except LaunchError:
+            raise
+        except (ImportError, OSError) as e:
+            raise LaunchError(f"{LAMMPS_ENV}=site: the lammps module cannot be loaded ({e}); load the site's "
+                              "LAMMPS (its module file, or PYTHONPATH and LD_LIBRARY_PATH), or unset it for the "
+                              "PyPI wheel's") from None
     prefix(ranks, bin_dir())
 
 
