@@ -113,21 +113,28 @@ def vessel_vtu(R: float, top: float) -> str:
     return _grid(pts, conn, offsets, types, {}, {"part": np.r_[np.zeros(WALL_SEGMENTS, np.int64), 1]})
 
 
-def export_vtk(rundir: Path, out: Path | None = None) -> list[Path]:
-    """Write DIR/vtk/ (or ``out``): fibres_NNNN.vtu for each frame of dump.lammpstrj, fibres_final.vtu
-    for final.dump, fibres.pvd (the frames as a time series, in seconds), vessel.vtu. Returns them."""
-    from .plan.fibre import fibre_spec
+def _pour_run(rundir: Path):
+    """(scene, time step) of a pour's run directory with dumps to export; ValueError or
+    FileNotFoundError saying why not."""
     from .scene import load_scene
 
-    rundir = Path(rundir)
     scene = load_scene(rundir / rd.SCENE)
     if scene.kind != "pour":
         raise ValueError(f"{rundir}: export is for pour runs; this is a {scene.kind} run")
     if not (rundir / rd.FINAL_DUMP).exists() and not (rundir / rd.DUMP).exists():
         raise FileNotFoundError(f"{rundir}: no dumps; run the scene first")
+    return scene, (rd.read_summary(rundir) or {}).get("timestep", 1.0)
+
+
+def export_vtk(rundir: Path, out: Path | None = None) -> list[Path]:
+    """Write DIR/vtk/ (or ``out``): fibres_NNNN.vtu for each frame of dump.lammpstrj, fibres_final.vtu
+    for final.dump, fibres.pvd (the frames as a time series, in seconds), vessel.vtu. Returns them."""
+    from .plan.fibre import fibre_spec
+
+    rundir = Path(rundir)
+    scene, dt = _pour_run(rundir)
     spec = fibre_spec(scene)
     n_elem = 1 if spec.kind == "rigid" else spec.n_elem
-    dt = (rd.read_summary(rundir) or {}).get("timestep", 1.0)
     out = Path(out) if out else rundir / "vtk"
     out.mkdir(parents=True, exist_ok=True)
     written, series, top = [], [], 0.0
@@ -219,15 +226,8 @@ def ovito_frame(step: int, time: float, box: np.ndarray, cols: list[str], data: 
 def export_ovito(rundir: Path, out: Path | None = None) -> list[Path]:
     """Write DIR/ovito/ (or ``out``): fibres.dump (every frame of dump.lammpstrj) and
     fibres_final.dump (final.dump), one row per element (ovito_frame). Returns them."""
-    from .scene import load_scene
-
     rundir = Path(rundir)
-    scene = load_scene(rundir / rd.SCENE)
-    if scene.kind != "pour":
-        raise ValueError(f"{rundir}: export is for pour runs; this is a {scene.kind} run")
-    if not (rundir / rd.FINAL_DUMP).exists() and not (rundir / rd.DUMP).exists():
-        raise FileNotFoundError(f"{rundir}: no dumps; run the scene first")
-    dt = (rd.read_summary(rundir) or {}).get("timestep", 1.0)
+    _, dt = _pour_run(rundir)
     out = Path(out) if out else rundir / "ovito"
     out.mkdir(parents=True, exist_ok=True)
     written = []
