@@ -17,8 +17,9 @@ LAMMPS_COLUMNS = "id mol type elem x y z vx vy vz radius released"
 #: element rows (reference engine): centre, axis end points a and b, velocity of the centre
 REFERENCE_COLUMNS = "id mol type elem x y z ax ay az bx by bz vx vy vz radius released"
 ENDS = ("ax", "ay", "az", "bx", "by", "bz")
-#: each frame may begin with LAMMPS's "ITEM: UNITS" (LAMMPS: the first frame a dump command
-#: writes; the reference engine: every frame) and "ITEM: TIME" (every frame, s) before its TIMESTEP
+#: a frame may begin with LAMMPS's "ITEM: UNITS" (`dump_modify units yes`: the first frame a dump
+#: command writes; the OVITO export: every frame) and "ITEM: TIME" (s) before its TIMESTEP; the
+#: runs' own dumps carry neither (MDAnalysis's stock reader refuses them)
 UNITS = "si"
 UNITS_ITEM, TIME_ITEM, STEP_ITEM = b"ITEM: UNITS\n", b"ITEM: TIME\n", b"ITEM: TIMESTEP\n"
 
@@ -90,16 +91,24 @@ def read_frame(path: Path) -> tuple[list[str], np.ndarray]:
     return cols, data
 
 
+def table_frame(step: int, box: np.ndarray, columns: str, table: np.ndarray, time: float | None = None) -> str:
+    """One frame of ``table``'s rows under ``columns``: the first four (id mol type elem) and the
+    last (released) as integers, the rest at full precision; headed by UNITS and TIME when ``time``
+    is given."""
+    n = len(table)
+    head = [f"ITEM: UNITS\n{UNITS}\nITEM: TIME\n{float(time)!r}"] if time is not None else []
+    head += [f"ITEM: TIMESTEP\n{step}\nITEM: NUMBER OF ATOMS\n{n}\nITEM: BOX BOUNDS ff ff ff"]
+    head += [f"{float(lo)!r} {float(hi)!r}" for lo, hi in box]
+    head.append(f"ITEM: ATOMS {columns}")
+    fmt = " ".join(["%d %d %d %d"] + ["%.17g"] * (len(columns.split()) - 5) + ["%d"])
+    return "\n".join(head + [fmt % tuple(row) for row in table]) + "\n"
+
+
 def frame_text(step: int, box: np.ndarray, ids, fibre, elem, x, a, b, v, radius: float, released) -> str:
     """One frame of element rows (the reference engine's)."""
     n = len(ids)
     cols = np.column_stack([ids, fibre, np.ones(n), elem, x, a, b, v, np.full(n, radius), released])
-    head = [f"ITEM: TIMESTEP\n{step}\nITEM: NUMBER OF ATOMS\n{n}\nITEM: BOX BOUNDS ff ff ff"]
-    head += [f"{float(lo)!r} {float(hi)!r}" for lo, hi in box]
-    head.append(f"ITEM: ATOMS {REFERENCE_COLUMNS}")
-    fmt = " ".join(["%d %d %d %d"] + ["%.17g"] * 13 + ["%d"])
-    lines = [fmt % tuple(row) for row in cols]
-    return "\n".join(head + lines) + "\n"
+    return table_frame(step, box, REFERENCE_COLUMNS, cols)
 
 
 def append_frame(path: Path, text: str) -> None:
@@ -123,21 +132,19 @@ def truncate(path: Path, before_step: int) -> int:
             _, _, at = _frame_start(buf, pos)
             if not buf.startswith(STEP_ITEM, at):
                 break
-            lines = buf[at:].split(b"\n", 9)
-            step, n = int(lines[1]), int(lines[3])
-        except (IndexError, ValueError):
+            head, rows_at = [], at
+            for _ in range(9):
+                nl = buf.index(b"\n", rows_at)
+                head.append(buf[rows_at:nl])
+                rows_at = nl + 1
+            step, n = int(head[1]), int(head[3])
+        except (IndexError, ValueError):  # a header cut short
             break
-        rows_at = at + sum(len(line) + 1 for line in lines[:9])
-        end = rows_at
-        for _ in range(n):
-            nl = buf.find(b"\n", end)
-            if nl < 0:
-                end = -1
-                break
-            end = nl + 1
-        if step >= before_step or end < 0 or rows_at > len(buf):
-            break
-        pos = keep = end
+        rows = buf[rows_at:_next_frame(buf, rows_at)]  # its rows (and, after the last frame, any text cut short)
+        whole = rows.split(b"\n", n)
+        if step >= before_step or len(whole) <= n:
+            break  # from here on the run writes again, or the frame is cut short
+        pos = keep = rows_at + len(rows) - len(whole[n])
         frames += 1
     atomic_write(path, buf[:keep].decode())
     return frames

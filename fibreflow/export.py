@@ -166,7 +166,7 @@ def export_vtk(rundir: Path, out: Path | None = None) -> list[Path]:
     return written + [out / "fibres.pvd", out / "vessel.vtu"]
 
 
-OVITO_COLUMNS = ("id mol type elem x y z quatw quati quatj quatk shapex shapey shapez vx vy vz radius released")
+OVITO_COLUMNS = "id mol type elem x y z quatw quati quatj quatk shapex shapey shapez vx vy vz radius released"
 
 
 def axis_quaternion(u: np.ndarray) -> np.ndarray:
@@ -215,12 +215,7 @@ def ovito_frame(step: int, time: float, box: np.ndarray, cols: list[str], data: 
     n = len(length)
     table = np.column_stack([np.arange(1, n + 1), e["mol"], np.ones(n), e["elem"], e["x"], axis_quaternion(u),
                              e["radius"], e["radius"], length, e["v"], e["radius"], e["released"]])
-    head = [f"ITEM: UNITS\n{dumps.UNITS}\nITEM: TIME\n{float(time)!r}\nITEM: TIMESTEP\n{step}\n"
-            f"ITEM: NUMBER OF ATOMS\n{n}\nITEM: BOX BOUNDS ff ff ff"]
-    head += [f"{float(lo)!r} {float(hi)!r}" for lo, hi in box]
-    head.append(f"ITEM: ATOMS {OVITO_COLUMNS}")
-    fmt = " ".join(["%d %d %d %d"] + ["%.17g"] * 14 + ["%d"])
-    return "\n".join(head + [fmt % tuple(row) for row in table]) + "\n"
+    return dumps.table_frame(step, box, OVITO_COLUMNS, table, time)
 
 
 def export_ovito(rundir: Path, out: Path | None = None) -> list[Path]:

@@ -7,8 +7,6 @@ the allowed range, before anything is rendered. The key reference is docs/scene.
 """
 from __future__ import annotations
 
-import json
-
 import copy
 import math
 import re
@@ -391,7 +389,7 @@ def same_but_newer_keys(old: dict, scene: "Scene") -> bool:
     if not isinstance(old, dict):
         return False
     try:
-        return resolve(json.loads(json.dumps(old))).to_dict() == scene.to_dict()
+        return resolve(copy.deepcopy(old)).to_dict() == scene.to_dict()
     except (SceneError, TypeError, ValueError):
         return False
 

@@ -39,6 +39,13 @@ def verdict(diff: float, half: float) -> str:
     return f"{'looser' if diff < 0 else 'denser'} by {abs(diff):.3f}"
 
 
+def _difference(diff: float, half: float) -> str:
+    """fibreflow − paper with its 95% half-width, or "-" for a cell not run."""
+    if not math.isfinite(diff):
+        return "-"
+    return f"{diff:+.3f}" + (f" ± {half:.3f}" if math.isfinite(half) else "")
+
+
 def _value(c: dict | None, measure: str) -> tuple[float, float, str]:
     if c is None:
         return math.nan, math.nan, "-"
@@ -112,7 +119,7 @@ def page(results: Path) -> tuple[str, list[dict]]:
         if word != "not run":
             n_judged += 1
             n_ok += word == "agrees"
-        d = f"{diff:+.3f}" + (f" ± {h:.3f}" if math.isfinite(h) else "") if math.isfinite(diff) else "-"
+        d = _difference(diff, h)
         where = ", ".join(dict.fromkeys(n for n, _ in f["found"].values())) or "-"
         body.append(f"| {table} | {cell} | {r['measure'].replace('_', ' ')} | {paper:.3f} | {vals['reference'][2]} | "
                     f"{vals['lammps'][2]} | {d} | {word} | {where} |")
@@ -160,7 +167,7 @@ def variant_lines(results: Path) -> list[str]:
                 n_judged += 1
                 n_ok += word == "agrees"
                 n_band += abs(diff) <= TOLERANCE
-            d = f"{diff:+.3f}" + (f" ± {h:.3f}" if math.isfinite(h) else "") if math.isfinite(diff) else "-"
+            d = _difference(diff, h)
             body.append(f"| {table} | {cell} | {float(r['vf']):.3f} | {text} | {d} | {word} |")
         out += [f"## A variant the paper leaves open: {name}", "",
                 f"{what[0].upper()}{what[1:]}. The default fill's cells are the table above.", "",

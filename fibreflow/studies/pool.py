@@ -235,25 +235,22 @@ def emit_slurm(sweep: Sweep, out: Path, ranks: int = 1, mem_mb: int = 2048, hour
     from .. import __version__
     from ..render import environment
 
-    dirs = prepare(sweep, out)
-    base = (Path(out) / sweep.name).resolve()
-    rd.atomic_write(base / "runs.list", "".join(f"{d.resolve()}\n" for _, d in dirs))
     worst = max(run_cost_s(r) for r in sweep.runs) / ranks
     limit = hours * 3600 if hours else max(600.0, 1.5 * worst)
     h, rem = divmod(int(limit), 3600)
-    engines = {r.engine for r in sweep.runs}
-    if ranks > 1 and engines == {"lammps"}:
-        tasks, cpus = ranks, 1
-    elif ranks > 1 and "lammps" in engines:
-        tasks, cpus = ranks, 1  # one node (below), where the reference runs' threads have the tasks' CPUs
-    else:
-        tasks, cpus = 1, ranks
     stop = stop_before_s if stop_before_s is not None else int(min(120.0, limit / 4))
-    if stop > limit / 2:
+    if stop > limit / 2:  # before any directory is prepared
         from .sweep import SweepError
 
         raise SweepError(f"--stop-before = {stop}: allowed: at most half the time limit per task ({int(limit)} s); "
                          "a longer limit (--hours) or a shorter stop")
+    engines = {r.engine for r in sweep.runs}
+    # LAMMPS ranks as tasks (with the reference engine too: on one node, where its threads have the
+    # tasks' CPUs); the reference engine alone: one task of ``ranks`` CPUs
+    tasks, cpus = (ranks, 1) if ranks > 1 and "lammps" in engines else (1, ranks)
+    dirs = prepare(sweep, out)
+    base = (Path(out) / sweep.name).resolve()
+    rd.atomic_write(base / "runs.list", "".join(f"{d.resolve()}\n" for _, d in dirs))
     text = environment().get_template("slurm_array.sh.j2").render(
         name=sweep.name, n_runs=len(dirs), ranks=ranks, tasks=tasks, cpus=cpus, time=f"{h:02d}:{rem // 60:02d}:00",
         mem_mb=mem_mb, sweep_dir=str(base), python=sys.executable, version=__version__, partition=partition,

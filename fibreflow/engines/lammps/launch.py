@@ -44,7 +44,7 @@ def prefix(ranks: int, bin_dir: Path) -> list[str]:
             raise LaunchError(f"{LAMMPS_ENV}=site on {ranks} ranks needs the site's launcher: set {LAUNCHER_ENV} "
                               "to 'srun' or to its command with {n} for the ranks, e.g. 'mpiexec -n {n}'")
         return [str(bin_dir / "mpiexec"), "-n", str(ranks)]
-    template = SRUN if value == "srun" else value
+    template = _template(value)
     if "{n}" not in template:
         raise LaunchError(f"{LAUNCHER_ENV}={value!r}: allowed: 'wheel', 'srun', or a command with {{n}} where the "
                           "number of ranks goes, e.g. 'mpiexec -n {n}'")
@@ -55,13 +55,18 @@ def prefix(ranks: int, bin_dir: Path) -> list[str]:
     return words
 
 
+def _template(value: str) -> str:
+    """The command template a launcher setting other than 'wheel' stands for."""
+    return SRUN if value == "srun" else value
+
+
 def stop_signal(ranks: int) -> int:
     """The signal that stops the worker's group: SIGINT, but SIGTERM for srun, which answers a lone
     SIGINT with a status report and forwards SIGTERM to its tasks."""
     import signal
 
     value = launcher_setting()
-    srun = ranks > 1 and (value == "srun" or (value != "wheel" and shlex.split(value)[:1] == ["srun"]))
+    srun = ranks > 1 and value != "wheel" and shlex.split(_template(value))[:1] == ["srun"]
     return signal.SIGTERM if srun else signal.SIGINT
 
 
@@ -75,8 +80,6 @@ def check(ranks: int) -> None:
 
         try:  # the site's build, with its libraries, must load here too (an instance: its import is lazy)
             new_lammps(["-log", "none", "-screen", "none", "-nocite"]).close()
-        except LaunchError:
-            raise
         except (ImportError, OSError) as e:
             raise LaunchError(f"{LAMMPS_ENV}=site: the lammps module cannot be loaded ({e}); load the site's "
                               "LAMMPS (its module file, or PYTHONPATH and LD_LIBRARY_PATH), or unset it for the "
@@ -90,6 +93,5 @@ def describe(ranks: int) -> str:
     if ranks <= 1:
         return f"one process; {lib}"
     value = launcher_setting()
-    how = "the mpich wheel's mpiexec" if value == "wheel" else (SRUN.replace("{n}", str(ranks)) if value == "srun"
-                                                                  else value.replace("{n}", str(ranks)))
+    how = "the mpich wheel's mpiexec" if value == "wheel" else _template(value).replace("{n}", str(ranks))
     return f"{how}; {lib}"

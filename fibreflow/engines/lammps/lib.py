@@ -90,8 +90,6 @@ def unlink_mpi_shm() -> list[str]:
         try:
             os.unlink(name)
             gone.append(name)
-        except FileNotFoundError:  # another rank of this node was first
-            pass
-        except OSError:
+        except OSError:  # another rank of this node was first (or the name is not ours to remove)
             pass
     return gone

@@ -310,31 +310,26 @@ def _pair_loop_py(x, u, v, w, active, pairs, npairs, phist, prm, Fb, Tb, eb, ob,
         delta = d - dist
         cs = _dot(ui, uj)
         wgt, dwds = near_parallel_weight(1.0 - cs * cs, h, d)
-        if wgt > 0.0 and dist > 1e-12 * d:
-            e = _near_parallel_pair(k, i, j, si, sj, c1, c2, wgt, dwds, x, u, v, w, phist, prm, Fb, Tb)
-            if e >= 0.0:
-                eb[k], ob[k] = e, delta / d
-                if active[i] != active[j]:  # one asleep: pushed hard, or struck, it wakes
-                    cp = _mul(_add(c1, c2), 0.5)
-                    vr = _sub(_add(_row(v, i), _cross(_row(w, i), _sub(cp, xi_))),
-                              _add(_row(v, j), _cross(_row(w, j), _sub(cp, xj_))))
-                    if (Fb[si, 0] ** 2 + Fb[si, 1] ** 2 + Fb[si, 2] ** 2 > prm[P_WAKE] ** 2
-                            or _dot(vr, vr) > prm[P_WAKEV] ** 2):
-                        wake[i if active[i] == 2 else j] = 1
-                continue
         cp = _mul(_add(c1, c2), 0.5)
         ri, rj = _sub(cp, xi_), _sub(cp, xj_)
         vr = _sub(_add(_row(v, i), _cross(_row(w, i), ri)), _add(_row(v, j), _cross(_row(w, j), rj)))
-        hist = (phist[k, 0], phist[k, 1], phist[k, 2])
-        f, hn, e = _spring_dashpot_slider(n, delta, vr, hist, prm[P_K], prm[P_KT], prm[P_GN], prm[P_MU], prm[P_DT])
-        phist[k, 0], phist[k, 1], phist[k, 2] = hn
-        _addto(Fb, si, f)
-        _addto(Fb, sj, _mul(f, -1.0))
-        _addto(Tb, si, _cross(ri, f))
-        _addto(Tb, sj, _cross(rj, _mul(f, -1.0)))
+        e = -1.0
+        if wgt > 0.0 and dist > 1e-12 * d:
+            e = _near_parallel_pair(k, i, j, si, sj, c1, c2, wgt, dwds, x, u, v, w, phist, prm, Fb, Tb)
+        if e < 0.0:  # the paper's contact (not a near-parallel line contact)
+            hist = (phist[k, 0], phist[k, 1], phist[k, 2])
+            f, hn, e = _spring_dashpot_slider(n, delta, vr, hist, prm[P_K], prm[P_KT], prm[P_GN], prm[P_MU],
+                                              prm[P_DT])
+            phist[k, 0], phist[k, 1], phist[k, 2] = hn
+            _addto(Fb, si, f)
+            _addto(Fb, sj, _mul(f, -1.0))
+            _addto(Tb, si, _cross(ri, f))
+            _addto(Tb, sj, _cross(rj, _mul(f, -1.0)))
         eb[k], ob[k] = e, delta / d
-        if active[i] != active[j] and (_dot(f, f) > prm[P_WAKE] ** 2 or _dot(vr, vr) > prm[P_WAKEV] ** 2):
-            wake[i if active[i] == 2 else j] = 1  # one asleep: pushed hard, or struck, it wakes
+        # one asleep: pushed hard (the force on i, either contact's), or struck, it wakes
+        if active[i] != active[j] and (Fb[si, 0] ** 2 + Fb[si, 1] ** 2 + Fb[si, 2] ** 2 > prm[P_WAKE] ** 2
+                                       or _dot(vr, vr) > prm[P_WAKEV] ** 2):
+            wake[i if active[i] == 2 else j] = 1
 
 
 def _wall_loop_py(x, u, v, w, act, whist, prm, F, T, ew, ow):
