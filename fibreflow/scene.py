@@ -124,8 +124,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                           "this, m/s", lo_open=True),
         "sleep_hold_time": _f(0.05, 0.0, 100.0, "run.sleep: a fibre sleeps once it, and every awake fibre it "
                               "touches, has been quiet this long (at the checks), s"),
-        "sleep_wake_force": _f(5.0, 0.0, 1e6, "run.sleep: a contact force on a sleeping fibre above this many of "
-                               "its own weights wakes it", lo_open=True),
+        "sleep_wake_force": _f(50.0, 0.0, 1e6, "run.sleep: a contact force on a sleeping fibre above this many of "
+                               "its own weights wakes it (a rested bed's contacts carry up to tens of weights: "
+                               "docs/reference.md, \"Sleeping fibres\")", lo_open=True),
     },
     "vessel": {
         "diameter": _f(0.41, 1e-4, 100.0, "inner diameter of the cylindrical vessel, m"),

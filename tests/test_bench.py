@@ -51,6 +51,40 @@ def test_the_bench_takes_each_points_error_seed_by_seed_against_the_finest(tmp_p
     assert (out / "sw" / "bench.png").exists() and (out / "sw" / "bench.json").exists()
 
 
+def test_a_sleeping_point_is_judged_against_the_same_point_awake(tmp_path):
+    """A point with run.sleep is paired with the point whose scene is the same but for the sleep keys
+    (not with another that differs elsewhere): its differences seed by seed, the rule (each within the
+    awake point's run-to-run sd), the time ratio and the share slept, in bench.md and bench.json."""
+    from fibreflow import rundir as rd
+    from fibreflow.studies.bench import points, report, sleep_against_awake
+    from fibreflow.studies.pool import prepare, run_dir
+
+    sw = load_sweep(sweep_file(tmp_path, 'seeds = [1, 2, 3]\n[[case]]\nlabel = "finest"\n"run.timestep" = 2e-6\n'
+                                         '[[case]]\nlabel = "awake"\n[[case]]\nlabel = "sleep"\n"run.sleep" = true\n'
+                                         '[[case]]\nlabel = "sleep loose"\n"run.sleep" = true\n"run.sleep_speed" = 0.05\n'))
+    out = tmp_path / "out"
+    prepare(sw, out)
+    vf = {"finest": 0.50, "awake": 0.50, "sleep": 0.505, "sleep loose": 0.53}
+    wall = {"finest": 10.0, "awake": 4.0, "sleep": 2.0, "sleep loose": 1.0}
+    for r in sw.runs:
+        v = vf[r.case] + 0.02 * r.seed  # the awake point's sd over its seeds: 0.02
+        extra = {"sleep_share": 0.4, "wakes": 7} if "sleep" in r.case else {}
+        rd.write_json(run_dir(out, sw, r) / rd.SUMMARY, {
+            "status": "settled", "resolved_scene": r.scene.to_dict(), "vf_sensor": v, "vf_bed": v - 0.1,
+            "s2": -0.4, "wall_time_s": wall[r.case], "steps": 100, "timestep": 1e-5,
+            "atom_steps_per_s": 1e6, "fibre_steps_per_s": 3e5, "peak_memory_mb": 200.0, **extra})
+    rows = points(out / "sw")
+    assert {r["point"]: r["awake_twin"] for r in rows} == {"finest": None, "awake": None, "sleep": "awake",
+                                                           "sleep loose": "awake"}
+    twins = {v["point"]: v for v in sleep_against_awake(rows)}
+    assert twins["sleep"]["diff_vf_sensor"] == pytest.approx(0.005) and twins["sleep"]["within_awake_scatter"]
+    assert twins["sleep loose"]["diff_vf_bed"] == pytest.approx(0.03) and not twins["sleep loose"]["within_awake_scatter"]
+    assert twins["sleep"]["time_ratio_s"] == pytest.approx(0.5) and twins["sleep"]["sleep_share"] == 0.4
+    text = report(out / "sw", (1.0, 1.0), "b.toml").read_text()
+    assert "| sleep | awake | 3 | 40.0% | 7 | 0.50 (0.50) | 0.005 ± 0.000 | 0.005 ± 0.000 | 0.00 ± 0.00 | yes |" in text
+    assert json.loads((out / "sw" / "bench.json").read_text())["sleep_against_awake"][1]["point"] == "sleep loose"
+
+
 def test_a_bench_point_is_judged_against_the_finest_of_its_own_angular_velocity_limit(tmp_path):
     """Two finest points, with the paper's limit and without: each point's error is taken against
     the finest with the same limit, so a point without the limit whose bed is the unlimited finest's

@@ -61,6 +61,40 @@ def test_a_sleeper_is_held_exactly_until_something_strikes_it_awake():
     assert 0 < woken.slept < 3 * 10000 and woken.live == 6 * 10000  # 3 elements asleep until the strike
 
 
+def _loaded_sleeper(weights: float, wake_force: float | None = None):
+    """A rigid fibre asleep on the floor with a second lying still across its middle at the very
+    overlap that carries it, gravity raised so that the contact presses the sleeper with ``weights``
+    of its own weights; the wake force is the scene key's (its default unless given), no strike rule."""
+    run = {} if wake_force is None else {"sleep_wake_force": wake_force}
+    sc = resolve({"name": "s", "scene": "pour", "engine": "reference", "fibre": {"model": "rigid", "aspect_ratio": 10.0},
+                  "vessel": {"diameter": 0.3, "height": 1.0}, "pour": {"count": 2}, "run": {"sleep": True, **run}})
+    m = ref_model(sc)
+    L = m.n_elem * m.L_e
+    g = weights * 9.81
+    delta = m.body.mass * g / m.contact_k  # the upper fibre's weight carried by one linear spring
+    starts = np.array([[-L / 2, 0.0, m.r], [0.0, -L / 2, m.r + m.d - delta]])
+    el = fibre_elements(m, starts, np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]))
+    n = len(el["x"])
+    st = State(active=np.ones(n), mode=np.zeros(n), prm=params(m, sc, 2e-6, vessel_radius=0.15, floor=True,
+                                                                gravity=g), **el)
+    st.prm[P_WAKE], st.prm[P_WAKEV] = sc["run"]["sleep_wake_force"] * m.body.mass * 9.81, 1e30
+    st.sleep_fibres([1])
+    return st
+
+
+def test_a_sleeper_under_the_static_load_of_a_rested_bed_stays_asleep():
+    """A rested bed's contacts carry many weights (the bench's bed: a median of one, 1% above 16, the
+    largest 28; docs/reference.md): at the default wake force a sleeper under 30 of its weights,
+    pressed still, sleeps on; a wake force below the load wakes it at the first step."""
+    calm = _loaded_sleeper(30.0)
+    calm.run(2000)
+    assert calm.wakes == 0 and np.all(calm.active[:calm.n // 2] == 2)
+    assert abs(calm.v[calm.n // 2:, 2]).max() < 1e-3, "the upper fibre was not lying still on the sleeper"
+    pushed = _loaded_sleeper(30.0, wake_force=20.0)
+    pushed.run(2000)
+    assert pushed.wakes == 1 and np.all(pushed.active == 1)
+
+
 def test_a_pour_where_nothing_sleeps_is_the_pour_without_sleep_to_the_bit(tmp_path):
     off = run_scene(resolve(_pour("off")), tmp_path / "off")
     # sleep on, but a speed no fibre is ever slower than: every sleep path runs, nothing sleeps

@@ -152,6 +152,10 @@ def points(bench_dir: Path, unit: float = math.nan, units: dict[str, float] | No
             row[k] = statistics.mean(v) if v else math.nan
             row[k + "_ci95"] = ci95_half(v)
             row[k + "_sd"] = statistics.stdev(v) if len(v) > 1 else math.nan
+        if scene["run"]["sleep"]:
+            row.update(sleep_share=_median([s.get("sleep_share") for s in done]),
+                       wakes=_median([s.get("wakes") for s in done]))
+        row["_awake_form"] = awake_form(scene)
         ref = finest_for(c, cases)
         row["finest"] = ref["case"] if ref else None
         for k in MEASURES:
@@ -168,7 +172,73 @@ def points(bench_dir: Path, unit: float = math.nan, units: dict[str, float] | No
         # then, its mean error being a mean of a few seeds)
         row["differs"] = [k for k in MEASURES if row is not ref and math.isfinite(row[f"err_{k}"])
                           and math.isfinite(row[f"err_{k}_ci95"]) and abs(row[f"err_{k}"]) > row[f"err_{k}_ci95"]]
+    for row in rows:
+        twin = next((r for r in rows if r is not row and not r["_awake_form"][1]
+                     and r["_awake_form"][0] == row["_awake_form"][0]), None) if row["_awake_form"][1] else None
+        row["awake_twin"] = twin["point"] if twin else None
+    for row in rows:
+        del row["_awake_form"]
     return rows
+
+
+SLEEP_KEYS = ("sleep", "sleep_speed", "sleep_hold_time", "sleep_wake_force")
+
+
+def awake_form(scene) -> tuple[str, bool]:
+    """(the scene as it would run awake, without its name, seed and sleep keys; whether it sleeps):
+    a sleeping point's awake twin is the point with the same awake form that does not sleep."""
+    d = scene.to_dict()
+    for k in ("name", "seed"):
+        d.pop(k, None)
+    for k in SLEEP_KEYS:
+        d["run"].pop(k, None)
+    return json.dumps(d, sort_keys=True), bool(scene["run"]["sleep"])
+
+
+def sleep_against_awake(rows: list[dict]) -> list[dict]:
+    """Each sleeping point against its awake twin (the same point with run.sleep off), seed by seed:
+    the mean difference of each measure with its 95% interval, whether every one is within the twin's
+    run-to-run standard deviation (the rule by which sleep may become a default, issue 37), and the
+    ratio of the median times to rest (raw and in calibrations)."""
+    out = []
+    by = {r["point"]: r for r in rows}
+    for r in rows:
+        t = by.get(r.get("awake_twin"))
+        if not t:
+            continue
+        common = [s for s in r["seeds"] if s in t["seeds"]]
+        v = {"point": r["point"], "awake": t["point"], "engine": r["engine"], "model": r["model"],
+             "paired_seeds": len(common), "sleep_share": r.get("sleep_share", math.nan),
+             "wakes": r.get("wakes", math.nan),
+             "time_ratio_s": r["wall_time_s"] / t["wall_time_s"] if t["wall_time_s"] else math.nan,
+             "time_ratio_calibrated": r["wall_calibrated"] / t["wall_calibrated"] if t["wall_calibrated"] else math.nan}
+        for k in MEASURES:
+            d = [r["values"][k][r["seeds"].index(s)] - t["values"][k][t["seeds"].index(s)] for s in common]
+            v[f"diff_{k}"] = statistics.mean(d) if d else math.nan
+            v[f"diff_{k}_ci95"] = ci95_half(d)
+        v["within_awake_scatter"] = all(math.isfinite(v[f"diff_{k}"]) and abs(v[f"diff_{k}"]) <= t[k + "_sd"]
+                                        for k in MEASURES)
+        out.append(v)
+    return out
+
+
+def _sleep_lines(twins: list[dict]) -> list[str]:
+    """bench.md's section on the sleeping points against the same points awake."""
+    lines = ["", "## Sleeping points against the same points awake", "",
+             "Each point with `run.sleep` beside its twin without it (the same scene otherwise), seed by seed: "
+             "the mean difference (sleeping − awake) ± 95%; within scatter when each is no larger than the awake "
+             "point's run-to-run standard deviation; time: the ratio of the median times to rest (below 1, sleep is "
+             "faster), in calibrations of each run's own sitting (in seconds in brackets).", "",
+             "| point | awake twin | seeds | element-steps slept | wakes | time / awake | Δ vf sensor | Δ vf bed | ΔS | "
+             "within the awake scatter |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for v in twins:
+        lines.append(f"| {v['point']} | {v['awake']} | {v['paired_seeds']} | {_f(100 * v['sleep_share'], 1)}% | "
+                     f"{_f(v['wakes'], 0)} | {_f(v['time_ratio_calibrated'], 2)} ({_f(v['time_ratio_s'], 2)}) | "
+                     f"{_f(v['diff_vf_sensor'])} ± {_f(v['diff_vf_sensor_ci95'])} | "
+                     f"{_f(v['diff_vf_bed'])} ± {_f(v['diff_vf_bed_ci95'])} | "
+                     f"{_f(v['diff_s2'], 2)} ± {_f(v['diff_s2_ci95'], 2)} | "
+                     f"{'yes' if v['within_awake_scatter'] else 'no'} |")
+    return lines
 
 
 def cheapest(rows: list[dict], engine: str, model: str = "flexible") -> dict | None:
@@ -391,6 +461,9 @@ def report(bench_dir: Path, calib: tuple[float, float] | None, file: str) -> Pat
             best = cheapest(rows, eng, model)
             lines.append(f"- Cheapest {eng} point within the scatter ({model}): "
                          + (f"**{best['point']}**, {_f(best['wall_time_s'], 1)} s" if best else "none"))
+    twins = sleep_against_awake(rows)
+    if twins:
+        lines += _sleep_lines(twins)
     declared = sw.peers
     peers = peer_points(bench_dir, rows, declared)
     versus = against_peers(rows, peers)
@@ -406,7 +479,7 @@ def report(bench_dir: Path, calib: tuple[float, float] | None, file: str) -> Pat
     rd.atomic_write(bench_dir / "bench.md", "\n".join(lines) + "\n")
     rd.atomic_write(bench_dir / "bench.json", json.dumps(
         {"calibration_s": {"before": before, "after": after}, "sittings": sittings, "points": rows,
-         "peers": peers, "against_peers": versus, "beside": made},
+         "peers": peers, "against_peers": versus, "sleep_against_awake": twins, "beside": made},
         indent=1, default=str) + "\n")
     return bench_dir / "bench.md"
 
