@@ -112,6 +112,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "checkpoint_interval": _f(0.25, 1e-6, 1e4, "pour: simulated time between restart files, s"),
         "omega_limit_fill": _f(0.0, 0.0, 1e4, "pour: angular-velocity limit while filling, rad/s (0 = off)"),
         "omega_limit_settle": _f(0.0, 0.0, 1e4, "pour: angular-velocity limit while settling, rad/s (0 = off)"),
+        "omega_limit_on": Key("str", "element", choices=("element", "fibre"),
+                              doc="pour: what the angular-velocity limit slows: each element (a rigid fibre's one "
+                                  "body, a flexible fibre's sub-elements each) or, on the reference engine, each "
+                                  "fibre's rigid rotation about its centre of mass, its joints' bending left as it is "
+                                  "(docs/reference.md, \"The angular-velocity limit\")"),
         "allow_partial_fill": Key("bool", False, doc="pour: a run that reaches max_time before every fibre is in "
                                   "ends as max_time (exit 0) instead of incomplete (exit 1)"),
         "profile": Key("bool", False, doc="pour on LAMMPS: LAMMPS prints its timing breakdown after every chunk "
@@ -380,6 +385,9 @@ def check_consistency(s: Scene) -> None:
     if md != "auto" and md > 0 and not (s.kind == "pour" and beam_chain(f)):
         raise SceneError(f"fibre.mode_damping = {md!r}: only a beam chain's pour has this drag (here: "
                          f"{s.kind}, {f['model'] if f['model'] == 'rigid' else f['flex_mode']}); allowed here: 'auto' or 0")
+    if s["run"]["omega_limit_on"] == "fibre" and s.data[""]["engine"] != "reference":
+        raise SceneError("run.omega_limit_on = 'fibre': only the reference engine limits a whole fibre's rotation "
+                         "(LAMMPS limits each rigid body, an element); allowed with engine = 'lammps': 'element'")
     if s["run"]["sleep"] and (s.kind != "pour" or s.data[""]["engine"] != "reference"):
         raise SceneError(f"run.sleep = true: fibres sleep only in a pour on the reference engine (here: {s.kind} on "
                          f"{s.data['']['engine']}); allowed here: false")

@@ -421,6 +421,62 @@ def test_rod_collisions_conserve_momentum(oblique):
     assert not np.allclose(st.v, v)  # and momentum was exchanged
 
 
+def _fibre_omega(st):
+    """The fibre's rigid angular velocity about its centre of mass, I_f^-1 L_f (numpy, its own way)."""
+    m, i_ax, i_tr = st.prm[kn.P_M], st.prm[kn.P_IAX], st.prm[kn.P_ITR]
+    c, vc = st.x.mean(axis=0), st.v.mean(axis=0)
+    lf, inf = np.zeros(3), np.zeros((3, 3))
+    for x, v, L, u in zip(st.x, st.v, st.L, st.u):
+        r = x - c
+        lf += m * np.cross(r, v - vc) + L
+        inf += i_tr * np.eye(3) + (i_ax - i_tr) * np.outer(u, u) + m * (r @ r * np.eye(3) - np.outer(r, r))
+    return np.linalg.solve(inf, lf)
+
+
+@pytest.mark.parametrize("on", ["element", "fibre"])
+def test_the_limit_on_a_fibre_slows_its_rigid_rotation_and_leaves_its_bending(on):
+    """run.omega_limit_on: a straight three-element fibre spinning end over end at three times the
+    limit, in free space: on "fibre" one step leaves its rigid rotation at the limit (its centre at
+    rest); on "element" each element's spin is slowed but not the fibre's turning. A fibre whose ends
+    swing against each other (no rigid rotation) is left as it is, to the bit, on "fibre" alone."""
+    sc = _scene(fibre={"model": "flexible", "aspect_ratio": 10.0, "n_elem": 3}, run={"omega_limit_on": on})
+    m = ref_model(sc)
+    wl = 4 * math.pi
+    L = 3 * m.L_e
+
+    def fibre(limit):
+        st = _state(m, sc, 1e-6, np.array([[-L / 2, 0.0, 0.0]]), np.array([[1.0, 0.0, 0.0]]), omega_limit=limit)
+        return st
+
+    spin = fibre(wl)
+    w0 = np.array([0.0, 0.0, 3 * wl])
+    spin.v[:] = np.cross(w0, spin.x)
+    spin.L[:] = spin.prm[kn.P_ITR] * w0
+    np.testing.assert_allclose(_fibre_omega(spin), w0, rtol=1e-12)
+    spin.refresh()
+    spin.run(1)
+    w1 = np.linalg.norm(_fibre_omega(spin))
+    if on == "fibre":
+        assert w1 == pytest.approx(wl, rel=1e-6)
+        np.testing.assert_allclose(spin.v.mean(axis=0), 0.0, atol=1e-12)
+    else:
+        assert w1 > 2.5 * wl  # the elements' orbits about the centre are not slowed
+    swings = []
+    for limit in (wl, 0.0):
+        st = fibre(limit)
+        st.L[0], st.L[2] = st.prm[kn.P_ITR] * w0, -st.prm[kn.P_ITR] * w0  # the ends swing against each other
+        st.refresh()
+        st.run(1)
+        swings.append((st.v.copy(), st.L.copy()))
+    same = all(np.array_equal(a, b) for a, b in zip(*swings))
+    assert same is (on == "fibre")
+
+
+def test_the_limit_on_a_fibre_is_refused_on_lammps():
+    with pytest.raises(Exception, match="run.omega_limit_on = 'fibre': only the reference engine"):
+        resolve({"name": "x", "scene": "pour", "engine": "lammps", "run": {"omega_limit_on": "fibre"}})
+
+
 def test_many_rod_energy_does_not_drift():
     """No gravity, damping or friction: kinetic plus elastic energy of 50 tumbling rods bouncing off
     each other, the wall and the floor over 10^4 steps. The time step is 0.05 of the stability

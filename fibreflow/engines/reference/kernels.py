@@ -24,7 +24,8 @@ from numba import njit, prange
 
 from ...geometry import closest_params
 from .model import (P_CB, P_CJ, P_CTOR, P_CV, P_CW, P_DT, P_FLOOR, P_G, P_GN, P_GW, P_H, P_IAX, P_ITR, P_K,
-                    P_KB, P_KJ, P_KT, P_KTOR, P_M, P_MU, P_MUW, P_R, P_SKIN, P_VR, P_WAKE, P_WAKEV, P_WDRIVE, P_WLIM)
+                    P_KB, P_KJ, P_KT, P_KTOR, P_M, P_MU, P_MUW, P_R, P_SKIN, P_VR, P_WAKE, P_WAKEV, P_WDRIVE, P_WFIBRE,
+                    P_WLIM)
 
 N_STATS = 7
 
@@ -833,15 +834,16 @@ def _kick_drift_py(x, u, p, v, L, w, F, T, xb, ub, act, mode, prm, half_dt):
 
 def _kick_limit_py(v, L, u, F, T, act, mode, prm, half_dt):
     """Second half kick, then the paper's angular-velocity limit: an element spinning faster than
-    P_WLIM is slowed to it."""
+    P_WLIM is slowed to it (with P_WFIBRE, _fibre_limit_py acts on each fibre instead)."""
     m, wlim = prm[P_M], prm[P_WLIM]
+    per_element = prm[P_WFIBRE] == 0.0
     for t in prange(act.shape[0]):
         i = act[t]
         if mode[i] == 0:
             for a in range(3):
                 v[i, a] += half_dt * F[i, a] / m
                 L[i, a] += half_dt * T[i, a]
-            if wlim < np.inf:
+            if per_element and wlim < np.inf:
                 wv = omega_of(_row(L, i), _row(u, i), prm[P_IAX], prm[P_ITR])
                 wm = math.sqrt(_dot(wv, wv))
                 if wm > wlim:
@@ -851,8 +853,78 @@ def _kick_limit_py(v, L, u, F, T, act, mode, prm, half_dt):
                     L[i, 2] *= sc
 
 
+def _fibre_limit_py(x, v, L, u, act, starts, prm):
+    """run.omega_limit_on = "fibre": the paper's limit on each fibre's rigid rotation. The fibre's
+    angular velocity about its centre of mass, I_f^-1 L_f (its elements' spins and orbits, each
+    element's inertia turned with its axis), slowed to P_WLIM by taking the excess rigid rotation
+    dw off every element (v -= dw x r, L -= I dw): the centre's velocity and the bending and
+    twisting of the joints are left as they are. ``starts``: where each fibre's elements begin in
+    ``act`` (and its end), a fibre's elements contiguous."""
+    m, wlim, i_ax, i_tr = prm[P_M], prm[P_WLIM], prm[P_IAX], prm[P_ITR]
+    for f in prange(starts.shape[0] - 1):
+        a0, a1 = starts[f], starts[f + 1]
+        n = a1 - a0
+        cx = cy = cz = vx = vy = vz = 0.0
+        for t in range(a0, a1):
+            i = act[t]
+            cx, cy, cz = cx + x[i, 0] / n, cy + x[i, 1] / n, cz + x[i, 2] / n
+            vx, vy, vz = vx + v[i, 0] / n, vy + v[i, 1] / n, vz + v[i, 2] / n  # the elements weigh the same
+        lx = ly = lz = 0.0
+        ixx = iyy = izz = ixy = ixz = iyz = 0.0
+        da = i_ax - i_tr
+        for t in range(a0, a1):
+            i = act[t]
+            rx, ry, rz = x[i, 0] - cx, x[i, 1] - cy, x[i, 2] - cz
+            ux, uy, uz = v[i, 0] - vx, v[i, 1] - vy, v[i, 2] - vz
+            lx += m * (ry * uz - rz * uy) + L[i, 0]
+            ly += m * (rz * ux - rx * uz) + L[i, 1]
+            lz += m * (rx * uy - ry * ux) + L[i, 2]
+            rr = rx * rx + ry * ry + rz * rz
+            ixx += i_tr + da * u[i, 0] * u[i, 0] + m * (rr - rx * rx)
+            iyy += i_tr + da * u[i, 1] * u[i, 1] + m * (rr - ry * ry)
+            izz += i_tr + da * u[i, 2] * u[i, 2] + m * (rr - rz * rz)
+            ixy += da * u[i, 0] * u[i, 1] - m * rx * ry
+            ixz += da * u[i, 0] * u[i, 2] - m * rx * rz
+            iyz += da * u[i, 1] * u[i, 2] - m * ry * rz
+        # I_f w = L_f, I_f symmetric: by its adjugate
+        a00, a11, a22 = iyy * izz - iyz * iyz, ixx * izz - ixz * ixz, ixx * iyy - ixy * ixy
+        a01, a02, a12 = ixz * iyz - ixy * izz, ixy * iyz - ixz * iyy, ixy * ixz - ixx * iyz
+        det = ixx * a00 + ixy * a01 + ixz * a02
+        wx = (a00 * lx + a01 * ly + a02 * lz) / det
+        wy = (a01 * lx + a11 * ly + a12 * lz) / det
+        wz = (a02 * lx + a12 * ly + a22 * lz) / det
+        wm = math.sqrt(wx * wx + wy * wy + wz * wz)
+        if wm > wlim:
+            s = 1.0 - wlim / wm
+            dx, dy, dz = s * wx, s * wy, s * wz
+            for t in range(a0, a1):
+                i = act[t]
+                rx, ry, rz = x[i, 0] - cx, x[i, 1] - cy, x[i, 2] - cz
+                ud = da * (u[i, 0] * dx + u[i, 1] * dy + u[i, 2] * dz)
+                v[i, 0] -= dy * rz - dz * ry
+                v[i, 1] -= dz * rx - dx * rz
+                v[i, 2] -= dx * ry - dy * rx
+                L[i, 0] -= i_tr * dx + ud * u[i, 0]
+                L[i, 1] -= i_tr * dy + ud * u[i, 1]
+                L[i, 2] -= i_tr * dz + ud * u[i, 2]
+
+
+@njit(cache=True)
+def fibre_starts(act, fibre):
+    """Where each fibre's elements begin in ``act`` (increasing element order), and its end."""
+    out = np.empty(act.shape[0] + 1, np.int64)
+    n = 0
+    for t in range(act.shape[0]):
+        if t == 0 or fibre[act[t]] != fibre[act[t - 1]]:
+            out[n] = t
+            n += 1
+    out[n] = act.shape[0]
+    return out[:n + 1]
+
+
 _kick_drift_par, _kick_drift_ser = _twins(_kick_drift_py)
 _kick_limit_par, _kick_limit_ser = _twins(_kick_limit_py)
+_fibre_limit_par, _fibre_limit_ser = _twins(_fibre_limit_py)
 
 
 @njit(cache=True)
@@ -879,6 +951,8 @@ def advance(nsteps, x, u, p, v, L, w, F, T, active, mode, fibre, joints, pairs, 
     half = 0.5 * prm[P_DT]
     skin = prm[P_SKIN]
     act, jact = active_lists(active, joints, True)  # fixed within a call: the driver releases and wakes
+    per_fibre = prm[P_WFIBRE] != 0.0
+    starts = fibre_starts(act, fibre)
     wake[:] = 0
     if rebuild == 2:
         pairs, npairs, phist = _rebuild(x, u, active, fibre, pairs, npairs, phist, xb, ub, prm, stats, par)
@@ -898,6 +972,11 @@ def advance(nsteps, x, u, p, v, L, w, F, T, active, mode, fibre, joints, pairs, 
             _kick_limit_par(v, L, u, F, T, act, mode, prm, half)
         else:
             _kick_limit_ser(v, L, u, F, T, act, mode, prm, half)
+        if per_fibre and prm[P_WLIM] < np.inf:
+            if par:
+                _fibre_limit_par(x, v, L, u, act, starts, prm)
+            else:
+                _fibre_limit_ser(x, v, L, u, act, starts, prm)
         done += 1
         if (prm[P_WAKE] > 0.0 or prm[P_WAKEV] > 0.0) and wake.any():
             break

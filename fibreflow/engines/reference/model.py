@@ -14,10 +14,11 @@ from ...scene import Scene
 
 # indices into the float parameter vector the kernels take
 (P_DT, P_R, P_H, P_M, P_IAX, P_ITR, P_K, P_KT, P_GN, P_GW, P_MU, P_MUW, P_VR, P_FLOOR, P_G,
- P_KJ, P_CJ, P_KB, P_CB, P_KTOR, P_CTOR, P_WLIM, P_CV, P_CW, P_SKIN, P_WDRIVE, P_WAKE, P_WAKEV) = range(28)
-N_PARAMS = 28
+ P_KJ, P_CJ, P_KB, P_CB, P_KTOR, P_CTOR, P_WLIM, P_CV, P_CW, P_SKIN, P_WDRIVE, P_WAKE, P_WAKEV, P_WFIBRE) = range(29)
+N_PARAMS = 29
 # P_WAKE, P_WAKEV: the contact force (N) and the contact points' relative speed (m/s) from an awake
-# element above which a sleeping one wakes; 0, 0: no fibre sleeps
+# element above which a sleeping one wakes; 0, 0: no fibre sleeps. P_WFIBRE 1: the angular-velocity
+# limit acts on each fibre's rigid rotation (run.omega_limit_on = "fibre"), 0: on each element
 
 
 @dataclass
@@ -111,5 +112,6 @@ def params(m: RefModel, scene: Scene, dt: float, *, vessel_radius: float = 0.0, 
     p[P_VR], p[P_FLOOR], p[P_G] = vessel_radius, 1.0 if floor else 0.0, gravity
     p[P_KJ], p[P_CJ], p[P_KB], p[P_CB], p[P_KTOR], p[P_CTOR] = j["k"], j["c"], j["kb"], j["cb"], j["kt"], j["ct"]
     p[P_WLIM] = omega_limit if omega_limit > 0 else math.inf
+    p[P_WFIBRE] = 1.0 if scene["run"]["omega_limit_on"] == "fibre" else 0.0
     p[P_SKIN] = 0.5 * m.d if skin is None else skin
     return p
