@@ -95,6 +95,30 @@ def test_a_sleeper_under_the_static_load_of_a_rested_bed_stays_asleep():
     assert pushed.wakes == 1 and np.all(pushed.active == 1)
 
 
+def test_a_fibre_falling_on_a_sleeping_bed_wakes_the_fibres_it_moves_and_no_others():
+    """Three rigid fibres asleep on the floor, two of them side by side touching (A, B) and one far
+    off (C), and a fourth falling at 1 m/s across A's middle: A wakes as it is struck, B as A is
+    driven into it, C sleeps on where it lay, to the bit."""
+    sc = resolve({"name": "s", "scene": "pour", "engine": "reference", "fibre": {"model": "rigid", "aspect_ratio": 10.0},
+                  "vessel": {"diameter": 0.6, "height": 1.0}, "pour": {"count": 4}, "run": {"sleep": True}})
+    m = ref_model(sc)
+    L = m.n_elem * m.L_e
+    starts = np.array([[-L / 2, 0.0, m.r], [-L / 2, 0.999 * m.d, m.r], [-L / 2, 0.2, m.r],
+                       [0.0, -L / 2, m.r + 1.05 * m.d]])
+    axes = np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    el = fibre_elements(m, starts, axes, np.array([[0.0, 0.0, 0.0]] * 3 + [[0.0, 0.0, -1.0]]))
+    n = len(el["x"])
+    st = State(active=np.ones(n), mode=np.zeros(n), prm=params(m, sc, 2e-6, vessel_radius=0.3, floor=True,
+                                                                gravity=9.81), **el)
+    st.prm[P_WAKE], st.prm[P_WAKEV] = sc["run"]["sleep_wake_force"] * m.body.mass * 9.81, 2 * sc["run"]["sleep_speed"]
+    st.sleep_fibres([1, 2, 3])
+    x_c = st.x[st.fibre == 3].copy()
+    st.run(5000)  # 10 ms: the strike (0.5 ms in) and what it drives
+    assert st.wakes == 2
+    assert np.all(st.active[st.fibre == 1] == 1) and np.all(st.active[st.fibre == 2] == 1)
+    assert np.all(st.active[st.fibre == 3] == 2) and np.array_equal(st.x[st.fibre == 3], x_c)
+
+
 def test_a_pour_where_nothing_sleeps_is_the_pour_without_sleep_to_the_bit(tmp_path):
     off = run_scene(resolve(_pour("off")), tmp_path / "off")
     # sleep on, but a speed no fibre is ever slower than: every sleep path runs, nothing sleeps
