@@ -234,3 +234,27 @@ def test_fill_candidate_reports_its_cost_and_the_lammps_pairs(tmp_path):
     cells = [c.strip() for c in rows[0].strip("|").split("|")]
     assert cells[:2] == ["3 elements λ 10", "3"] and cells[4] == f"+{d.mean():.3f} ± {h:.3f}"
     assert cells[7] == "0.080" and cells[8] == f"{np.median([1300 / 600, 1300 / 650, 1300 / 700]):.2f}"
+
+
+def test_sleep_report_pairs_each_sleeping_case_with_its_awake_twin_and_times_the_steps(tmp_path):
+    """Known summaries of runs/sweeps/sleep_bench.toml: the sleeping flexible runs' sensor cell 0.004
+    above the awake ones' seed by seed (the awake sd over seeds 1-5, 0.01 apart: 0.0158), so within;
+    the rigid ones 0.03 above, so not; the steps' time half the awake one's on every seed."""
+    def summary(r):
+        sleeps = "sleep" in r.case
+        up = (0.03 if "rigid" in r.case else 0.004) if sleeps else 0.0
+        return {"resolved_scene": r.scene.to_dict(), "vf_sensor": 0.25 + 0.01 * r.seed + up, "vf_bed": 0.2,
+                "s2": -0.4, "steps": 1000, "timestep": 5e-5, "wall_time_s": 20.0 if sleeps else 30.0,
+                "wall_parts_s": {"steps": (5.0 if sleeps else 10.0) * r.seed}, "atom_steps_per_s": 1e6,
+                "fibre_steps_per_s": 3e5, "peak_memory_mb": 100.0, **({"sleep_share": 0.3, "wakes": 4} if sleeps else {})}
+
+    _done(ROOT / "runs" / "sweeps" / "sleep_bench.toml", tmp_path, summary)
+    p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "sleep_report.py"), str(tmp_path / "sleep_bench")],
+                       capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert p.returncode == 0, p.stderr
+    flex, rigid = _row(p.stdout, "sleep"), _row(p.stdout, "rigid sleep")
+    assert flex[1] == "awake" and flex[2] == "5" and flex[3] == "30.0%" and flex[5] == "- (0.67)"
+    assert flex[6] == "0.004 ± 0.000" and flex[9] == "yes"
+    assert rigid[1] == "rigid awake" and rigid[6] == "0.030 ± 0.000" and rigid[9] == "no"
+    sleeping = [r for r in p.stdout.splitlines() if r.startswith("| sleep | 5 |")][0]
+    assert sleeping.rstrip(" |").endswith("0.50")
