@@ -8,7 +8,8 @@ lever's rows beside the default stream's, from the kept studies under runs/resul
 - joint stiffness: E and G of Appendix A times 0.3, 0.1, 0.03 on the default stream
   (joint_stiffness; its own x1 row, on today's code, is the reference there);
 - what the paper leaves unstated, on the candidate fill (unstated): joint damping 0.05 and 0.3 of
-  critical (the paper's 0.1), and no angular-velocity limit (the paper's 4 pi).
+  critical (the paper's 0.1), no angular-velocity limit (the paper's 4 pi), and the limit on each
+  fibre's rigid rotation instead of each element's (run.omega_limit_on = "fibre").
 
 Per row: the seeds at rest, the sensor cell, whole bed and S as mean +- 95% half-width (t), the
 change from its reference row with a 95% interval (Welch with 3 seeds a side or more; else the
@@ -50,6 +51,8 @@ LEVERS = {
          "candidate"),
         ("unstated", "joint damping 0.3 of critical", [("unstated", "joint damping 0.3")], "candidate"),
         ("unstated", "no angular-velocity limit", [("unstated", "no omega limit")], "candidate"),
+        ("unstated", "the limit on each fibre's rigid rotation, not each element's",
+         [("unstated", "omega limit per fibre")], "candidate"),
     ],
     "rigid": [
         ("fill energy", "every direction, 1 L", [("fill_energy", "rigid every 1 L")], "default"),
