@@ -263,6 +263,24 @@ def test_fibreflow_s_dump_reader_gives_mdanalysis_s_own_timesteps(tmp_path):
     assert np.array_equal(ours.atoms.positions, theirs.atoms.positions)
 
 
+def _parent_pid(_):
+    import os
+
+    return os.getppid()
+
+
+def test_the_analysis_pool_is_not_forked_from_the_running_process():
+    """The series' worker processes come from a fork server, not a fork of this process (whose
+    numba threads may hold a lock at the moment of a fork: a pour on 2 threads once hung in its
+    analysis that way)."""
+    import os
+
+    from fibreflow.analysis.packing import worker_pool_backend
+
+    parents = worker_pool_backend(2).apply(_parent_pid, [0, 1, 2, 3])
+    assert len(parents) == 4 and os.getpid() not in parents
+
+
 def test_the_series_split_over_two_processes_gives_the_same_results(small_run, tmp_path):
     """Frames are independent: the multiprocessing backend's series equals the serial one exactly,
     and so does every dataset of results.h5."""

@@ -16,7 +16,7 @@ from ..scene import load_scene
 from .fibres import FibreFrame
 from .flexure import BENT_DEG, flexure
 from .orientation import contacts_per_fibre, orientation
-from .packing import PackingFraction, bed_height, box_lower, frame_fibres, profiles
+from .packing import PackingFraction, bed_height, box_lower, frame_fibres, profiles, worker_pool_backend
 
 RESULTS = "results.h5"
 LARGER_CELL = (0.125, 0.875)
@@ -112,7 +112,7 @@ def analyse(rundir: Path, every_frame: bool = True, workers: int = 1) -> dict:
     if su is not None:
         n_workers = max(1, min(int(workers), su.trajectory.n_frames))
         series = PackingFraction(su, **opts).run(
-            **({"backend": "multiprocessing", "n_workers": n_workers} if n_workers > 1 else {}))
+            **({"backend": worker_pool_backend(n_workers), "unsupported_backend": True} if n_workers > 1 else {}))
         steps = series.results.steps
 
     import h5py

@@ -88,14 +88,33 @@ def bed_fraction(ff: FibreFrame, R: float, H: float) -> float:
     return float(vol / (math.pi * R * R * H))
 
 
+def worker_pool_backend(n_workers: int):
+    """MDAnalysis's multiprocessing backend with its pool started by a fork server. A plain fork
+    copies this process with its locks as they are, and the reference engine runs numba's threads in
+    this very process: a fork made while one of them held a lock left a worker waiting on it for ever
+    (a base-case pour on 2 threads hung after writing its summary). The fork server is a fresh
+    process with no such threads; its children take the analysis by pickle."""
+    from MDAnalysis.analysis.backends import BackendMultiprocessing
+
+    class ForkServerBackend(BackendMultiprocessing):
+        def apply(self, func, computations):
+            import multiprocessing
+
+            with multiprocessing.get_context("forkserver").Pool(processes=self.n_workers) as pool:
+                return pool.map(func, computations)
+
+    return ForkServerBackend(n_workers=n_workers)
+
+
 class PackingFraction(AnalysisBase):
     """Per frame: bed height H, whole-bed fraction, and the sensor-cell fraction as the share of
     grid points (spacing ``spacing``, ``grids`` grids with offsets jittered from ``seed``) inside any
     fibre, with the scatter of the grids as its uncertainty (standard error of their mean).
 
     results: bed_height, vf_bed, vf_sensor, vf_sensor_err, vf_sensor_grids (frames x grids), steps,
-    n_points (per grid, last frame). Frames are independent: ``run(backend="multiprocessing",
-    n_workers=N)`` splits them over N processes and gives the same results."""
+    n_points (per grid, last frame). Frames are independent: ``run(backend=worker_pool_backend(N),
+    unsupported_backend=True)`` (or MDAnalysis's own ``backend="multiprocessing"``) splits them over
+    N processes and gives the same results."""
 
     _analysis_algorithm_is_parallelizable = True
 
