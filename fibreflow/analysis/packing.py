@@ -100,8 +100,14 @@ def worker_pool_backend(n_workers: int):
         def apply(self, func, computations):
             import multiprocessing
 
-            with multiprocessing.get_context("forkserver").Pool(processes=self.n_workers) as pool:
+            pool = multiprocessing.get_context("forkserver").Pool(processes=self.n_workers)
+            try:
                 return pool.map(func, computations)
+            finally:
+                # closed and joined, not terminated: its locks are released before the run exits
+                # (terminated, one was left for the resource tracker to report as leaked)
+                pool.close()
+                pool.join()
 
     return ForkServerBackend(n_workers=n_workers)
 
