@@ -13,7 +13,7 @@ import time
 import numpy as np
 import pytest
 
-from fibreflow.engines.reference.model import P_WAKE, P_WAKEV, params, ref_model
+from fibreflow.engines.reference.model import P_WAKE, P_WAKEV, params, ref_model, wake_thresholds
 from fibreflow.engines.reference.state import State, fibre_elements
 from fibreflow.run import run_scene
 from fibreflow.scene import SceneError, resolve
@@ -31,18 +31,26 @@ def _pour(name, count=40, **run):
 SLEEPY = {"sleep": True, "sleep_speed": 0.05, "sleep_hold_time": 0.02}
 
 
+def _on_the_floor(sc, starts, axes, velocities=None, gravity=9.81):
+    """The scene's fibres (rigid or flexible) from ``starts`` along ``axes`` on the floor of its
+    vessel, all awake, at a 2 us step, with run.sleep's wake thresholds as the pour sets them."""
+    m = ref_model(sc)
+    el = fibre_elements(m, np.array(starts), np.array(axes), None if velocities is None else np.array(velocities))
+    n = len(el["x"])
+    st = State(active=np.ones(n), mode=np.zeros(n), prm=params(m, sc, 2e-6, vessel_radius=sc["vessel"]["diameter"] / 2,
+                                                                floor=True, gravity=gravity), **el)
+    st.prm[P_WAKE], st.prm[P_WAKEV] = wake_thresholds(m, sc)
+    return st
+
+
 def _two_fibres(wake: bool):
     """A fibre lying asleep on the floor and a second one falling crosswise onto its middle."""
     sc = resolve({"name": "s", "scene": "pour", "engine": "reference", "fibre": {"aspect_ratio": 10.0, "n_elem": 3},
                   "vessel": {"diameter": 0.3, "height": 1.0}, "pour": {"count": 2}})
     m = ref_model(sc)
     L = 3 * m.L_e
-    starts = np.array([[-L / 2, 0.0, m.r], [0.0, -L / 2, m.r + 1.2 * m.d]])  # 2 mm apart
-    axes = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
-    el = fibre_elements(m, starts, axes, np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -0.5]]))
-    n = len(el["x"])
-    st = State(active=np.ones(n), mode=np.zeros(n), prm=params(m, sc, 2e-6, vessel_radius=0.15, floor=True,
-                                                                gravity=9.81), **el)
+    st = _on_the_floor(sc, [[-L / 2, 0.0, m.r], [0.0, -L / 2, m.r + 1.2 * m.d]],  # 2 mm apart
+                       [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], [[0.0, 0.0, 0.0], [0.0, 0.0, -0.5]])
     st.prm[P_WAKE], st.prm[P_WAKEV] = (5 * m.body.mass * 9.81, 0.01) if wake else (1e30, 1e30)
     st.sleep_fibres([1])
     return st
@@ -72,12 +80,9 @@ def _loaded_sleeper(weights: float, wake_force: float | None = None):
     L = m.n_elem * m.L_e
     g = weights * 9.81
     delta = m.body.mass * g / m.contact_k  # the upper fibre's weight carried by one linear spring
-    starts = np.array([[-L / 2, 0.0, m.r], [0.0, -L / 2, m.r + m.d - delta]])
-    el = fibre_elements(m, starts, np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]))
-    n = len(el["x"])
-    st = State(active=np.ones(n), mode=np.zeros(n), prm=params(m, sc, 2e-6, vessel_radius=0.15, floor=True,
-                                                                gravity=g), **el)
-    st.prm[P_WAKE], st.prm[P_WAKEV] = sc["run"]["sleep_wake_force"] * m.body.mass * 9.81, 1e30
+    st = _on_the_floor(sc, [[-L / 2, 0.0, m.r], [0.0, -L / 2, m.r + m.d - delta]],
+                       [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], gravity=g)
+    st.prm[P_WAKEV] = 1e30
     st.sleep_fibres([1])
     return st
 
@@ -103,14 +108,10 @@ def test_a_fibre_falling_on_a_sleeping_bed_wakes_the_fibres_it_moves_and_no_othe
                   "vessel": {"diameter": 0.6, "height": 1.0}, "pour": {"count": 4}, "run": {"sleep": True}})
     m = ref_model(sc)
     L = m.n_elem * m.L_e
-    starts = np.array([[-L / 2, 0.0, m.r], [-L / 2, 0.999 * m.d, m.r], [-L / 2, 0.2, m.r],
-                       [0.0, -L / 2, m.r + 1.05 * m.d]])
-    axes = np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
-    el = fibre_elements(m, starts, axes, np.array([[0.0, 0.0, 0.0]] * 3 + [[0.0, 0.0, -1.0]]))
-    n = len(el["x"])
-    st = State(active=np.ones(n), mode=np.zeros(n), prm=params(m, sc, 2e-6, vessel_radius=0.3, floor=True,
-                                                                gravity=9.81), **el)
-    st.prm[P_WAKE], st.prm[P_WAKEV] = sc["run"]["sleep_wake_force"] * m.body.mass * 9.81, 2 * sc["run"]["sleep_speed"]
+    st = _on_the_floor(sc, [[-L / 2, 0.0, m.r], [-L / 2, 0.999 * m.d, m.r], [-L / 2, 0.2, m.r],
+                            [0.0, -L / 2, m.r + 1.05 * m.d]],
+                       [[1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+                       [[0.0, 0.0, 0.0]] * 3 + [[0.0, 0.0, -1.0]])
     st.sleep_fibres([1, 2, 3])
     x_c = st.x[st.fibre == 3].copy()
     st.run(5000)  # 10 ms: the strike (0.5 ms in) and what it drives

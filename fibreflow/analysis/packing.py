@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from MDAnalysis.analysis.backends import BackendMultiprocessing
 from MDAnalysis.analysis.base import AnalysisBase
 from MDAnalysis.analysis.results import ResultsGroup
 
@@ -88,27 +89,28 @@ def bed_fraction(ff: FibreFrame, R: float, H: float) -> float:
     return float(vol / (math.pi * R * R * H))
 
 
-def worker_pool_backend(n_workers: int):
+class ForkServerBackend(BackendMultiprocessing):
     """MDAnalysis's multiprocessing backend with its pool started by a fork server. A plain fork
     copies this process with its locks as they are, and the reference engine runs numba's threads in
     this very process: a fork made while one of them held a lock left a worker waiting on it for ever
     (a base-case pour on 2 threads hung after writing its summary). The fork server is a fresh
     process with no such threads; its children take the analysis by pickle."""
-    from MDAnalysis.analysis.backends import BackendMultiprocessing
 
-    class ForkServerBackend(BackendMultiprocessing):
-        def apply(self, func, computations):
-            import multiprocessing
+    def apply(self, func, computations):
+        import multiprocessing
 
-            pool = multiprocessing.get_context("forkserver").Pool(processes=self.n_workers)
-            try:
-                return pool.map(func, computations)
-            finally:
-                # closed and joined, not terminated: its locks are released before the run exits
-                # (terminated, one was left for the resource tracker to report as leaked)
-                pool.close()
-                pool.join()
+        pool = multiprocessing.get_context("forkserver").Pool(processes=self.n_workers)
+        try:
+            return pool.map(func, computations)
+        finally:
+            # closed and joined, not terminated: its locks are released before the run exits
+            # (terminated, one was left for the resource tracker to report as leaked)
+            pool.close()
+            pool.join()
 
+
+def worker_pool_backend(n_workers: int) -> ForkServerBackend:
+    """The backend the series' frames are split over N processes with (ForkServerBackend)."""
     return ForkServerBackend(n_workers=n_workers)
 
 

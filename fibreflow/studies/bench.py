@@ -128,7 +128,7 @@ def points(bench_dir: Path, unit: float = math.nan, units: dict[str, float] | No
         # the limit as applied: a beam chain's scene may name one that acts on no body of it
         c["limits"] = omega_limits_applied(next(r.scene for r in sw.runs if r.case == c["case"]
                                                 and r.engine == c["engine"]))
-    rows = []
+    rows, forms = [], {}
     for c in cases:
         pairs = [(Path(d).name, rd.read_summary(d)) for d in c["dirs"]]
         pairs = [(n, s) for n, s in pairs if _has_bed(s)]
@@ -155,7 +155,7 @@ def points(bench_dir: Path, unit: float = math.nan, units: dict[str, float] | No
         if scene["run"]["sleep"]:
             row.update(sleep_share=_median([s.get("sleep_share") for s in done]),
                        wakes=_median([s.get("wakes") for s in done]))
-        row["_awake_form"] = awake_form(scene)
+        forms[c["case"]] = awake_form(scene)
         ref = finest_for(c, cases)
         row["finest"] = ref["case"] if ref else None
         for k in MEASURES:
@@ -173,11 +173,8 @@ def points(bench_dir: Path, unit: float = math.nan, units: dict[str, float] | No
         row["differs"] = [k for k in MEASURES if row is not ref and math.isfinite(row[f"err_{k}"])
                           and math.isfinite(row[f"err_{k}_ci95"]) and abs(row[f"err_{k}"]) > row[f"err_{k}_ci95"]]
     for row in rows:
-        twin = next((r for r in rows if r is not row and not r["_awake_form"][1]
-                     and r["_awake_form"][0] == row["_awake_form"][0]), None) if row["_awake_form"][1] else None
-        row["awake_twin"] = twin["point"] if twin else None
-    for row in rows:
-        del row["_awake_form"]
+        form, sleeps = forms[row["point"]]
+        row["awake_twin"] = next((p for p, (f, s) in forms.items() if f == form and not s), None) if sleeps else None
     return rows
 
 
@@ -206,16 +203,13 @@ def sleep_against_awake(rows: list[dict]) -> list[dict]:
         t = by.get(r.get("awake_twin"))
         if not t:
             continue
-        common = [s for s in r["seeds"] if s in t["seeds"]]
         v = {"point": r["point"], "awake": t["point"], "engine": r["engine"], "model": r["model"],
-             "paired_seeds": len(common), "sleep_share": r.get("sleep_share", math.nan),
+             "paired_seeds": len([s for s in r["seeds"] if s in t["seeds"]]), "sleep_share": r.get("sleep_share", math.nan),
              "wakes": r.get("wakes", math.nan),
              "time_ratio_s": r["wall_time_s"] / t["wall_time_s"] if t["wall_time_s"] else math.nan,
              "time_ratio_calibrated": r["wall_calibrated"] / t["wall_calibrated"] if t["wall_calibrated"] else math.nan}
         for k in MEASURES:
-            d = [r["values"][k][r["seeds"].index(s)] - t["values"][k][t["seeds"].index(s)] for s in common]
-            v[f"diff_{k}"] = statistics.mean(d) if d else math.nan
-            v[f"diff_{k}_ci95"] = ci95_half(d)
+            v[f"diff_{k}"], v[f"diff_{k}_ci95"], _ = paired_error(r, t, k)  # rows keep seeds and values as cases do
         v["within_awake_scatter"] = all(math.isfinite(v[f"diff_{k}"]) and abs(v[f"diff_{k}"]) <= t[k + "_sd"]
                                         for k in MEASURES)
         out.append(v)

@@ -952,7 +952,7 @@ def advance(nsteps, x, u, p, v, L, w, F, T, active, mode, fibre, joints, pairs, 
     skin = prm[P_SKIN]
     act, jact = active_lists(active, joints, True)  # fixed within a call: the driver releases and wakes
     per_fibre = prm[P_WFIBRE] != 0.0
-    starts = fibre_starts(act, fibre)
+    starts = fibre_starts(act, fibre) if per_fibre else np.empty(0, np.int64)  # only the fibre limit reads it
     wake[:] = 0
     if rebuild == 2:
         pairs, npairs, phist = _rebuild(x, u, active, fibre, pairs, npairs, phist, xb, ub, prm, stats, par)

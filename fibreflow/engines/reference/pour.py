@@ -20,7 +20,7 @@ from ...plan.rules import add_wall_time
 from ...scene import Scene
 from . import dump
 from . import kernels as kn
-from .model import P_WAKE, P_WAKEV, P_WLIM, choose_timestep, params, ref_model
+from .model import P_WAKE, P_WAKEV, P_WLIM, choose_timestep, params, ref_model, wake_thresholds
 from .state import State, fibre_elements
 
 
@@ -64,10 +64,9 @@ def initial_state(scene: Scene):
         layer.update(elements=[int(lo), int(hi)], zmin=float(min(a[lo:hi, 2].min(), b[lo:hi, 2].min())))
     plan = pour_plan(scene, spec, dt)
     if run["sleep"]:  # docs/reference.md, "Sleeping fibres"
+        state.prm[P_WAKE], state.prm[P_WAKEV] = wake_thresholds(m, scene)
         plan["sleep"] = {"speed": run["sleep_speed"], "hold_time": run["sleep_hold_time"],
-                         "wake_force": run["sleep_wake_force"] * m.body.mass * mech.G_ACCEL}
-        state.prm[P_WAKE] = plan["sleep"]["wake_force"]
-        state.prm[P_WAKEV] = 2.0 * run["sleep_speed"]  # struck: contact points moving twice as fast as a quiet fibre's
+                         "wake_force": float(state.prm[P_WAKE])}
     plan.update({
         "layers": layers, "feed": feed,
         "warn_bend": math.radians(run["warn_joint_bend_deg"]), "warn_twist": math.radians(run["warn_joint_twist_deg"]),
