@@ -121,17 +121,20 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                   "ends as max_time (exit 0) instead of incomplete (exit 1)"),
         "profile": Key("bool", False, doc="pour on LAMMPS: LAMMPS prints its timing breakdown after every chunk "
                        "and summary.json sums it (lammps_sections_s); the physics is the same"),
-        "sleep": Key("bool", False, doc="pour on the reference engine: a fibre at rest sleeps (not integrated, its "
-                     "contacts with other sleepers skipped) until an awake fibre pushes it harder than "
-                     "run.sleep_wake_force or strikes it faster than twice run.sleep_speed (docs/reference.md, "
-                     "\"Sleeping fibres\")"),
+        "sleep": Key("bool", False, doc="pour: a fibre at rest sleeps (not integrated, its contacts with other "
+                     "sleepers skipped) until an awake fibre pushes it harder than run.sleep_wake_force or strikes "
+                     "it faster than twice run.sleep_speed (docs/reference.md and docs/model.md, \"Sleeping "
+                     "fibres\"); on LAMMPS with a stream or a column only"),
         "sleep_speed": _f(0.005, 0.0, 10.0, "run.sleep: a fibre is quiet while its fastest point moves slower than "
                           "this, m/s", lo_open=True),
         "sleep_hold_time": _f(0.05, 0.0, 100.0, "run.sleep: a fibre sleeps once it, and every awake fibre it "
                               "touches, has been quiet this long (at the checks), s"),
         "sleep_wake_force": _f(50.0, 0.0, 1e6, "run.sleep: a contact force on a sleeping fibre above this many of "
                                "its own weights wakes it (a rested bed's contacts carry up to tens of weights: "
-                               "docs/reference.md, \"Sleeping fibres\")", lo_open=True),
+                               "docs/reference.md, \"Sleeping fibres\"); the reference engine's", lo_open=True),
+        "sleep_wake_push": _f(1.0, 0.0, 1e6, "run.sleep on LAMMPS: a push on a sleeping sphere from awake ones above "
+                              "this many of the fibre's weights wakes its fibre (a sleeper feels no other force: "
+                              "docs/model.md, \"Sleeping fibres\")", lo_open=True),
     },
     "vessel": {
         "diameter": _f(0.41, 1e-4, 100.0, "inner diameter of the cylindrical vessel, m"),
@@ -388,9 +391,19 @@ def check_consistency(s: Scene) -> None:
     if s["run"]["omega_limit_on"] == "fibre" and s.data[""]["engine"] != "reference":
         raise SceneError("run.omega_limit_on = 'fibre': only the reference engine limits a whole fibre's rotation "
                          "(LAMMPS limits each rigid body, an element); allowed with engine = 'lammps': 'element'")
-    if s["run"]["sleep"] and (s.kind != "pour" or s.data[""]["engine"] != "reference"):
-        raise SceneError(f"run.sleep = true: fibres sleep only in a pour on the reference engine (here: {s.kind} on "
-                         f"{s.data['']['engine']}); allowed here: false")
+    if s["run"]["sleep"] and s.kind != "pour":
+        raise SceneError(f"run.sleep = true: fibres sleep only in a pour (here: a {s.kind} test); allowed here: false")
+    if s["run"]["sleep"] and s.data[""]["engine"] == "lammps" and s["pour"]["fill"] == "layers":
+        raise SceneError("run.sleep = true on the LAMMPS engine needs fibres that enter one by one (pour.fill "
+                         "'stream' or 'column'; here: 'layers'); or use the reference engine")
+    # each engine's wake rule has its own key: the other's is refused when set
+    for key, engine, own in (("sleep_wake_force", "lammps", "sleep_wake_push"),
+                             ("sleep_wake_push", "reference", "sleep_wake_force")):
+        default = SCHEMA["run"][key].default
+        if s["run"]["sleep"] and s.data[""]["engine"] == engine and s["run"][key] != default:
+            raise SceneError(f"run.{key} = {s['run'][key]!r}: the {engine} engine wakes a sleeping fibre on "
+                             f"run.{own} (docs/reference.md and docs/model.md, \"Sleeping fibres\"); allowed "
+                             f"with engine = '{engine}': {default!r}")
     p = s["pour"]
     if s.kind == "pour" and p["fill"] == "layers" and tilt_deg(p) > 30.0:
         raise SceneError(f"pour.tilt_deg = {p['tilt_deg']!r}: a layer of fibres tilted more than 30 degrees does not "

@@ -13,7 +13,8 @@ import time
 import numpy as np
 import pytest
 
-from fibreflow.engines.reference.model import P_WAKE, P_WAKEV, params, ref_model, wake_thresholds
+from fibreflow.engines.reference.model import P_WAKE, P_WAKEV, params, ref_model
+from fibreflow.plan.sleep import wake_thresholds
 from fibreflow.engines.reference.state import State, fibre_elements
 from fibreflow.run import run_scene
 from fibreflow.scene import SceneError, resolve
@@ -39,7 +40,7 @@ def _on_the_floor(sc, starts, axes, velocities=None, gravity=9.81):
     n = len(el["x"])
     st = State(active=np.ones(n), mode=np.zeros(n), prm=params(m, sc, 2e-6, vessel_radius=sc["vessel"]["diameter"] / 2,
                                                                 floor=True, gravity=gravity), **el)
-    st.prm[P_WAKE], st.prm[P_WAKEV] = wake_thresholds(m, sc)
+    st.prm[P_WAKE], st.prm[P_WAKEV] = wake_thresholds(sc["run"], m.body.mass)
     return st
 
 
@@ -165,14 +166,29 @@ def test_a_killed_sleeping_pour_resumes_to_the_same_end(tmp_path):
     assert (out / "final.dump").read_text() == (tmp_path / "whole" / "final.dump").read_text()
 
 
-@pytest.mark.parametrize("raw,where", [
-    ({"name": "x", "scene": "pour", "engine": "lammps", "run": {"sleep": True}}, "pour on lammps"),
-    ({"name": "x", "scene": "bend", "engine": "reference", "run": {"sleep": True}}, "bend on reference"),
+@pytest.mark.parametrize("raw,message", [
+    ({"name": "x", "scene": "bend", "engine": "reference", "run": {"sleep": True}},
+     "run.sleep = true: fibres sleep only in a pour (here: a bend test); allowed here: false"),
+    ({"name": "x", "scene": "pour", "engine": "lammps", "run": {"sleep": True}, "pour": {"fill": "layers"}},
+     "run.sleep = true on the LAMMPS engine needs fibres that enter one by one (pour.fill 'stream' or 'column'; "
+     "here: 'layers'); or use the reference engine"),
 ])
-def test_sleep_is_refused_where_fibres_cannot_sleep(raw, where):
-    with pytest.raises(SceneError, match=f"run.sleep = true: fibres sleep only in a pour on the reference engine "
-                                         f"\\(here: {where}\\); allowed here: false"):
+def test_sleep_is_refused_where_fibres_cannot_sleep(raw, message):
+    import re
+
+    with pytest.raises(SceneError, match=re.escape(message)):
         resolve(raw)
+
+
+def test_lammps_refuses_sleep_in_a_column_that_is_all_in_from_the_start():
+    """A column whose fibres are all in the simulation from the start has no entries at which the
+    worker makes its bodies anew: the LAMMPS engine's check refuses sleep there, before any run."""
+    from fibreflow.engines import lammps as lmp_engine
+
+    sc = resolve({"name": "x", "scene": "pour", "engine": "lammps", "run": {"sleep": True},
+                  "pour": {"fill": "column", "count": 20}})
+    with pytest.raises(SceneError, match="the whole column in from the start"):
+        lmp_engine.driver.check(sc)
 
 
 def test_a_run_written_before_keys_added_since_is_the_same_run(tmp_path):

@@ -233,7 +233,11 @@ _COUNTERS = {"held": "count", "worst": "number", "worst_strain": "number", "warn
              "extra": "extra", "wall_s": "number|null", "sittings": "count|null"}
 # counters a checkpoint of an earlier fibreflow may lack: None (not known) when missing
 _OPTIONAL = ("wall_s", "sittings")
-_EXTRA = {"worst_bend": "number", "worst_twist": "number", "warned_joint": "bool", "pair_watch_steps": "count"}
+_EXTRA = {"worst_bend": "number", "worst_twist": "number", "warned_joint": "bool", "pair_watch_steps": "count",
+          # run.sleep on LAMMPS (engines/lammps/sleepers.py): the fibres asleep, each fibre's quiet time,
+          # the rigid sleepers' bodies at rest, the atom-steps slept and live, the fibres woken
+          "asleep": "counts", "quiet_s": "numbers", "sleeper_bodies": "texts", "slept_atom_steps": "count",
+          "live_atom_steps": "count", "wakes": "count"}
 assert set(_COUNTERS) == {f.name for f in fields(PourMonitor)} - {"plan"}
 
 
@@ -262,6 +266,11 @@ def _check(where: str, key: str, kind, v):
             raise bad("allowed: a list of integers >= 0")
         for x in v:
             _check(where, key + "[]", "count", x)
+    elif kind == "numbers":
+        if not isinstance(v, list):
+            raise bad("allowed: a list of finite numbers >= 0")
+        for x in v:
+            _check(where, key + "[]", "number", x)
     elif kind == "texts":
         if not isinstance(v, list) or not all(isinstance(x, str) and len(x) <= 1000 and x.isprintable() for x in v):
             raise bad("allowed: a list of printable texts of at most 1000 characters")

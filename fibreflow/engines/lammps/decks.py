@@ -13,14 +13,14 @@ from ...plan.fill import layout, place
 from ...plan.fill import LOOSEST_BED
 from ...plan.pour import feed_plan, layer_fibres, pour_plan
 from ...plan.single import SAMPLES_PER_PERIOD, damping_theory
-from ...scene import Scene, mode_damping, omega_limits_applied
+from ...scene import Scene, SceneError, mode_damping, omega_limits_applied
 from .model import FibreModel, bending_dashpot_ratio, bond_coeff_values, fibre_model
 from .system import System, place_fibres
 from .timestep import choose_timestep
 
 # the worker's steps (templates/pour_steps.lmp.j2), each rendered to pour_<step>.lmp
 STEPS_TEMPLATE = "pour_steps.lmp.j2"
-STEPS = ("chunk", "release", "release_bodies", "enter", "bodies", "checkpoint", "final")
+STEPS = ("chunk", "release", "release_bodies", "enter", "bodies", "sleep", "wake", "sleep_forces", "checkpoint", "final")
 CAP_FRACTION = 0.05
 # across the fibre the drag is ten times gentler: at 0.05 per step it pumped energy into a resting
 # bed of 30 rigid fibres (they never settled; cause not found), at 0.005 the same bed settles
@@ -35,6 +35,9 @@ OVERLAP_WALL_EVERY = 2
 # many steps' worth: evaluated at every step (and with its formulas nested) it made an 80-fibre beam
 # pour's first 0.9 s take 64 s of wall time against 21 s without it; every 10 steps, 22 s
 MODE_DRAG_EVERY = 10
+# steps between run.sleep's wake watches (templates/pour.lmp.j2): a contact at the automatic step
+# lasts about ten steps, so a sleeper struck is woken within half of one
+SLEEP_WATCH_EVERY = 5
 
 
 def _ids(mask: np.ndarray) -> str:
@@ -299,6 +302,22 @@ def pour_context(scene: Scene) -> tuple[dict, System, dict]:
         "dump_fields": dumps.LAMMPS_FIELDS, "dump_renames": dumps.LAMMPS_RENAMES,
         "d": d, "max_overlap": run["max_overlap"], "ov_pair_every": OVERLAP_PAIR_EVERY, "ov_wall_every": OVERLAP_WALL_EVERY,
     })
+    # run.sleep (docs/model.md, "Sleeping fibres"): only where fibres enter one by one (a stream, a
+    # ballistic column), whose bodies the worker already makes anew as the fibres come in
+    sleep = bool(run["sleep"])
+    if sleep and not feeding:
+        raise SceneError(f"run.sleep = true on the LAMMPS engine needs fibres that enter one by one: pour.fill "
+                         f"'stream', or 'column' with fibres let in as they fall (here: pour.fill = '{fill}'"
+                         f"{', the whole column in from the start' if whole_column else ''}); or use the reference engine")
+    # a sleeper wakes when awake fibres push one of its spheres harder than when it fell asleep by
+    # more than run.sleep_wake_push of the fibre's weight (templates/pour.lmp.j2)
+    wake_push = run["sleep_wake_push"] * model.body.mass * mech.G_ACCEL
+    ctx.update({"sleep": sleep, "moving": "awake" if sleep else "released", "asleep_ids": "",
+                "wake_push": wake_push, "sleep_every": SLEEP_WATCH_EVERY})
+    if sleep:
+        ctx["moving_group"] = "awake"
+        plan["sleep"] = {"speed": run["sleep_speed"], "hold_time": run["sleep_hold_time"], "wake_push": wake_push,
+                         "every": SLEEP_WATCH_EVERY}
     if feeding:  # the height map the feeder reads (plan.feed.TopMap): cells of feed["cell"] over the cross-section
         n_cells = int(math.ceil(2 * R / feed["cell"])) + 1
         ctx.update({"map_x0": -R, "map_x1": -R + n_cells * feed["cell"], "map_cell": feed["cell"],

@@ -50,3 +50,34 @@ def id_ranges(fibres: list[int], spheres: int) -> str:
     if run:
         out.append(run)
     return " ".join(f"{a * spheres + 1}:{(b + 1) * spheres}" for a, b in out)
+
+
+# LAMMPS's record of the rigid bodies (written beside a restart file, FILE.rigid, in fix rigid/small's
+# infile format) and the infile fibreflow writes anew from it when bodies come and go
+RIGID_RECORD = "release.tmp.rigid"
+BODIES_FILE = "release_bodies.txt"
+# an infile line's columns: id mass xcm ycm zcm ixx iyy izz ixy ixz iyz vxcm vycm vzcm lx ly lz ixcm iycm izcm
+_MOTION = slice(11, 17)
+
+
+def read_bodies(path) -> dict[int, str]:
+    """The bodies of a rigid record or infile, each line keyed by its body (molecule) id."""
+    from pathlib import Path
+
+    lines = [l for l in Path(path).read_text().splitlines() if l.strip() and l[0] != "#"]
+    return {int(l.split()[0]): l for l in lines[1:]}
+
+
+def write_bodies(path, bodies: dict[int, str], why: str) -> None:
+    from pathlib import Path
+
+    Path(path).write_text(f"# fibreflow: rigid bodies {why}\n{len(bodies)}\n"
+                          + "\n".join(bodies[i] for i in sorted(bodies)) + "\n")
+
+
+def at_rest(line: str) -> str:
+    """An infile line with the body's velocity and angular momentum zero (a sleeper's, kept for when
+    it wakes where it slept)."""
+    v = line.split()
+    v[_MOTION] = ["0.0"] * 6
+    return " ".join(v)

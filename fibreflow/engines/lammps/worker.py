@@ -34,15 +34,13 @@ def release(lmp, plan: dict, k: int, rank: int) -> int:
     lmp.command(f"variable nreleased equal {n_rel}")
     if plan["model_kind"] == "rigid":
         if rank == 0:
-            lines = [l for l in Path("release.tmp.rigid").read_text().splitlines() if l.strip() and l[0] != "#"]
-            bodies = {int(l.split()[0]): l for l in lines[1:]}
+            bodies = read_bodies(RIGID_RECORD)
             parked = Path(plan["rigid_parked"]).read_text().splitlines()[2:]
             for line in parked[layer["fibres"][0]:layer["fibres"][1]]:
                 v = line.split()
                 v[4] = repr(float(v[4]) + shift)  # zcm moved with the atoms; velocity as parked file says
                 bodies[int(v[0])] = " ".join(v)
-            Path("release_bodies.txt").write_text("# fibreflow: rigid bodies at a release\n"
-                                                  f"{len(bodies)}\n" + "\n".join(bodies[i] for i in sorted(bodies)) + "\n")
+            write_bodies(BODIES_FILE, bodies, "at a release")
         lmp.command(f"include {steps['release_bodies']}")
     return n_rel
 
@@ -56,7 +54,7 @@ def feed(lmp, plan: dict, feeder, mon, vmax: float, chunk_time: float, step: int
     import numpy as np
     from lammps import LMP_STYLE_GLOBAL, LMP_TYPE_VECTOR
 
-    from fibreflow.engines.lammps.entries import atoms_of, body_lines
+    from fibreflow.engines.lammps.entries import BODIES_FILE, RIGID_RECORD, atoms_of, body_lines, read_bodies, write_bodies
     from fibreflow.plan.feed import NONE, TopMap
 
     f = plan["feed"]
@@ -93,11 +91,9 @@ def feed(lmp, plan: dict, feeder, mon, vmax: float, chunk_time: float, step: int
     if plan["model_kind"] == "rigid" and rank == 0:
         bodies = {}
         if not first:  # the bodies already in, where they are now (LAMMPS's record at the write_restart)
-            lines = [l for l in Path("release.tmp.rigid").read_text().splitlines() if l.strip() and l[0] != "#"]
-            bodies = {int(l.split()[0]): l for l in lines[1:]}
+            bodies = read_bodies(RIGID_RECORD)
         bodies.update(body_lines(plan, entries))
-        Path("release_bodies.txt").write_text("# fibreflow: rigid bodies at an entry\n"
-                                              f"{len(bodies)}\n" + "\n".join(bodies[i] for i in sorted(bodies)) + "\n")
+        write_bodies(BODIES_FILE, bodies, "at an entry")
     lmp.command(f"include {plan['steps']['bodies']}")
     lmp.command(f"variable nreleased equal {mon.n_released}")
     mon.entered_now(step)
@@ -184,6 +180,11 @@ def drive(lmp, plan: dict, rank: int) -> dict:
     was_in = in_simulation(plan, mon)
     unseen = np.flatnonzero(was_in & np.isnan(imp.a[:, 0]))  # in from the start (layer 1, or the first entries)
     imp.entered(unseen, step, vc[unseen], axes[unseen])
+    sleepers = None
+    if plan.get("sleep"):
+        from fibreflow.engines.lammps.sleepers import Sleepers
+
+        sleepers = Sleepers(plan, mon.extra)
     watching = True  # the deck starts with the closest pair watched (pour.lmp.j2: v_ovpair)
     mon.extra.setdefault("pair_watch_steps", 0)  # steps it was watched, kept in checkpoints
     while step < plan["max_steps"]:
@@ -197,6 +198,29 @@ def drive(lmp, plan: dict, rank: int) -> dict:
         # where the chunk ended: the deck's overlap watch may have stopped it early (fix halt,
         # templates/pour.lmp.j2); the checks below then measure the overlap at that step
         step = int(lmp.extract_global("ntimestep"))
+        if step == start:  # never a loop that does nothing for ever
+            raise RuntimeError(f"LAMMPS made no step of a chunk of {n} from step {step}")
+        if sleepers is not None:
+            # or the wake watch did: the fibres woken, the chunk goes on to its end
+            in_sim = in_simulation(plan, mon)
+            sleepers.count(step - start, in_sim)
+            while True:
+                with parts("sleep"):
+                    woken = sleepers.due_wakes(lmp)
+                    if len(woken):
+                        sleepers.move(lmp, plan["steps"], rank, wake=woken)
+                        setup = True  # the bodies are new
+                if not len(woken) or step >= start + n:
+                    break
+                lmp.command(f"variable ff_steps string {start + n - step}")
+                lmp.command("variable ff_pre string yes")
+                was, setup = step, False
+                with parts("steps"):
+                    lmp.command(f"include {plan['steps']['chunk']}")
+                step = int(lmp.extract_global("ntimestep"))
+                if step == was:
+                    raise RuntimeError(f"LAMMPS made no step of the rest of a chunk from step {step}")
+                sleepers.count(step - was, in_sim)
         if watching:
             mon.extra["pair_watch_steps"] += step - start
         n_rel = mon.n_released
@@ -248,6 +272,13 @@ def drive(lmp, plan: dict, rank: int) -> dict:
         if mon.settled(n, ke, vmax, filling):
             status, reason = "settled", ""
             break
+        if sleepers is not None:
+            with parts("sleep"):
+                fall = sleepers.due_sleep(lmp, in_simulation(plan, mon), n * plan["timestep"])
+                if len(fall):
+                    sleepers.move(lmp, plan["steps"], rank, fall=fall)
+                    setup = True
+            sleepers.keep(mon.extra)
         if mon.checkpoint_due(step):
             with parts("checkpoints"):
                 ck = mon.checkpoint("restart", "", step)
@@ -272,6 +303,8 @@ def drive(lmp, plan: dict, rank: int) -> dict:
                 watching = need
     res = mon.result(status, reason, step)
     res.update(imp.summary())
+    if sleepers is not None:
+        res.update(sleepers.summary())
     if rank == 0:
         write_impacts(Path(IMPACTS), imp)
     res.pop("warnings")  # the LAMMPS engine's warnings reach summary.json from its output lines

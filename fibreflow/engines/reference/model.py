@@ -98,13 +98,6 @@ def choose_timestep(scene: Scene, m: RefModel, contacts_per_body: int = 4) -> tu
     return dt, name, limits
 
 
-def wake_thresholds(m: RefModel, scene: Scene) -> tuple[float, float]:
-    """run.sleep's (P_WAKE, P_WAKEV): a contact force of run.sleep_wake_force of the fibre's weights,
-    and contact points struck at twice run.sleep_speed, a quiet fibre's fastest (docs/reference.md)."""
-    run = scene["run"]
-    return run["sleep_wake_force"] * m.body.mass * mech.G_ACCEL, 2.0 * run["sleep_speed"]
-
-
 def params(m: RefModel, scene: Scene, dt: float, *, vessel_radius: float = 0.0, floor: bool = False,
            gravity: float = 0.0, omega_limit: float = 0.0, skin: float | None = None) -> np.ndarray:
     """The kernels' parameter vector. vessel_radius 0: no wall; omega_limit 0: no limit."""

@@ -16,11 +16,12 @@ from ...plan.fill import layout, place
 from ...plan.impact import ImpactRecord, write_csv as write_impacts
 from ...plan.feed import Feeder, TopMap, approach
 from ...plan.pour import feed_plan, layer_fibres, omega_limit_text, pour_plan
+from ...plan import sleep as sleep_rule
 from ...plan.rules import add_wall_time
 from ...scene import Scene
 from . import dump
 from . import kernels as kn
-from .model import P_WAKE, P_WAKEV, P_WLIM, choose_timestep, params, ref_model, wake_thresholds
+from .model import P_WAKE, P_WAKEV, P_WLIM, choose_timestep, params, ref_model
 from .state import State, fibre_elements
 
 
@@ -64,7 +65,7 @@ def initial_state(scene: Scene):
         layer.update(elements=[int(lo), int(hi)], zmin=float(min(a[lo:hi, 2].min(), b[lo:hi, 2].min())))
     plan = pour_plan(scene, spec, dt)
     if run["sleep"]:  # docs/reference.md, "Sleeping fibres"
-        state.prm[P_WAKE], state.prm[P_WAKEV] = wake_thresholds(m, scene)
+        state.prm[P_WAKE], state.prm[P_WAKEV] = sleep_rule.wake_thresholds(run, m.body.mass)
         plan["sleep"] = {"speed": run["sleep_speed"], "hold_time": run["sleep_hold_time"],
                          "wake_force": float(state.prm[P_WAKE])}
     plan.update({
@@ -89,26 +90,16 @@ def _speeds(state: State) -> tuple[float, float]:
 
 
 def fall_asleep(state: State, n_elem: int, rule: dict, elapsed: float) -> int:
-    """run.sleep at a check, ``elapsed`` s after the last: an awake fibre is quiet while its fastest
-    point is slower than rule["speed"]; one that is quiet and touches no awake fibre that is not has
-    its quiet time grow by ``elapsed`` (else it starts again from 0); once that reaches
-    rule["hold_time"] it sleeps. Returns the fibres put to sleep."""
+    """run.sleep at a check, ``elapsed`` s after the last (plan.sleep.fall_asleep, the rule both
+    engines share): an element's fastest point is |v| + |w| h. Returns the fibres put to sleep."""
     nf = state.n // n_elem
-    on = state.active.reshape(nf, n_elem)
-    awake = (on == 1).all(axis=1)
+    awake = (state.active.reshape(nf, n_elem) == 1).all(axis=1)
     fast = (np.linalg.norm(state.v, axis=1) + np.linalg.norm(state.omega(), axis=1) * state.prm[2])
-    quiet = awake & (fast.reshape(nf, n_elem).max(axis=1) < rule["speed"])
-    restless = awake & ~quiet
     touch = kn.touching(state.x, state.u, state.pairs, state.npairs, state.prm)
-    fi = state.fibre[state.pairs[:state.npairs, 0][touch]] - 1
-    fj = state.fibre[state.pairs[:state.npairs, 1][touch]] - 1
-    unsettled = np.zeros(nf, bool)
-    unsettled[fi[restless[fj]]] = True
-    unsettled[fj[restless[fi]]] = True
-    ok = quiet & ~unsettled
-    held = np.where(ok, state.quiet.reshape(nf, n_elem)[:, 0] + elapsed, 0.0)
+    pairs = state.fibre[state.pairs[:state.npairs][touch]] - 1
+    held, fall = sleep_rule.fall_asleep(awake, fast.reshape(nf, n_elem).max(axis=1), pairs,
+                                        state.quiet.reshape(nf, n_elem)[:, 0], elapsed, rule["speed"], rule["hold_time"])
     state.quiet[:] = np.repeat(held, n_elem)
-    fall = np.flatnonzero(ok & (held >= rule["hold_time"] - 1e-12))
     state.sleep_fibres(fall + 1)
     return len(fall)
 

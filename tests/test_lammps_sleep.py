@@ -1,0 +1,131 @@
+"""run.sleep on the LAMMPS engine (docs/model.md, "Sleeping fibres"): fibres at rest leave the
+moving group and their pairs with each other leave the lists; the wake watch and the worker's
+tests bring them back; a pour where nothing sleeps is the pour without sleep to the bit, and a
+killed sleeping pour resumes to the same end."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from fibreflow.engines.lammps.sleepers import Sleepers
+from fibreflow.run import run_scene
+from fibreflow.scene import resolve
+
+
+def _pour(name, model="rigid", count=40, **run):
+    fibre = {"model": "rigid", "aspect_ratio": 10.0} if model == "rigid" else \
+        {"model": "flexible", "aspect_ratio": 10.0, "n_elem": 3}
+    return {"name": name, "scene": "pour", "engine": "lammps", "seed": 4, "fibre": fibre,
+            "vessel": {"diameter": 0.21, "height": 1.0}, "pour": {"count": count},
+            "run": {"max_time": 3.0, "omega_limit_fill": 4 * math.pi, "omega_limit_settle": 4 * math.pi,
+                    "checkpoint_interval": 0.05, "dump_interval": 0.1, **run}}
+
+
+@pytest.mark.parametrize("model", ["rigid", "flexible"])
+def test_a_lammps_pour_where_nothing_sleeps_is_the_pour_without_sleep_to_the_bit(tmp_path, model):
+    """Sleep on with a speed no fibre is ever slower than: the deck's groups, exclusion and wake
+    watch and the worker's checks all run, nothing sleeps, and the bed is the same to the bit."""
+    off = run_scene(resolve(_pour("off", model, count=12, max_time=0.6, allow_partial_fill=True)), tmp_path / "off")
+    on = run_scene(resolve(_pour("on", model, count=12, max_time=0.6, allow_partial_fill=True, sleep=True,
+                                 sleep_speed=1e-12)), tmp_path / "on")
+    assert on["sleep_share"] == 0.0 and on["wakes"] == 0 and on["steps"] == off["steps"]
+    assert (tmp_path / "on" / "final.dump").read_text() == (tmp_path / "off" / "final.dump").read_text()
+
+
+@pytest.mark.parametrize("model", ["rigid", "flexible"])
+def test_a_killed_sleeping_lammps_pour_resumes_to_the_same_end(tmp_path, model):
+    raw = _pour("resume", model, sleep=True)
+    whole = run_scene(resolve(raw), tmp_path / "whole")
+    assert whole["status"] == "settled" and whole["sleep_share"] > 0.05 and whole["wakes"] > 0, whole
+    out = tmp_path / "killed"
+    scene_file = tmp_path / "resume.toml"
+    scene_file.write_text(resolve(raw).to_toml())
+    proc = subprocess.Popen([sys.executable, "-m", "fibreflow.cli", "run", str(scene_file), "--out", str(out)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    late = int(0.7 * whole["steps"])  # killed late, with fibres asleep in the checkpoint
+    deadline = time.time() + 300
+    while time.time() < deadline and proc.poll() is None:
+        try:
+            ck = json.loads((out / "checkpoint.json").read_text())
+            if ck["step"] >= late and ck["extra"]["asleep"]:
+                break
+        except (OSError, ValueError, KeyError):  # not there yet, or being rotated
+            pass
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (out / "summary.json").exists(), "the run finished before it could be killed"
+    s = run_scene(resolve(raw), out)
+    assert s["sittings"] == 2 and s["resumed_from_step"] >= late and s["status"] == whole["status"]
+    assert not s.get("resume_warnings"), s["resume_warnings"]
+    if model == "flexible":
+        # the sleepers, their reference forces (d_f0, in the restart file), quiet times and counts
+        # all carried over: the same end to the bit
+        assert (s["steps"], s["sleep_share"], s["wakes"]) == (whole["steps"], whole["sleep_share"], whole["wakes"])
+        assert (out / "final.dump").read_text() == (tmp_path / "whole" / "final.dump").read_text()
+    else:
+        # rigid bodies restart from LAMMPS's text body file, rounded in the last digit
+        # (tests/test_lammps_pour.py): the same bed within its scatter, and sleep went on after it
+        assert s["s2"] == pytest.approx(whole["s2"], abs=0.1) and s["sleep_share"] > 0.05
+
+
+class _State:
+    """What Sleepers gathers from LAMMPS (atoms in id order), without LAMMPS."""
+
+    def __init__(self, x, v, f, f0=None):
+        f0 = np.zeros_like(f) if f0 is None else f0
+        self.a = {"x": x, "v": v, "f": f, "d_f0x": f0[:, 0], "d_f0y": f0[:, 1], "d_f0z": f0[:, 2]}
+
+    def gather_atoms(self, name, dtype, count):
+        return self.a[name].ravel().tolist()
+
+    gather = gather_atoms
+
+
+def _book(asleep, n_fibres=4, spheres=3, d=0.01):
+    plan = {"n_fibres": n_fibres, "spheres": spheres, "d": d, "model_kind": "joints",
+            "sleep": {"speed": 0.005, "hold_time": 0.05, "wake_push": 0.01}}
+    return Sleepers(plan, {"asleep": asleep})
+
+
+def _row_of_fibres(n_fibres=4, spheres=3, d=0.01, gap=3.0):
+    """Fibres along x, side by side gap d apart in y (sphere centres d apart along each)."""
+    return np.array([[i * d, f * gap * d, d / 2] for f in range(n_fibres) for i in range(spheres)], float)
+
+
+def test_the_worker_wakes_the_sleepers_pushed_past_their_reference_and_no_other():
+    """A sleeping sphere's force is the pushes of awake ones alone; its fibre wakes when that departs
+    from the push it carried when it fell asleep (d_f0: here 3 N, many weights) by more than the
+    wake push in a component, however large the push itself."""
+    book = _book([0, 1, 2])
+    x = _row_of_fibres()
+    f0 = np.zeros_like(x)
+    f0[3:9] = [0.0, 0.0, -3.0]  # fibres 1 and 2 carry the awake fibres resting on them
+    f = f0.copy()
+    f[4, 2] -= 0.0101  # fibre 1's middle sphere pushed 0.0101 N harder than at its reference
+    f[7, 1] += 0.0099  # fibre 2's, just under the wake push
+    f[10] = [0.0, 0.0, -5.0]  # fibre 3 is awake: whatever pushes it
+    assert book.due_wakes(_State(x, np.zeros_like(x), f, f0)).tolist() == [1]
+    assert book.due_wakes(_State(x, np.zeros_like(x), f0, f0)).tolist() == []  # 3 N, as at its reference
+
+
+def test_the_worker_puts_quiet_fibres_to_sleep_after_the_hold_but_never_the_last_one_awake():
+    book = _book([])
+    x = _row_of_fibres()
+    v = np.zeros_like(x)
+    v[0] = [0.006, 0.0, 0.0]  # fibre 0 faster than run.sleep_speed
+    st = _State(x, v, np.zeros_like(x))
+    on = np.array([True, True, True, False])  # fibre 3 not in yet
+    assert book.due_sleep(st, on, 0.03).tolist() == []  # quiet 0.03 s: not yet the 0.05 s hold
+    assert book.due_sleep(st, on, 0.03).tolist() == [1, 2]  # 0.06 s
+    book.asleep[[1, 2]] = True
+    v[0] = 0.0
+    assert book.due_sleep(st, on, 0.06).tolist() == []  # fibre 0 is the last one awake
