@@ -183,12 +183,12 @@ def test_sleep_is_refused_where_fibres_cannot_sleep(raw, message):
 def test_lammps_refuses_sleep_in_a_column_that_is_all_in_from_the_start():
     """A column whose fibres are all in the simulation from the start has no entries at which the
     worker makes its bodies anew: the LAMMPS engine's check refuses sleep there, before any run."""
-    from fibreflow.engines import lammps as lmp_engine
+    from fibreflow.engines.lammps import driver
 
     sc = resolve({"name": "x", "scene": "pour", "engine": "lammps", "run": {"sleep": True},
-                  "pour": {"fill": "column", "count": 20}})
+                  "pour": {"fill": "column", "ballistic": False, "count": 20}})
     with pytest.raises(SceneError, match="the whole column in from the start"):
-        lmp_engine.driver.check(sc)
+        driver.check(sc)
 
 
 def test_a_run_written_before_keys_added_since_is_the_same_run(tmp_path):
