@@ -79,3 +79,33 @@ def seed_band(values, k=3.0):
 
     sd = float(np.std(values, ddof=1))
     return min(values) - k * sd, max(values) + k * sd
+
+
+def killed_run(scene, tmp_path, until, timeout=300.0):
+    """``fibreflow run`` of ``scene`` in a process of its own, killed with SIGKILL once its
+    checkpoint.json satisfies ``until`` (a function of the checkpoint's table); returns its run
+    directory, with no summary.json (asserted: the run did not finish first)."""
+    import json
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "killed"
+    scene_file = tmp_path / "killed.toml"
+    scene_file.write_text(scene.to_toml())
+    proc = subprocess.Popen([sys.executable, "-m", "fibreflow.cli", "run", str(scene_file), "--out", str(out)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + timeout
+    while time.time() < deadline and proc.poll() is None:
+        try:
+            if until(json.loads((out / "checkpoint.json").read_text())):
+                break
+        except (OSError, ValueError, KeyError):  # not there yet, or being rotated
+            pass
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (out / "summary.json").exists(), "the run finished before it could be killed"
+    return out

@@ -4,13 +4,7 @@ tests bring them back; a pour where nothing sleeps is the pour without sleep to 
 killed sleeping pour resumes to the same end."""
 from __future__ import annotations
 
-import json
 import math
-import os
-import signal
-import subprocess
-import sys
-import time
 
 import numpy as np
 import pytest
@@ -18,6 +12,8 @@ import pytest
 from fibreflow.engines.lammps.sleepers import Sleepers
 from fibreflow.run import run_scene
 from fibreflow.scene import resolve
+
+from .conftest import killed_run
 
 
 def _pour(name, model="rigid", count=40, **run):
@@ -45,24 +41,8 @@ def test_a_killed_sleeping_lammps_pour_resumes_to_the_same_end(tmp_path, model):
     raw = _pour("resume", model, sleep=True)
     whole = run_scene(resolve(raw), tmp_path / "whole")
     assert whole["status"] == "settled" and whole["sleep_share"] > 0.05 and whole["wakes"] > 0, whole
-    out = tmp_path / "killed"
-    scene_file = tmp_path / "resume.toml"
-    scene_file.write_text(resolve(raw).to_toml())
-    proc = subprocess.Popen([sys.executable, "-m", "fibreflow.cli", "run", str(scene_file), "--out", str(out)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     late = int(0.7 * whole["steps"])  # killed late, with fibres asleep in the checkpoint
-    deadline = time.time() + 300
-    while time.time() < deadline and proc.poll() is None:
-        try:
-            ck = json.loads((out / "checkpoint.json").read_text())
-            if ck["step"] >= late and ck["extra"]["asleep"]:
-                break
-        except (OSError, ValueError, KeyError):  # not there yet, or being rotated
-            pass
-        time.sleep(0.05)
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
-    assert not (out / "summary.json").exists(), "the run finished before it could be killed"
+    out = killed_run(resolve(raw), tmp_path, lambda ck: ck["step"] >= late and ck["extra"]["asleep"])
     s = run_scene(resolve(raw), out)
     assert s["sittings"] == 2 and s["resumed_from_step"] >= late and s["status"] == whole["status"]
     assert not s.get("resume_warnings"), s["resume_warnings"]

@@ -4,11 +4,6 @@ mechanism leaves a pour where nothing sleeps the same to the bit; a pour with sl
 on one thread and two and resumes bit for bit; it is refused where it does not exist."""
 import json
 import math
-import os
-import signal
-import subprocess
-import sys
-import time
 
 import numpy as np
 import pytest
@@ -18,6 +13,8 @@ from fibreflow.plan.sleep import wake_thresholds
 from fibreflow.engines.reference.state import State, fibre_elements
 from fibreflow.run import run_scene
 from fibreflow.scene import SceneError, resolve
+
+from .conftest import killed_run
 
 
 def _pour(name, count=40, **run):
@@ -142,23 +139,8 @@ def test_a_killed_sleeping_pour_resumes_to_the_same_end(tmp_path):
     # a long run, so the kill finds it running
     raw = {**_pour("resume", **SLEEPY), "settle": {"ke_per_fibre": 1e-30, "max_speed": 1e-30, "quiet_ke_per_fibre": 0.0}}
     whole = run_scene(resolve(raw), tmp_path / "whole")
-    out = tmp_path / "killed"
-    scene_file = tmp_path / "resume.toml"
-    scene_file.write_text(resolve(raw).to_toml())
-    proc = subprocess.Popen([sys.executable, "-m", "fibreflow.cli", "run", str(scene_file), "--out", str(out)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     half = whole["steps"] // 2  # killed past its middle, with fibres asleep in the checkpoint
-    deadline = time.time() + 300
-    while time.time() < deadline and proc.poll() is None:
-        try:
-            if json.loads((out / "checkpoint.json").read_text())["step"] >= half:
-                break
-        except (OSError, ValueError, KeyError):  # not there yet, or being rotated
-            pass
-        time.sleep(0.05)
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
-    assert not (out / "summary.json").exists(), "the run finished before it could be killed"
+    out = killed_run(resolve(raw), tmp_path, lambda ck: ck["step"] >= half)
     s = run_scene(resolve(raw), out)
     assert s["sittings"] == 2 and s["resumed_from_step"] >= half and s["status"] == whole["status"]
     assert s["steps"] == whole["steps"]
