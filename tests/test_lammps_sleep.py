@@ -109,3 +109,13 @@ def test_the_worker_puts_quiet_fibres_to_sleep_after_the_hold_but_never_the_last
     book.asleep[[1, 2]] = True
     v[0] = 0.0
     assert book.due_sleep(st, on, 0.06).tolist() == []  # fibre 0 is the last one awake
+
+
+def test_a_sleeping_lammps_pour_on_two_ranks_is_refused_before_anything_is_written(tmp_path):
+    """Sleep on LAMMPS on several ranks failed once in a way not yet understood
+    (runs/results/sleep_base_case_lammps/README.md): refused, naming --np, before the run."""
+    from fibreflow.scene import SceneError
+
+    with pytest.raises(SceneError, match=r"runs on one rank for now \(here: 2 ranks, --np\)"):
+        run_scene(resolve(_pour("np2", sleep=True)), tmp_path / "np2", ranks=2)
+    assert not (tmp_path / "np2").exists()
