@@ -36,7 +36,8 @@ def test_a_lammps_pour_where_nothing_sleeps_is_the_pour_without_sleep_to_the_bit
     assert (tmp_path / "on" / "final.dump").read_text() == (tmp_path / "off" / "final.dump").read_text()
 
 
-@pytest.mark.parametrize("model", ["rigid", "flexible"])
+# the rigid case (within scatter, not to the bit) is kept out of the default suite's 10 minutes
+@pytest.mark.parametrize("model", [pytest.param("rigid", marks=pytest.mark.slow), "flexible"])
 def test_a_killed_sleeping_lammps_pour_resumes_to_the_same_end(tmp_path, model):
     raw = _pour("resume", model, sleep=True)
     whole = run_scene(resolve(raw), tmp_path / "whole")
