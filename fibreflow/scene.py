@@ -121,10 +121,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                   "ends as max_time (exit 0) instead of incomplete (exit 1)"),
         "profile": Key("bool", False, doc="pour on LAMMPS: LAMMPS prints its timing breakdown after every chunk "
                        "and summary.json sums it (lammps_sections_s); the physics is the same"),
-        "sleep": Key("bool", False, doc="pour: a fibre at rest sleeps (not integrated, its contacts with other "
-                     "sleepers skipped) until an awake fibre pushes it harder than run.sleep_wake_force or strikes "
-                     "it faster than twice run.sleep_speed (docs/reference.md and docs/model.md, \"Sleeping "
-                     "fibres\"); on LAMMPS with a stream or a column only"),
+        "sleep": Key("bool", False, doc="pour: a fibre at rest sleeps (not integrated) until awake fibres wake it: "
+                     "on the reference engine a push past run.sleep_wake_force or a strike faster than twice "
+                     "run.sleep_speed (its contacts with other sleepers skipped, docs/reference.md); on LAMMPS, "
+                     "with a stream or a column on one rank, a change of push past run.sleep_wake_push "
+                     "(docs/model.md, \"Sleeping fibres\")"),
         "sleep_speed": _f(0.005, 0.0, 10.0, "run.sleep: a fibre is quiet while its fastest point moves slower than "
                           "this, m/s", lo_open=True),
         "sleep_hold_time": _f(0.05, 0.0, 100.0, "run.sleep: a fibre sleeps once it, and every awake fibre it "
@@ -132,9 +133,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "sleep_wake_force": _f(50.0, 0.0, 1e6, "run.sleep: a contact force on a sleeping fibre above this many of "
                                "its own weights wakes it (a rested bed's contacts carry up to tens of weights: "
                                "docs/reference.md, \"Sleeping fibres\"); the reference engine's", lo_open=True),
-        "sleep_wake_push": _f(1.0, 0.0, 1e6, "run.sleep on LAMMPS: a push on a sleeping sphere from awake ones above "
-                              "this many of the fibre's weights wakes its fibre (a sleeper feels no other force: "
-                              "docs/model.md, \"Sleeping fibres\")", lo_open=True),
+        "sleep_wake_push": _f(1.0, 0.0, 1e6, "run.sleep on LAMMPS: a sleeping sphere whose force departs from the one "
+                              "it carried when it fell asleep by more than this many of the fibre's weights wakes "
+                              "its fibre (docs/model.md, \"Sleeping fibres\")", lo_open=True),
     },
     "vessel": {
         "diameter": _f(0.41, 1e-4, 100.0, "inner diameter of the cylindrical vessel, m"),

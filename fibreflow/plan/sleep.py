@@ -9,9 +9,16 @@ from ..mechanics import G_ACCEL
 
 
 def wake_thresholds(run: dict, fibre_mass: float) -> tuple[float, float]:
-    """(force, speed) past which a sleeper wakes: a contact force of run.sleep_wake_force of the
-    fibre's weights, and contact points struck at twice run.sleep_speed, a quiet fibre's fastest."""
+    """The reference engine's (force, speed) past which a sleeper wakes: a contact force of
+    run.sleep_wake_force of the fibre's weights, and contact points struck at twice run.sleep_speed,
+    a quiet fibre's fastest."""
     return run["sleep_wake_force"] * fibre_mass * G_ACCEL, 2.0 * run["sleep_speed"]
+
+
+def wake_push(run: dict, fibre_mass: float) -> float:
+    """The LAMMPS engine's wake threshold, N: run.sleep_wake_push of the fibre's weights, by which
+    the force on a sleeping sphere may depart from the one it carried when it fell asleep."""
+    return run["sleep_wake_push"] * fibre_mass * G_ACCEL
 
 
 def fall_asleep(awake: np.ndarray, fastest: np.ndarray, touch: np.ndarray, held: np.ndarray, elapsed: float,
@@ -30,4 +37,3 @@ def fall_asleep(awake: np.ndarray, fastest: np.ndarray, touch: np.ndarray, held:
     ok = quiet & ~unsettled
     held = np.where(ok, held + elapsed, 0.0)
     return held, np.flatnonzero(ok & (held >= hold_time - 1e-12))
-

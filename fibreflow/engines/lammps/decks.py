@@ -11,6 +11,7 @@ from ... import dumps, mechanics as mech
 from ... import rundir as rd
 from ...plan.fill import layout, place
 from ...plan.fill import LOOSEST_BED
+from ...plan import sleep as sleep_rule
 from ...plan.pour import feed_plan, layer_fibres, pour_plan
 from ...plan.single import SAMPLES_PER_PERIOD, damping_theory
 from ...scene import Scene, SceneError, mode_damping, omega_limits_applied
@@ -309,13 +310,11 @@ def pour_context(scene: Scene) -> tuple[dict, System, dict]:
         raise SceneError(f"run.sleep = true on the LAMMPS engine needs fibres that enter one by one: pour.fill "
                          f"'stream', or 'column' with fibres let in as they fall (here: pour.fill = '{fill}'"
                          f"{', the whole column in from the start' if whole_column else ''}); or use the reference engine")
-    # a sleeper wakes when awake fibres push one of its spheres harder than when it fell asleep by
-    # more than run.sleep_wake_push of the fibre's weight (templates/pour.lmp.j2)
-    wake_push = run["sleep_wake_push"] * model.body.mass * mech.G_ACCEL
-    ctx.update({"sleep": sleep, "moving": "awake" if sleep else "released", "asleep_ids": "",
+    wake_push = sleep_rule.wake_push(run, model.body.mass)
+    # what moves: the released fibres, or with sleep those of them awake (templates/pour.lmp.j2)
+    ctx.update({"sleep": sleep, "moving_group": "awake" if sleep else "released", "asleep_ids": "",
                 "wake_push": wake_push, "sleep_every": SLEEP_WATCH_EVERY})
     if sleep:
-        ctx["moving_group"] = "awake"
         plan["sleep"] = {"speed": run["sleep_speed"], "hold_time": run["sleep_hold_time"], "wake_push": wake_push,
                          "every": SLEEP_WATCH_EVERY}
     if feeding:  # the height map the feeder reads (plan.feed.TopMap): cells of feed["cell"] over the cross-section

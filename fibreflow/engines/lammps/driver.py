@@ -139,7 +139,7 @@ def resume_context(scene: Scene, state: dict):
     if ctx["feeding"] and state["entered"]:
         # a stream or column resumed: the fibres already in are integrated again from the start of
         # the deck (the rigid bodies from the restart's own record of them), as before the checkpoint
-        ctx.update(integrate_at_start=True, integrate_group=ctx["moving"], n_resumed=len(state["entered"]),
+        ctx.update(integrate_at_start=True, integrate_group=ctx["moving_group"], n_resumed=len(state["entered"]),
                    resumed_ids=id_ranges(state["entered"], meta["plan"]["spheres"]),
                    asleep_ids=id_ranges(state.get("extra", {}).get("asleep", []), meta["plan"]["spheres"]))
     return template, ctx, system, meta
