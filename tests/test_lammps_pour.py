@@ -453,6 +453,67 @@ def test_a_checkpoint_on_two_ranks_leaves_every_contact_history_where_it_was(tmp
     assert np.abs(bare[:, 1:4] - plain[:, 1:4]).max() > 1e-9, "write_restart left this bed alone"
 
 
+@pytest.mark.mpi
+def test_the_overlap_watch_holds_off_from_a_setup_to_the_next_list_build_then_reads_the_bed(tmp_path):
+    """The closest-pair watch reads compute pair/local, whose occasional list LAMMPS builds at most
+    once per build of the pair's own. On two ranks a sleeping base case stopped on 0.49 d read right
+    after a setup at the step of a check (computes read before the setup read a pair that was not
+    there; one first read after it read the bed), so the deck's pairs_fresh holds the watch off from
+    a setup until the next list build. Here a sheared bed on two ranks, a slab of it lifted across
+    the split and a setup: 4 steps later, with no build yet, the watch holds off; once the list is
+    built again it reads the bed's closest pair and every pair closer than d, as the dump has them."""
+    from scipy.spatial import cKDTree
+
+    from fibreflow.engines.lammps.decks import pour_context
+    from fibreflow.engines.lammps.runner import run_deck
+    from fibreflow.render import render
+
+    ctx, _, _ = pour_context(pour_scene(count=4))
+    deck = render("pour.lmp.j2", ctx)
+    fresh = next(line for line in deck.splitlines() if line.startswith("variable        pairs_fresh "))
+    (tmp_path / "bed.lmp").write_text(SHEARED_BED)
+    (tmp_path / "in.watch").write_text(f"""include bed.lmp
+region          slab block -0.03 0.0 INF INF INF INF units box
+compute         pdist all pair/local dist
+compute         dmin all reduce min c_pdist inputs local
+compute         dsum all reduce sum c_pdist inputs local
+{fresh}
+variable        nb equal nbuild
+thermo_style    custom step c_dmin c_dsum v_pairs_fresh v_nb
+thermo_modify   format float %.17g
+thermo          1000000
+fix             built all print 100 "built $(c_dmin)"
+run             100 pre yes post no
+unfix           built
+group           slab region slab
+displace_atoms  slab move 0.035 0.0 0.05 units box
+run             0 post no
+run             4 pre no post no
+run             1000 pre no post no
+write_dump      all custom later.dump id x y z modify sort id format float %.17g
+""")
+    run_deck(tmp_path, "in.watch", "log.watch", ranks=2, timeout=300)
+    rows = {}
+    lines = (tmp_path / "log.watch").read_text().splitlines()
+    for k, line in enumerate(lines):
+        if line.split()[:1] == ["Step"]:
+            for row in lines[k + 1:]:
+                f = row.split()
+                if len(f) != 5 or not f[0].isdigit():
+                    break
+                rows[int(f[0])] = (float(f[1]), float(f[2]), float(f[3]), int(float(f[4])))
+    assert rows[1200][2:] == (0.0, 0), rows[1200]  # the setup's own build is not counted
+    assert rows[1204][2:] == (0.0, 0), rows[1204]  # no build yet: the watch holds off
+    _, _, ok, builds = rows[2204]
+    assert builds > 0 and ok == 1.0
+    x = np.loadtxt((tmp_path / "later.dump").read_text().splitlines()[9:])[:, 1:4]
+    pairs = cKDTree(x).query_pairs(0.01, output_type="ndarray")  # pair/local's cut-off: d
+    true = np.linalg.norm(x[pairs[:, 0]] - x[pairs[:, 1]], axis=1)
+    assert len(true) >= 3, ("the bed has contacts to read", len(true))
+    dmin, dsum, _, _ = rows[2204]
+    assert dmin == pytest.approx(true.min(), rel=1e-9) and dsum == pytest.approx(true.sum(), rel=1e-9)
+
+
 def _ghosts_max(log) -> float:
     """The largest per-rank ghost count LAMMPS reported in its run summaries (``Nghost: ave max min``)."""
     rows = [line.split() for line in open(log) if line.startswith("Nghost:")]

@@ -229,7 +229,8 @@ def drive(lmp, plan: dict, rank: int) -> dict:
             imp.observe(step, was_in, vc, axes)
         ke = lmp.extract_compute("ke", 0, 0) / n_rel if n_rel else 0.0
         vmax = lmp.extract_compute("vmax", 0, 0)
-        dmin = lmp.extract_compute("dmin", 0, 0)
+        # the closest pair only from a list built since the last setup (pour.lmp.j2, pairs_fresh)
+        dmin = lmp.extract_compute("dmin", 0, 0) if lmp.extract_variable("pairs_fresh") > 0.5 else 0.0
         zmin = lmp.extract_variable("zmin")
         rmax = lmp.extract_compute("rmax", 0, 0)
         ov = max((d - dmin) / d if dmin > 0 else 0.0, (d / 2 - zmin) / d, (rmax + d / 2 - R) / d, 0.0)
