@@ -7,7 +7,7 @@ from pathlib import Path
 
 from . import rundir as rd
 from .engines import engine
-from .scene import Scene, SceneError
+from .scene import Scene
 
 
 def check(scene: Scene) -> None:
@@ -31,12 +31,6 @@ def run_scene(scene: Scene, out: Path, ranks: int = 1, force: bool = False, log=
         from .engines.lammps.launch import check as check_launch
 
         check_launch(ranks)
-        if scene["run"]["sleep"] and ranks > 1:
-            # one base case on 2 ranks stopped on an overlap reading inside one fibre after a wake
-            # (runs/results/sleep_base_case_lammps/README.md); not yet understood
-            raise SceneError(f"run.sleep = true on the LAMMPS engine runs on one rank for now (here: {ranks} ranks, "
-                             "--np): a run on 2 ranks failed in a way not yet understood (docs/model.md, \"Sleeping "
-                             "fibres\"); allowed: --np 1, or run.sleep = false")
     with rd.Held(out):  # one process at a time in a run directory
         return _run_held(scene, out, ranks, force, log)
 

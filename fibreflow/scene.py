@@ -124,7 +124,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "sleep": Key("bool", False, doc="pour: a fibre at rest sleeps (not integrated) until awake fibres wake it: "
                      "on the reference engine a push past run.sleep_wake_force or a strike faster than twice "
                      "run.sleep_speed (its contacts with other sleepers skipped, docs/reference.md); on LAMMPS, "
-                     "with a stream or a column on one rank, a change of push past run.sleep_wake_push "
+                     "with a stream or a column, a change of push past run.sleep_wake_push "
                      "(docs/model.md, \"Sleeping fibres\")"),
         "sleep_speed": _f(0.005, 0.0, 10.0, "run.sleep: a fibre is quiet while its fastest point moves slower than "
                           "this, m/s", lo_open=True),

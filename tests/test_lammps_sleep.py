@@ -112,11 +112,18 @@ def test_the_worker_puts_quiet_fibres_to_sleep_after_the_hold_but_never_the_last
     assert book.due_sleep(st, on, 0.06).tolist() == []  # fibre 0 is the last one awake
 
 
-def test_a_sleeping_lammps_pour_on_two_ranks_is_refused_before_anything_is_written(tmp_path):
-    """Sleep on LAMMPS on several ranks failed once in a way not yet understood
-    (runs/results/sleep_base_case_lammps/README.md): refused, naming --np, before the run."""
-    from fibreflow.scene import SceneError
-
-    with pytest.raises(SceneError, match=r"runs on one rank for now \(here: 2 ranks, --np\)"):
-        run_scene(resolve(_pour("np2", sleep=True)), tmp_path / "np2", ranks=2)
-    assert not (tmp_path / "np2").exists()
+@pytest.mark.mpi
+def test_a_sleeping_lammps_pour_on_two_ranks_settles_as_on_one(tmp_path):
+    """On two ranks fibres fall asleep and wake across the split (their bonds off and on, their
+    d_f0 gathered and scattered over both ranks): the pour settles with fibres asleep and woken, and
+    its bed is the one-rank bed within its scatter (domain decomposition changes the order of
+    floating-point sums, and contacts amplify it)."""
+    raw = _pour("np", "flexible", sleep=True)
+    one = run_scene(resolve(raw), tmp_path / "one")
+    two = run_scene(resolve(raw), tmp_path / "two", ranks=2)
+    for s in (one, two):
+        assert s["status"] == "settled" and s["sleep_share"] > 0.05 and s["wakes"] > 0, s
+    assert two["ranks"] == 2 and two["max_overlap_over_d"] < raw["run"].get("max_overlap", 0.25)
+    # a seed's scatter on this bed: S about 0.05, the whole bed about 0.01 (the resume test's rigid bound)
+    assert two["s2"] == pytest.approx(one["s2"], abs=0.1)
+    assert two["vf_bed"] == pytest.approx(one["vf_bed"], abs=0.03)
