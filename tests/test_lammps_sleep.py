@@ -124,6 +124,6 @@ def test_a_sleeping_lammps_pour_on_two_ranks_settles_as_on_one(tmp_path):
     for s in (one, two):
         assert s["status"] == "settled" and s["sleep_share"] > 0.05 and s["wakes"] > 0, s
     assert two["ranks"] == 2 and two["max_overlap_over_d"] < raw["run"].get("max_overlap", 0.25)
-    # a seed's scatter on this bed: S about 0.05, the whole bed about 0.01 (the resume test's rigid bound)
+    # the bounds of the rigid resume test above for S; the whole bed to 0.03, a tenth of it
     assert two["s2"] == pytest.approx(one["s2"], abs=0.1)
     assert two["vf_bed"] == pytest.approx(one["vf_bed"], abs=0.03)
