@@ -112,7 +112,10 @@ def test_the_worker_puts_quiet_fibres_to_sleep_after_the_hold_but_never_the_last
     assert book.due_sleep(st, on, 0.06).tolist() == []  # fibre 0 is the last one awake
 
 
+# two whole pours (53 s): out of the default suite's 10 minutes; the overlap watch's guard that let
+# it settle is pinned in the default suite (tests/test_lammps_pour.py)
 @pytest.mark.mpi
+@pytest.mark.slow
 def test_a_sleeping_lammps_pour_on_two_ranks_settles_as_on_one(tmp_path):
     """On two ranks fibres fall asleep and wake across the split (their bonds off and on, their
     d_f0 gathered and scattered over both ranks): the pour settles with fibres asleep and woken, and
