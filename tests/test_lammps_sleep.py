@@ -71,6 +71,39 @@ class _State:
     gather = gather_atoms
 
 
+class _Deck(_State):
+    """_State that also takes the worker's commands and scatters: what a move includes and sets."""
+
+    def __init__(self, *a, **k):
+        super().__init__(*a, **k)
+        self.commands, self.scattered = [], {}
+
+    def command(self, c):
+        self.commands.append(c)
+
+    def scatter(self, name, dtype, count, data):
+        self.scattered[name] = list(data)
+
+
+STEP_FILES = {b: f"pour_{b}.lmp" for b in ("sleep", "wake", "bodies", "sleep_forces")}
+
+
+def test_a_wake_alone_keeps_every_sleepers_reference_and_makes_no_setup_of_its_own():
+    """A woken fibre is at rest, as it slept, and its bonds are its own: no other sleeper's force
+    changes at the same positions, so the move wakes it and makes the bodies, and neither runs the
+    deck's forces setup nor touches d_f0. A fall does both: its velocities set to zero change the
+    contact damping its neighbours feel."""
+    x = _row_of_fibres()
+    deck = _Deck(x, np.zeros_like(x), np.zeros_like(x))
+    book = _book([1, 2])
+    book.move(deck, STEP_FILES, 0, wake=[1])
+    assert deck.commands[-2:] == ["include pour_wake.lmp", "include pour_bodies.lmp"]
+    assert not deck.scattered and book.asleep.tolist() == [False, False, True, False] and book.wakes == 1
+    book.move(deck, STEP_FILES, 0, fall=[3])
+    assert deck.commands[-2:] == ["include pour_bodies.lmp", "include pour_sleep_forces.lmp"]
+    assert set(deck.scattered) == {"d_f0x", "d_f0y", "d_f0z"}
+
+
 def _book(asleep, n_fibres=4, spheres=3, d=0.01):
     plan = {"n_fibres": n_fibres, "spheres": spheres, "d": d, "model_kind": "joints",
             "sleep": {"speed": 0.005, "hold_time": 0.05, "wake_push": 0.01}}

@@ -89,10 +89,15 @@ class Sleepers:
     # ------------------------------------------------------------------ the moves
     def move(self, lmp, steps: dict, rank: int, fall=(), wake=()) -> None:
         """Put ``fall`` to sleep and wake ``wake`` (fibre indices), make the bodies anew, and move
-        every sleeper's reference force by what the move changed in it; the next run needs a setup."""
+        every sleeper's reference force by what the move changed in it; the next run needs a setup.
+        Waking alone changes no sleeper's force at the same positions (a woken fibre is at rest, as
+        it slept, and its bonds are its own), so then the references stay as they are, with no
+        setup of their own (one fewer per wake; the base case on 2 ranks woke 2309 times)."""
         fall, wake = np.asarray(fall, int), np.asarray(wake, int)
         before = self.asleep.copy()
-        fb, f0 = self._gather(lmp, "f"), self._f0(lmp)
+        rebase = len(fall) > 0
+        if rebase:
+            fb, f0 = self._gather(lmp, "f"), self._f0(lmp)
         awake_bodies = None
         for block, which in (("sleep", fall), ("wake", wake)):
             if not len(which):
@@ -114,6 +119,8 @@ class Sleepers:
             if rank == 0:
                 write_bodies(BODIES_FILE, bodies, "as fibres sleep and wake")
         lmp.command(f"include {steps['bodies']}")
+        if not rebase:
+            return
         lmp.command(f"include {steps['sleep_forces']}")
         fa = self._gather(lmp, "f")
         still = np.repeat(before & self.asleep, self.ns)[:, None]
