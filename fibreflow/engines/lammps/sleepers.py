@@ -7,7 +7,7 @@ scatters are collective and every rank sees the same arrays.
 A sleeping sphere feels its contacts alone (no gravity, wall or bond acts on it), which in a bed
 at rest carry many weights. Its reference force d_f0 is what it carried when it fell asleep; at
 every move between the groups each other sleeper's reference moves by what the move changed in its
-force at the same positions (a neighbour's bonds going off or on, its velocities set to zero), so a
+force at the same positions (a neighbour's velocities set to zero as it falls asleep), so a
 sleeper wakes on what awake fibres do to it: the deck's wake watch (templates/pour.lmp.j2) stops a
 chunk where a sleeping sphere's force departs from d_f0 by more than run.sleep_wake_push of the
 fibre's weight, and the worker wakes the fibres whose spheres do."""
