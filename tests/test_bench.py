@@ -61,11 +61,14 @@ def test_a_sleeping_point_is_judged_against_the_same_point_awake(tmp_path):
 
     sw = load_sweep(sweep_file(tmp_path, 'seeds = [1, 2, 3]\n[[case]]\nlabel = "finest"\n"run.timestep" = 2e-6\n'
                                          '[[case]]\nlabel = "awake"\n[[case]]\nlabel = "sleep"\n"run.sleep" = true\n'
-                                         '[[case]]\nlabel = "sleep loose"\n"run.sleep" = true\n"run.sleep_speed" = 0.05\n'))
+                                         '[[case]]\nlabel = "sleep loose"\n"run.sleep" = true\n"run.sleep_speed" = 0.05\n'
+                                         '[[case]]\nlabel = "lammps"\nengine = "lammps"\n"pour.fill" = "stream"\n'
+                                         '[[case]]\nlabel = "lammps sleep"\nengine = "lammps"\n"pour.fill" = "stream"\n'
+                                         '"run.sleep" = true\n"run.sleep_wake_push" = 2.0\n'))
     out = tmp_path / "out"
     prepare(sw, out)
-    vf = {"finest": 0.50, "awake": 0.50, "sleep": 0.505, "sleep loose": 0.53}
-    wall = {"finest": 10.0, "awake": 4.0, "sleep": 2.0, "sleep loose": 1.0}
+    vf = {"finest": 0.50, "awake": 0.50, "sleep": 0.505, "sleep loose": 0.53, "lammps": 0.49, "lammps sleep": 0.49}
+    wall = {"finest": 10.0, "awake": 4.0, "sleep": 2.0, "sleep loose": 1.0, "lammps": 3.0, "lammps sleep": 3.0}
     for r in sw.runs:
         v = vf[r.case] + 0.02 * r.seed  # the awake point's sd over its seeds: 0.02
         extra = {"sleep_share": 0.4, "wakes": 7} if "sleep" in r.case else {}
@@ -74,8 +77,10 @@ def test_a_sleeping_point_is_judged_against_the_same_point_awake(tmp_path):
             "s2": -0.4, "wall_time_s": wall[r.case], "steps": 100, "timestep": 1e-5,
             "atom_steps_per_s": 1e6, "fibre_steps_per_s": 3e5, "peak_memory_mb": 200.0, **extra})
     rows = points(out / "sw")
+    # a LAMMPS sleeping point with its own wake key is the LAMMPS point's twin
     assert {r["point"]: r["awake_twin"] for r in rows} == {"finest": None, "awake": None, "sleep": "awake",
-                                                           "sleep loose": "awake"}
+                                                           "sleep loose": "awake", "lammps": None,
+                                                           "lammps sleep": "lammps"}
     twins = {v["point"]: v for v in sleep_against_awake(rows)}
     assert twins["sleep"]["diff_vf_sensor"] == pytest.approx(0.005) and twins["sleep"]["within_awake_scatter"]
     assert twins["sleep loose"]["diff_vf_bed"] == pytest.approx(0.03) and not twins["sleep loose"]["within_awake_scatter"]

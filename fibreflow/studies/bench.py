@@ -178,7 +178,7 @@ def points(bench_dir: Path, unit: float = math.nan, units: dict[str, float] | No
     return rows
 
 
-SLEEP_KEYS = ("sleep", "sleep_speed", "sleep_hold_time", "sleep_wake_force")
+SLEEP_KEYS = ("sleep", "sleep_speed", "sleep_hold_time", "sleep_wake_force", "sleep_wake_push")
 
 
 def awake_form(scene) -> tuple[str, bool]:
