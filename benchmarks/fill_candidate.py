@@ -197,6 +197,7 @@ def report(d: Path, tables: Path, extra: Path | None, lammps: Path | None = None
     measured = 0
     s_of: dict = {}
     flat_rigid = []
+    by_interval: list[int] = []
     for cell in CELLS:
         m, lam = cell
         name = f"{'rigid' if m == 'rigid' else m[1] + (' element' if m == 'n1' else ' elements')} λ {lam}"
@@ -213,6 +214,8 @@ def report(d: Path, tables: Path, extra: Path | None, lammps: Path | None = None
         dev = vf - pp[cell]
         close = abs(dev) <= TOLERANCE
         ok = close or (math.isfinite(h) and abs(dev) <= 2 * h)
+        if ok and not close:
+            by_interval.append(len(got))
         within += ok
         within_band += close
         s_of[cell] = s2
@@ -222,10 +225,15 @@ def report(d: Path, tables: Path, extra: Path | None, lammps: Path | None = None
         lines.append(f"| {name} | {pp[cell]:.3f} | {base['vf_sensor']:.3f} ± {base['vf_sensor_ci95']:.3f} | "
                      f"{vf:.3f}{hs} | {len(got)} | {dev:+.3f} | {'yes' if close else ('by its interval' if ok else 'no')} | {base['s2']:.2f} | "
                      f"{s2:.2f} | {share:.2f} |")
+    # the cells within only by their interval, and how wide an interval of so few seeds is
+    rest = ""
+    if by_interval:
+        ts = ", ".join(f"{n} seeds t = {stats.t.ppf(0.975, n - 1):.1f}" for n in sorted(set(by_interval)))
+        rest = f", {len(by_interval)} more only by their interval, which with few seeds is wide ({ts})"
     lines += ["", f"**{within} of the {measured} cells measured are within** (the issue asks for at least 10 of 12; "
-              f"{12 - measured} not run yet); **{within_band} within {TOLERANCE}** of the paper, the rest only by "
-              "their interval, which with 2 or 3 seeds is wide (t = 12.7 or 4.3). The default stream's own: "
-              f"{sum(abs(df[c]['vf_sensor'] - pp[c]) <= TOLERANCE for c in CELLS)} of 12 within {TOLERANCE}.", ""]
+              f"{12 - measured} not run yet): **{within_band} within {TOLERANCE}** of the paper{rest}. The default "
+              f"stream's own: {sum(abs(df[c]['vf_sensor'] - pp[c]) <= TOLERANCE for c in CELLS)} of 12 within "
+              f"{TOLERANCE}.", ""]
     for lam in (10, 20, 30):
         if ("rigid", lam) in s_of:
             flex = [f"{m} {s_of[(m, lam)] - s_of[('rigid', lam)]:+.2f}" for m in ("n3", "n5") if (m, lam) in s_of]

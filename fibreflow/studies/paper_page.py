@@ -179,8 +179,9 @@ def variant_lines(results: Path) -> list[str]:
             body.append(f"| {table} | {cell} | {float(r['vf']):.3f} | {text} | {lammps} | {d} | {word} |")
         out += [f"## A variant the paper leaves open: {name}", "",
                 f"{what[0].upper()}{what[1:]}. The default fill's cells are the table above.", "",
-                f"**{n_ok} of {n_judged} cells agree** (the same rule); {n_band} of them within ±{TOLERANCE}, the "
-                "others only through their interval, which is wide while a cell has few seeds.", "",
+                f"**{n_ok} of {n_judged} cells agree** (the same rule)"
+                + (f"; {n_band} of them within ±{TOLERANCE}, the others only through their interval, which is wide "
+                   "while a cell has few seeds." if n_band < n_ok else f", each within ±{TOLERANCE}."), "",
                 "| table | cell | paper | reference engine | LAMMPS chain | reference − paper | verdict |",
                 "|---|---|---|---|---|---|---|",
                 *body, ""]
