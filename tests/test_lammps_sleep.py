@@ -154,12 +154,12 @@ def test_a_sleeping_lammps_pour_on_two_ranks_settles_as_on_one(tmp_path):
     d_f0 gathered and scattered over both ranks): the pour settles with fibres asleep and woken, and
     its bed is the one-rank bed within its scatter (domain decomposition changes the order of
     floating-point sums, and contacts amplify it)."""
-    raw = _pour("np", "flexible", sleep=True)
-    one = run_scene(resolve(raw), tmp_path / "one")
-    two = run_scene(resolve(raw), tmp_path / "two", ranks=2)
+    scene = resolve(_pour("np", "flexible", sleep=True))
+    one = run_scene(scene, tmp_path / "one")
+    two = run_scene(scene, tmp_path / "two", ranks=2)
     for s in (one, two):
         assert s["status"] == "settled" and s["sleep_share"] > 0.05 and s["wakes"] > 0, s
-    assert two["ranks"] == 2 and two["max_overlap_over_d"] < raw["run"].get("max_overlap", 0.25)
+    assert two["ranks"] == 2 and two["max_overlap_over_d"] < scene["run"]["max_overlap"]
     # the bounds of the rigid resume test above for S; the whole bed to 0.03, a tenth of it
     assert two["s2"] == pytest.approx(one["s2"], abs=0.1)
     assert two["vf_bed"] == pytest.approx(one["vf_bed"], abs=0.03)
