@@ -150,6 +150,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
                         "(docs/model.md, \"Pouring\")"),
         "arrival_rate": _f(1000.0, 0.0, 1e6, "stream: fibres arriving per second per m^2 of the vessel's "
                            "cross-section", lo_open=True),
+        "late_count": Key("int", 0, 0, 10**6,
+                          doc="stream: the last this many fibres arrive late, pour.late_delay after the stream "
+                              "would have brought them (a fibre dropped onto a bed long at rest: the hard case of "
+                              "run.sleep); 0 = none"),
+        "late_delay": _f(0.0, 0.0, 1e4, "stream: how much later than the stream's rate the last pour.late_count "
+                         "fibres arrive, s"),
         "pattern": Key("str", "random", choices=("random", "hex"),
                        doc="stream: where the fibres arrive: anywhere in the cross-section, or on the sites of a "
                            "hexagonal grid of pour.pitch visited in a random order each round"),
@@ -405,6 +411,18 @@ def check_consistency(s: Scene) -> None:
             raise SceneError(f"run.{key} = {s['run'][key]!r}: the {engine} engine wakes a sleeping fibre on "
                              f"run.{own} (docs/reference.md and docs/model.md, \"Sleeping fibres\"); allowed "
                              f"with engine = '{engine}': {default!r}")
+    p = s["pour"]
+    if s.kind == "pour" and (p["late_count"] or p["late_delay"]):
+        if p["fill"] != "stream":
+            raise SceneError(f"pour.late_count = {p['late_count']!r}: only a stream has fibres arriving late (here: "
+                             f"pour.fill = {p['fill']!r}); allowed here: 0")
+        if not (0 < p["late_count"] < p["count"]):
+            raise SceneError(f"pour.late_count = {p['late_count']!r}: with pour.late_delay = {p['late_delay']!r} "
+                             f"the late fibres must be some but not all of the pour's; allowed: 1 to "
+                             f"{p['count'] - 1} (pour.count - 1), or late_delay = 0 and late_count = 0")
+        if p["late_delay"] <= 0:
+            raise SceneError(f"pour.late_delay = {p['late_delay']!r}: pour.late_count = {p['late_count']} fibres "
+                             "arrive late only after a delay; allowed: > 0 s, or late_count = 0")
     p = s["pour"]
     if s.kind == "pour" and p["fill"] == "layers" and tilt_deg(p) > 30.0:
         raise SceneError(f"pour.tilt_deg = {p['tilt_deg']!r}: a layer of fibres tilted more than 30 degrees does not "

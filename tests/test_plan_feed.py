@@ -38,6 +38,38 @@ def test_stream_arrives_at_the_rate_in_the_cone_and_inside_the_vessel():
     assert np.all((d < 1e-12) | (d > 0.05 - 1e-9)), "hexagonal sites 0.5 L = 0.05 m apart"
 
 
+def test_late_fibres_arrive_the_delay_after_the_stream_would_have_brought_them():
+    """pour.late_count and late_delay: the last fibres of the stream arrive late by exactly the
+    delay, the others as before, and the stream's duration holds the delay."""
+    on_time, late = stream_plan(stream_scene()), stream_plan(stream_scene(late_count=3, late_delay=2.5))
+    assert np.array_equal(late["arrival"][:37], on_time["arrival"][:37])
+    assert np.allclose(late["arrival"][37:] - on_time["arrival"][37:], 2.5, rtol=0, atol=1e-15)
+    assert late["duration"] == pytest.approx(on_time["duration"] + 2.5, rel=1e-15)
+    for k in ("xy", "axes", "v"):  # where and how they arrive is the same stream's
+        assert np.array_equal(late[k], on_time[k])
+
+
+@pytest.mark.parametrize("pour,message", [
+    ({"fill": "column", "late_count": 1, "late_delay": 1.0},
+     "pour.late_count = 1: only a stream has fibres arriving late (here: pour.fill = 'column'); allowed here: 0"),
+    ({"late_count": 40, "late_delay": 1.0}, "pour.late_count = 40: with pour.late_delay = 1.0 the late fibres must "
+     "be some but not all of the pour's; allowed: 1 to 39 (pour.count - 1), or late_delay = 0 and late_count = 0"),
+    ({"late_count": 0, "late_delay": 1.0}, "pour.late_count = 0: with pour.late_delay = 1.0 the late fibres"),
+    ({"late_count": 2}, "pour.late_delay = 0.0: pour.late_count = 2 fibres arrive late only after a delay; "
+     "allowed: > 0 s, or late_count = 0"),
+    ({"late_count": 2, "late_delay": 4.0}, "40 fibres arrive over 4.58 s (pour.late_delay = 4 s of it), not before "
+     "run.max_time = 4 s; allowed: a longer max_time (or run.allow_partial_fill = true)"),
+    # 40 fibres in the 0.5 s the delay leaves: 40 / 0.5 / (pi 0.105^2) = 2310 per s and m^2
+    ({"late_count": 2, "late_delay": 3.5}, "40 fibres arrive over 4.08 s (pour.late_delay = 3.5 s of it), not before "
+     "run.max_time = 4 s; allowed: arrival_rate > 2.31e+03 or a longer max_time"),
+])
+def test_late_fibres_that_cannot_be_are_refused_naming_the_key(pour, message):
+    import re
+
+    with pytest.raises(SceneError, match=re.escape(message)):
+        check(stream_scene(**pour))
+
+
 def test_a_waiting_fibre_is_where_integration_puts_it():
     """Free flight under gravity: the reference engine's kick-drift-kick integrates a constant force
     exactly, so a fibre integrated from the start and the ballistic path of the feeder agree to

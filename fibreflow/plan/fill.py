@@ -91,13 +91,15 @@ def check_pour(scene: Scene) -> None:
             + (f"count <= {fit} or a taller vessel" if fit >= 1 else
                f"a vessel taller than {above + one:.3g} m (one fibre and its drop do not fit)"))
     if p["fill"] == "stream":
-        rate = p["arrival_rate"] * math.pi * lay["R"] ** 2
+        duration, late = stream_duration(p, lay["R"]), p["late_delay"] if p["late_count"] else 0.0
         # (a run that says it knows, run.allow_partial_fill, may stop before the last arrival)
-        if p["count"] / rate >= scene["run"]["max_time"] and not scene["run"]["allow_partial_fill"]:
+        if duration >= scene["run"]["max_time"] and not scene["run"]["allow_partial_fill"]:
+            least = p["count"] / max(scene["run"]["max_time"] - late, 1e-300) / (math.pi * lay["R"] ** 2)
             raise SceneError(f"pour.arrival_rate = {p['arrival_rate']!r}: {p['count']} fibres arrive over "
-                             f"{p['count'] / rate:.3g} s, not before run.max_time = {scene['run']['max_time']:g} s; "
-                             f"allowed: arrival_rate > {p['count'] / scene['run']['max_time'] / (math.pi * lay['R'] ** 2):.3g} "
-                             "or a longer max_time (or run.allow_partial_fill = true)")
+                             f"{duration:.3g} s" + (f" (pour.late_delay = {late:g} s of it)" if late else "")
+                             + f", not before run.max_time = {scene['run']['max_time']:g} s; allowed: "
+                             + (f"arrival_rate > {least:.3g} or " if late < scene["run"]["max_time"] else "")
+                             + "a longer max_time (or run.allow_partial_fill = true)")
 
 
 def place(scene: Scene, axis_length: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -183,7 +185,15 @@ def stream_plan(scene: Scene) -> dict:
     v[:, :2] = rng.uniform(-1.0, 1.0, (n, 2)) * p["horizontal_speed"]
     v[:, 2] = -p["initial_speed"]
     rate = p["arrival_rate"] * math.pi * R * R  # fibres per second
-    return {"xy": xy, "axes": axes, "v": v, "arrival": np.arange(n) / rate, "duration": n / rate, "rate": rate}
+    arrival = np.arange(n) / rate
+    if p["late_count"]:
+        arrival[n - p["late_count"]:] += p["late_delay"]
+    return {"xy": xy, "axes": axes, "v": v, "arrival": arrival, "duration": stream_duration(p, R), "rate": rate}
+
+
+def stream_duration(p: dict, R: float) -> float:
+    """How long the stream takes to bring every fibre of [pour] into a vessel of radius R, s."""
+    return p["count"] / (p["arrival_rate"] * math.pi * R * R) + (p["late_delay"] if p["late_count"] else 0.0)
 
 
 def column_plan(scene: Scene) -> dict:
