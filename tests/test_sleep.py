@@ -148,6 +148,45 @@ def test_a_killed_sleeping_pour_resumes_to_the_same_end(tmp_path):
     assert (out / "final.dump").read_text() == (tmp_path / "whole" / "final.dump").read_text()
 
 
+def late_drop(engine: str, sleep: bool, **run) -> dict:
+    """The hard case of run.sleep: 99 flexible fibres of lambda 10 poured and at rest (asleep, with
+    sleep) long before a 100th arrives 3 s late and strikes the bed; dumps every 10 ms."""
+    return {"name": "late", "scene": "pour", "engine": engine, "seed": 1,
+            "fibre": {"model": "flexible", "aspect_ratio": 10.0, "n_elem": 3},
+            "vessel": {"diameter": 0.21, "height": 3.0},
+            "pour": {"count": 100, "arrival_rate": 4000.0, "late_count": 1, "late_delay": 3.0},
+            "run": {"max_time": 10.0, "sleep": sleep, "dump_interval": 0.01,
+                    "omega_limit_fill": 4 * math.pi, "omega_limit_settle": 4 * math.pi, **run}}
+
+
+def check_late_drop(tmp_path, engine: str, **run) -> None:
+    """A fibre dropped onto the bed long after it fell asleep wakes its island (every fibre woken
+    is reached from the strike through woken fibres within 1.5 d; none far off), and the sleeping
+    bed answers the strike as the awake one does: as many fibres move faster than twice the sleep
+    speed after it within 25% (the reference engine, seed 1: 43 against 48; LAMMPS 71 against 72),
+    and the beds at rest agree to 0.01 in the whole bed's packing and 0.02 in S (seeds of this bed
+    scatter by about 0.02 in both)."""
+    from fibreflow.analysis.wakes import late_strike
+
+    scene = resolve(late_drop(engine, True, **run))
+    awake = run_scene(resolve(late_drop(engine, False)), tmp_path / "awake")
+    sleep = run_scene(scene, tmp_path / "sleep")
+    fast, d = 2 * scene["run"]["sleep_speed"], scene["fibre"]["diameter"]
+    hit, twin = (late_strike(tmp_path / r, 1, d, speeds=(fast,)) for r in ("sleep", "awake"))
+    assert awake["status"] == sleep["status"] == "settled"
+    assert hit["asleep_before"] >= 0.95 * hit["bed_fibres"], hit  # the strike finds the bed asleep
+    assert hit["woken"] >= 10 and hit["unreached"] == 0, hit
+    assert twin["asleep_before"] == 0 and twin["woken"] == 0, twin  # nothing sleeps in the awake twin
+    assert hit["moved"][fast] == pytest.approx(twin["moved"][fast], rel=0.25), (hit, twin)
+    assert sleep["asleep_at_end"] >= 0.95 * 100 and sleep["wakes"] >= hit["woken"]
+    assert sleep["vf_bed"] == pytest.approx(awake["vf_bed"], abs=0.01)
+    assert sleep["s2"] == pytest.approx(awake["s2"], abs=0.02)
+
+
+def test_a_fibre_dropped_on_a_bed_long_asleep_wakes_its_island_and_leaves_the_awake_bed(tmp_path):
+    check_late_drop(tmp_path, "reference")
+
+
 @pytest.mark.parametrize("raw,message", [
     ({"name": "x", "scene": "bend", "engine": "reference", "run": {"sleep": True}},
      "run.sleep = true: fibres sleep only in a pour (here: a bend test); allowed here: false"),

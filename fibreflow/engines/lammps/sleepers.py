@@ -49,7 +49,8 @@ class Sleepers:
         self.live += int(in_sim.sum()) * self.ns * steps
 
     def summary(self) -> dict:
-        return {"sleep_share": round(self.slept / self.live, 4) if self.live else 0.0, "wakes": self.wakes}
+        return {"sleep_share": round(self.slept / self.live, 4) if self.live else 0.0, "wakes": self.wakes,
+                "asleep_at_end": int(self.asleep.sum())}
 
     def _gather(self, lmp, name: str) -> np.ndarray:
         return np.array(lmp.gather_atoms(name, 1, 3), float).reshape(self.nf * self.ns, 3)

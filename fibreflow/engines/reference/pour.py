@@ -259,7 +259,8 @@ def drive(state: State, model, plan: dict, out: Path, v_release: np.ndarray, res
     res = mon.result(status, reason, state.step)
     res.update(imp.summary())
     if plan.get("sleep"):
-        res.update(sleep_share=round(state.slept / state.live, 4) if state.live else 0.0, wakes=int(state.wakes))
+        res.update(sleep_share=round(state.slept / state.live, 4) if state.live else 0.0, wakes=int(state.wakes),
+                   asleep_at_end=int((state.active.reshape(-1, ne) == 2).all(axis=1).sum()))
     res["wall_parts_s"] = parts.rounded()
     res.update(stepper.summary())
     res.update(max_joint_bend_deg=math.degrees(ex["worst_bend"]), max_joint_twist_deg=math.degrees(ex["worst_twist"]))
