@@ -163,3 +163,13 @@ def test_a_sleeping_lammps_pour_on_two_ranks_settles_as_on_one(tmp_path):
     # the bounds of the rigid resume test above for S; the whole bed to 0.03, a tenth of it
     assert two["s2"] == pytest.approx(one["s2"], abs=0.1)
     assert two["vf_bed"] == pytest.approx(one["vf_bed"], abs=0.03)
+
+
+@pytest.mark.slow
+def test_a_fibre_dropped_on_a_lammps_bed_long_asleep_wakes_its_island_and_leaves_the_awake_bed(tmp_path):
+    """The reference engine's hard case (tests/test_sleep.py) on the sphere chain, at the default
+    wake push: the strike wakes its island, the sleeping bed answers it as the awake one does, and
+    the beds at rest agree."""
+    from .test_sleep import check_late_drop
+
+    check_late_drop(tmp_path, "lammps")

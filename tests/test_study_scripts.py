@@ -258,3 +258,37 @@ def test_sleep_report_pairs_each_sleeping_case_with_its_awake_twin_and_times_the
     assert rigid[1] == "rigid awake" and rigid[6] == "0.030 ± 0.000" and rigid[9] == "no"
     sleeping = [r for r in p.stdout.splitlines() if r.startswith("| sleep | 5 |")][0]
     assert sleeping.rstrip(" |").endswith("0.50")
+
+
+def test_sleep_late_drop_sets_each_sleeping_cases_strike_beside_its_awake_twins(tmp_path):
+    """Known summaries of runs/sweeps/sleep_late_drop_lammps.toml and its kept strike.csv (no dumps):
+    the awake runs move 80 fibres past 0.01 m/s, those at the default push 40 and at 0.3 of a weight
+    80, seed by seed, so the ratios are 0.50 and 1.00; a woken fibre not linked to the strike is
+    counted; the beds at rest follow, paired as sleep_report.py pairs them."""
+    import csv
+
+    def summary(r):
+        sleeps = "sleep" in r.case
+        return {"resolved_scene": r.scene.to_dict(), "vf_sensor": 0.40 + 0.01 * r.seed, "vf_bed": 0.34, "s2": -0.4,
+                "steps": 1000, "timestep": 5e-5, "wall_time_s": 20.0, "wall_parts_s": {"steps": 10.0},
+                "atom_steps_per_s": 1e6, "fibre_steps_per_s": 3e5, "peak_memory_mb": 100.0,
+                **({"sleep_share": 0.5, "wakes": 40} if sleeps else {})}
+
+    runs = _done(ROOT / "runs" / "sweeps" / "sleep_late_drop_lammps.toml", tmp_path, summary)
+    moved = {"awake": 80, "sleep": 40, "sleep push 0.3": 80}
+    with (tmp_path / "sleep_late_drop_lammps" / "strike.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["case", "seed", "bed_fibres", "asleep_before", "woken", "unreached", "moved_0.005", "moved_0.01",
+                    "moved_0.05", "shifted_0.01", "shifted_0.1"])
+        for r in runs:
+            sleeps = "sleep" in r.case
+            w.writerow([r.case, r.seed, 199, 199 if sleeps else 0, moved[r.case] if sleeps else 0,
+                        int(r.case == "sleep" and r.seed == 2), 100, moved[r.case], 10, 50, 10])
+    p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "sleep_late_drop.py"),
+                        str(tmp_path / "sleep_late_drop_lammps")], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert p.returncode == 0, p.stderr
+    rows = [r for r in p.stdout.splitlines() if r.startswith("| sleep | 3 |")]
+    assert _row(rows[0], "sleep")[5] == "1"  # the one woken fibre not linked to the strike
+    ratio, ratio_03 = _row(rows[1], "sleep"), _row(p.stdout.split("over its awake twin")[1], "sleep push 0.3")
+    assert ratio[3] == "0.50 ± 0.00" and ratio_03[3] == "1.00 ± 0.00" and ratio[2] == "1.00 ± 0.00"
+    assert "| sleep | awake | 3 |" in p.stdout and "| sleep push 0.3 | awake | 3 |" in p.stdout

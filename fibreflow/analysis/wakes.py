@@ -40,13 +40,16 @@ def _frame(buf, fr: dumps.Frame):
     return mol, col["released"] > 0, speed, pts, owner
 
 
-def late_strike(rundir: Path, late_count: int, d: float, speeds=(0.005, 0.01, 0.05), reach: float = 1.5) -> dict:
+def late_strike(rundir: Path, late_count: int, d: float, speeds=(0.005, 0.01, 0.05), shifts=(0.01, 0.1),
+                reach: float = 1.5) -> dict:
     """The strike of the last ``late_count`` fibres on the bed, from ``rundir``'s dump.lammpstrj
     (frames every run.dump_interval; a fine interval sees every fibre that moves). Returns the
     fibres of the bed (those not late), how many slept in the last frame before the first late
     fibre was in, how many of those were woken after it, how many woken fibres no chain of woken
     fibres within ``reach`` d links to the strike (``unreached``; 0 for an island), and for each of
-    ``speeds`` (m/s) how many fibres of the bed moved faster after it (``moved``)."""
+    ``speeds`` (m/s) how many fibres of the bed moved faster after it (``moved``) and for each of
+    ``shifts`` (in d) how many ended further than that from where they were before it (their
+    farthest point: ``shifted``)."""
     path = Path(rundir) / "dump.lammpstrj"
     buf = path.read_bytes()
     frames = dumps.index(path)
@@ -65,6 +68,7 @@ def late_strike(rundir: Path, late_count: int, d: float, speeds=(0.005, 0.01, 0.
         if not inside[late].any():
             before = inside & (fast == 0.0)  # asleep as the strike finds the bed
             awake0 = inside & ~before
+            x0 = pts
             continue
         if before is None:
             raise ValueError(f"{path}: a late fibre is in from the first frame; no frame shows the bed before it")
@@ -79,6 +83,8 @@ def late_strike(rundir: Path, late_count: int, d: float, speeds=(0.005, 0.01, 0.
         links.append(pairs[pairs[:, 0] != pairs[:, 1]])
     if woken is None:
         raise ValueError(f"{path}: no frame after the late fibres came in")
+    shift = np.zeros(nf)
+    np.maximum.at(shift, owner, np.linalg.norm(pts - x0, axis=1))  # the last frame against the one before
     # the island: components of the graph of woken, striking and already-awake fibres near each other
     node = woken | awake0
     node[late] = True
@@ -90,4 +96,5 @@ def late_strike(rundir: Path, late_count: int, d: float, speeds=(0.005, 0.01, 0.
     unreached = woken & ~np.isin(comp, struck)
     return {"bed_fibres": len(bed), "asleep_before": int(before[bed].sum()), "woken": int(woken[bed].sum()),
             "unreached": int(unreached.sum()),
-            "moved": {float(s): int((fastest[bed] > s).sum()) for s in speeds}}
+            "moved": {float(s): int((fastest[bed] > s).sum()) for s in speeds},
+            "shifted": {float(s): int((shift[bed] > s * d).sum()) for s in shifts}}
