@@ -133,9 +133,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "sleep_wake_force": _f(50.0, 0.0, 1e6, "run.sleep: a contact force on a sleeping fibre above this many of "
                                "its own weights wakes it (a rested bed's contacts carry up to tens of weights: "
                                "docs/reference.md, \"Sleeping fibres\"); the reference engine's", lo_open=True),
-        "sleep_wake_push": _f(1.0, 0.0, 1e6, "run.sleep on LAMMPS: a sleeping sphere whose force departs from the one "
+        "sleep_wake_push": _f(0.3, 0.0, 1e6, "run.sleep on LAMMPS: a sleeping sphere whose force departs from the one "
                               "it carried when it fell asleep by more than this many of the fibre's weights wakes "
-                              "its fibre (docs/model.md, \"Sleeping fibres\")", lo_open=True),
+                              "its fibre (0.3: a fibre dropped on a bed long asleep moves as many fibres as awake, "
+                              "1 about half as many; docs/model.md, \"Sleeping fibres\")", lo_open=True),
     },
     "vessel": {
         "diameter": _f(0.41, 1e-4, 100.0, "inner diameter of the cylindrical vessel, m"),
