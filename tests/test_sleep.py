@@ -161,10 +161,11 @@ def late_drop(engine: str, sleep: bool, **run) -> dict:
 
 def check_late_drop(tmp_path, engine: str, **run) -> None:
     """A fibre dropped onto the bed long after it fell asleep wakes an island of it (every fibre
-    woken is reached from the strike through woken fibres within 1.5 d; none far off), the sleeping
-    bed answers the strike with at least half as many fibres moving faster than twice the sleep
-    speed as the awake one (a sleeper pressed below the wake rule holds still where, awake, it
-    would give a little: seed 1, reference engine 43 against 48, LAMMPS 46 against 72;
+    woken is reached from the strike through woken fibres within 1.5 d; none far off) at least half
+    as large as the set of fibres the strike moves faster than twice the sleep speed awake, the
+    sleeping bed moves at least 0.3 as many of them (a sleeper pressed below the wake rule holds
+    still where, awake, it would give a little: seed 1, reference engine 81 woken and 43 moving
+    against 48; the 200-fibre study's seeds 0.52-0.84 moving, 0.9-1.5 woken,
     runs/results/sleep_late_drop.md), and the beds at rest agree to 0.01 in the whole bed's
     packing and 0.02 in S (seeds of this bed scatter by about 0.02 in both)."""
     from fibreflow.analysis.wakes import late_strike
@@ -178,7 +179,8 @@ def check_late_drop(tmp_path, engine: str, **run) -> None:
     assert hit["asleep_before"] >= 0.95 * hit["bed_fibres"], hit  # the strike finds the bed asleep
     assert hit["woken"] >= 10 and hit["unreached"] == 0, hit
     assert twin["asleep_before"] == 0 and twin["woken"] == 0, twin  # nothing sleeps in the awake twin
-    assert 0.5 * twin["moved"][fast] <= hit["moved"][fast] <= 1.5 * twin["moved"][fast], (hit, twin)
+    assert hit["woken"] >= 0.5 * twin["moved"][fast], (hit, twin)
+    assert 0.3 * twin["moved"][fast] <= hit["moved"][fast] <= 1.5 * twin["moved"][fast], (hit, twin)
     assert sleep["asleep_at_end"] >= 0.95 * 100 and sleep["wakes"] >= hit["woken"]
     assert sleep["vf_bed"] == pytest.approx(awake["vf_bed"], abs=0.01)
     assert sleep["s2"] == pytest.approx(awake["s2"], abs=0.02)
