@@ -59,14 +59,14 @@ def mean_sd(xs: list[float]) -> str:
     return f"{statistics.mean(xs):.3f} ± {statistics.stdev(xs):.3f}" if len(xs) > 1 else f"{xs[0]:.3f}"
 
 
-def ci95(xs: list[float]) -> str:
-    """Mean ± the half-width of its 95% confidence interval (t distribution)."""
+def ci95(xs: list[float], digits: int = 3) -> str:
+    """Mean ± the half-width of its 95% confidence interval (t distribution), to ``digits`` places."""
     from scipy import stats
 
     if len(xs) < 2:
-        return f"{xs[0]:.3f}" if xs else "-"
+        return f"{xs[0]:.{digits}f}" if xs else "-"
     half = stats.t.ppf(0.975, len(xs) - 1) * statistics.stdev(xs) / len(xs) ** 0.5
-    return f"{statistics.mean(xs):.3f} ± {half:.3f}"
+    return f"{statistics.mean(xs):.{digits}f} ± {half:.{digits}f}"
 
 
 def two_cores(flag: str) -> list[int]:

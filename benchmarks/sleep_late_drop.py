@@ -3,8 +3,9 @@ scene awake, seed by seed (runs/sweeps/sleep_late_drop*.toml). For every run, fr
 (fibreflow.analysis.wakes.late_strike): how many of the bed's fibres slept as the late fibre came
 in, how many it woke, how many woken fibres no chain of woken fibres links to the strike, how
 many fibres moved faster than 0.005, 0.01 and 0.05 m/s after it (run.sleep_speed's default, twice
-it, ten times it) and how many ended more than 0.01 d and 0.1 d from where they were; then each sleeping case's counts over its awake twin's, and the beds at rest
-(benchmarks/sleep_report.py's pairing and rule). The per-run counts are kept in strike.csv beside
+it, ten times it) and how many ended more than 0.01 d and 0.1 d from where they were; then each
+sleeping case's counts over its awake twin's, and the beds at rest (benchmarks/sleep_report.py's
+pairing and rule). The per-run counts are kept in strike.csv beside
 the runs, so a kept sweep directory (without its dumps) gives the same report.
 
     python benchmarks/sleep_late_drop.py runs/out/sleep_late_drop --report runs/results/sleep_late_drop.md
@@ -13,18 +14,17 @@ from __future__ import annotations
 
 import argparse
 import csv
-import statistics
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from _study import emit  # noqa: E402
+from _study import ci95, emit  # noqa: E402
 import sleep_report  # noqa: E402
 from fibreflow import rundir as rd  # noqa: E402
 from fibreflow.analysis.wakes import late_strike  # noqa: E402
 from fibreflow.studies.pool import SWEEP_FILE, run_dir  # noqa: E402
-from fibreflow.studies.sweep import ci95_half, load_sweep  # noqa: E402
+from fibreflow.studies.sweep import load_sweep  # noqa: E402
 
 SPEEDS = (0.005, 0.01, 0.05)
 SHIFTS = (0.01, 0.1)  # in d
@@ -65,13 +65,6 @@ def strikes(sweep_dir: Path) -> list[dict]:
     return rows
 
 
-def _mean(xs: list[float], dg: int = 0) -> str:
-    if not xs:
-        return "-"
-    h = ci95_half(xs) if len(xs) > 1 else float("nan")
-    return f"{statistics.mean(xs):.{dg}f}" + (f" ± {h:.{dg}f}" if h == h else "")
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("sweep_dir", type=Path)
@@ -88,10 +81,10 @@ def main(argv=None) -> int:
              "the strike | " + " | ".join(m for _, m in MEASURES) + " |", "|---|---|---|---|---|---|" + "---|" * len(MEASURES)]
     for c in cases:
         rs = [r for r in rows if r["case"] == c]
-        lines.append(f"| {c} | {len(rs)} | {_mean([r['bed_fibres'] for r in rs])} | "
-                     f"{_mean([r['asleep_before'] for r in rs])} | {_mean([r['woken'] for r in rs])} | "
+        lines.append(f"| {c} | {len(rs)} | {ci95([r['bed_fibres'] for r in rs], 0)} | "
+                     f"{ci95([r['asleep_before'] for r in rs], 0)} | {ci95([r['woken'] for r in rs], 0)} | "
                      f"{sum(r['unreached'] for r in rs)} | "
-                     + " | ".join(_mean([r[k] for r in rs]) for k, _ in MEASURES) + " |")
+                     + " | ".join(ci95([r[k] for r in rs], 0) for k, _ in MEASURES) + " |")
     awake = next((c for c in cases if "sleep" not in c), None)
     if awake:
         lines += ["", f"Each sleeping case's fibres moved after the strike over its awake twin's ({awake!r}), "
@@ -104,7 +97,7 @@ def main(argv=None) -> int:
             seeds = [s for (cc, s) in by if cc == c and (awake, s) in by]
             cells = []
             for k, _ in MEASURES:
-                cells.append(_mean([by[(c, s)][k] / by[(awake, s)][k] for s in seeds if by[(awake, s)][k]], 2))
+                cells.append(ci95([by[(c, s)][k] / by[(awake, s)][k] for s in seeds if by[(awake, s)][k]], 2))
             lines.append(f"| {c} | {len(seeds)} | " + " | ".join(cells) + " |")
     lines += ["", "## The beds at rest", ""]
     lines += sleep_report.report_lines(a.sweep_dir)

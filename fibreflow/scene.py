@@ -424,7 +424,6 @@ def check_consistency(s: Scene) -> None:
         if p["late_delay"] <= 0:
             raise SceneError(f"pour.late_delay = {p['late_delay']!r}: pour.late_count = {p['late_count']} fibres "
                              "arrive late only after a delay; allowed: > 0 s, or late_count = 0")
-    p = s["pour"]
     if s.kind == "pour" and p["fill"] == "layers" and tilt_deg(p) > 30.0:
         raise SceneError(f"pour.tilt_deg = {p['tilt_deg']!r}: a layer of fibres tilted more than 30 degrees does not "
                          "fit its hexagonal grid; allowed with fill = 'layers': [0, 30]")

@@ -91,7 +91,7 @@ def check_pour(scene: Scene) -> None:
             + (f"count <= {fit} or a taller vessel" if fit >= 1 else
                f"a vessel taller than {above + one:.3g} m (one fibre and its drop do not fit)"))
     if p["fill"] == "stream":
-        duration, late = stream_duration(p, lay["R"]), p["late_delay"] if p["late_count"] else 0.0
+        duration, late = stream_duration(p, lay["R"]), p["late_delay"]
         # (a run that says it knows, run.allow_partial_fill, may stop before the last arrival)
         if duration >= scene["run"]["max_time"] and not scene["run"]["allow_partial_fill"]:
             least = p["count"] / max(scene["run"]["max_time"] - late, 1e-300) / (math.pi * lay["R"] ** 2)
@@ -186,14 +186,14 @@ def stream_plan(scene: Scene) -> dict:
     v[:, 2] = -p["initial_speed"]
     rate = p["arrival_rate"] * math.pi * R * R  # fibres per second
     arrival = np.arange(n) / rate
-    if p["late_count"]:
-        arrival[n - p["late_count"]:] += p["late_delay"]
+    arrival[n - p["late_count"]:] += p["late_delay"]  # none late: an empty slice
     return {"xy": xy, "axes": axes, "v": v, "arrival": arrival, "duration": stream_duration(p, R), "rate": rate}
 
 
 def stream_duration(p: dict, R: float) -> float:
-    """How long the stream takes to bring every fibre of [pour] into a vessel of radius R, s."""
-    return p["count"] / (p["arrival_rate"] * math.pi * R * R) + (p["late_delay"] if p["late_count"] else 0.0)
+    """How long the stream takes to bring every fibre of [pour] into a vessel of radius R, s (a
+    late_delay is refused without late_count, and the other way round: scene.check_consistency)."""
+    return p["count"] / (p["arrival_rate"] * math.pi * R * R) + p["late_delay"]
 
 
 def column_plan(scene: Scene) -> dict:
