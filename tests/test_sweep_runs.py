@@ -30,16 +30,27 @@ def test_every_shipped_sweep_file_expands(path):
     assert len(set(names)) == len(names)
 
 
-def _first_checkpoint(out: Path) -> Path:
+def _first_checkpoint(out: Path, proc=None, pool_log: Path | None = None) -> Path:
     """The sweep's first run directory, once its first checkpoint is written. The run may start
-    late: once, in CI's second pass, it began 2 min after the sweep."""
+    late: once, in CI's second pass, it began 2 min after the sweep (a cold numba cache compiles for
+    about 40 s on an idle core). A pool that ends first, or a wait that runs out, fails with what the
+    pool and the run printed."""
     import time
 
     first = out / "sw" / "base_s1"
     deadline = time.time() + 300
     while time.time() < deadline and not (first / "checkpoint.json").exists():
+        if proc is not None and proc.poll() is not None:
+            break
         time.sleep(0.05)
-    assert (first / "checkpoint.json").exists(), "the first run wrote no checkpoint"
+    if not (first / "checkpoint.json").exists():
+        said = [f"pool exit: {None if proc is None else proc.poll()}"]
+        if pool_log is not None and pool_log.exists():
+            said.append("pool printed:\n" + pool_log.read_text()[-3000:])
+        said.append(f"{first}: {sorted(p.name for p in first.iterdir()) if first.is_dir() else 'absent'}")
+        if (first / "run.out").exists():
+            said.append("run.out:\n" + (first / "run.out").read_text()[-3000:])
+        raise AssertionError("the first run wrote no checkpoint\n" + "\n".join(said))
     return first
 
 
@@ -302,7 +313,7 @@ def test_a_sweep_started_in_the_background_still_stops_its_runs_at_a_checkpoint(
     proc = subprocess.Popen([sys.executable, "-m", "fibreflow.cli", "sweep", str(p), "--out", str(out)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
-    first = _first_checkpoint(out)
+    first = _first_checkpoint(out, proc)
     proc.send_signal(signal.SIGTERM)
     assert proc.wait(timeout=90) == 130
     # the run itself said it was interrupted: it handled its SIGINT (a run killed after the minute
@@ -334,7 +345,7 @@ def test_a_killed_sweep_stops_its_runs_at_a_checkpoint_and_resumes(tmp_path):
     out = tmp_path / "out"
     proc = subprocess.Popen(cli + ["sweep", str(p), "--out", str(out)], stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
-    first = _first_checkpoint(out)
+    first = _first_checkpoint(out, proc)
     proc.send_signal(signal.SIGTERM)
     err = proc.communicate(timeout=90)[1]
     # the interrupt's code and a line saying how to resume, not a traceback
@@ -364,9 +375,10 @@ def test_a_sweep_killed_outright_takes_its_runs_with_it_and_goes_on(tmp_path):
                              '"settle.hold_time" = 50.0\n')
     cli = [sys.executable, "-m", "fibreflow.cli"]
     out = tmp_path / "out"
-    proc = subprocess.Popen(cli + ["sweep", str(p), "--out", str(out)], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
-    first = _first_checkpoint(out)
+    log = tmp_path / "pool.log"
+    with open(log, "w") as fh:
+        proc = subprocess.Popen(cli + ["sweep", str(p), "--out", str(out)], stdout=fh, stderr=subprocess.STDOUT)
+    first = _first_checkpoint(out, proc, log)
     proc.kill()
     proc.wait()
     deadline = time.time() + 20
