@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from fibreflow.engines.reference.model import P_WAKE, P_WAKEV, params, ref_model
+from fibreflow.engines.reference.model import P_G, P_WAKE, P_WAKEV, params, ref_model
 from fibreflow.plan.sleep import wake_thresholds
 from fibreflow.engines.reference.state import State, fibre_elements
 from fibreflow.run import run_scene
@@ -67,10 +67,12 @@ def test_a_sleeper_is_held_exactly_until_something_strikes_it_awake():
     assert 0 < woken.slept < 3 * 10000 and woken.live == 6 * 10000  # 3 elements asleep until the strike
 
 
-def _loaded_sleeper(weights: float, wake_force: float | None = None):
+def _loaded_sleeper(weights: float, wake_force: float | None = None, carried: bool = True):
     """A rigid fibre asleep on the floor with a second lying still across its middle at the very
     overlap that carries it, gravity raised so that the contact presses the sleeper with ``weights``
-    of its own weights; the wake force is the scene key's (its default unless given), no strike rule."""
+    of its own weights; the wake force is the scene key's (its default unless given), no strike rule.
+    ``carried``: the load was on it when it fell asleep (one step awake under it first); else the
+    load is new to the sleeper."""
     run = {} if wake_force is None else {"sleep_wake_force": wake_force}
     sc = resolve({"name": "s", "scene": "pour", "engine": "reference", "fibre": {"model": "rigid", "aspect_ratio": 10.0},
                   "vessel": {"diameter": 0.3, "height": 1.0}, "pour": {"count": 2}, "run": {"sleep": True, **run}})
@@ -81,21 +83,30 @@ def _loaded_sleeper(weights: float, wake_force: float | None = None):
     st = _on_the_floor(sc, [[-L / 2, 0.0, m.r], [0.0, -L / 2, m.r + m.d - delta]],
                        [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], gravity=g)
     st.prm[P_WAKEV] = 1e30
+    if carried:
+        st.run(1)
     st.sleep_fibres([1])
     return st
 
 
-def test_a_sleeper_under_the_static_load_of_a_rested_bed_stays_asleep():
+def test_a_sleeper_wakes_on_a_change_of_its_load_not_on_the_load_it_fell_asleep_under():
     """A rested bed's contacts carry many weights (the bench's bed: a median of one, 1% above 16, the
-    largest 28; docs/reference.md): at the default wake force a sleeper under 30 of its weights,
-    pressed still, sleeps on; a wake force below the load wakes it at the first step."""
-    calm = _loaded_sleeper(30.0)
+    largest 28; docs/reference.md). A sleeper that fell asleep under 30 of its weights sleeps on
+    under them at a wake force of one weight; the same load new to it wakes it at the first step,
+    and so does its old load grown by 2 weights (an upper fibre's weight raised)."""
+    calm = _loaded_sleeper(30.0, wake_force=1.0)
     calm.run(2000)
     assert calm.wakes == 0 and np.all(calm.active[:calm.n // 2] == 2)
     assert abs(calm.v[calm.n // 2:, 2]).max() < 1e-3, "the upper fibre was not lying still on the sleeper"
-    pushed = _loaded_sleeper(30.0, wake_force=20.0)
-    pushed.run(2000)
-    assert pushed.wakes == 1 and np.all(pushed.active == 1)
+    new = _loaded_sleeper(30.0, wake_force=20.0, carried=False)
+    new.run(1)
+    assert new.wakes == 1 and np.all(new.active == 1)
+    grown = _loaded_sleeper(30.0, wake_force=1.0)
+    grown.run(500)
+    assert grown.wakes == 0
+    grown.prm[P_G] *= 32.0 / 30.0
+    grown.run(2000)
+    assert grown.wakes == 1 and np.all(grown.active == 1)
 
 
 def test_a_fibre_falling_on_a_sleeping_bed_wakes_the_fibres_it_moves_and_no_others():

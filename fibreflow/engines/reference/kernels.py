@@ -11,9 +11,11 @@ energy (J), 5 neighbour builds, 6 contacts.
 Sleep: ``active`` is 0 for an element not in the simulation, 1 awake, 2 asleep (its fibre at rest:
 kept where it is, not integrated, its floor and wall contacts and joints not evaluated, its
 contacts with other sleepers skipped with their tangential history kept). A contact with an awake
-element is evaluated as ever; a force of more than P_WAKE on the sleeper, or contact points moving
+element is evaluated as ever; a force on the sleeper that departs by more than P_WAKE from the one
+that contact carried when both were last awake (a new contact: from none), or contact points moving
 apart or together faster than P_WAKEV, flags it in ``wake``, and ``advance`` returns at the end of
-that step for the driver to wake its fibre."""
+that step for the driver to wake its fibre. A pair's history row holds its tangential spring
+(columns 0-2) and that reference force on its first element (3-5): NH columns."""
 from __future__ import annotations
 
 import math
@@ -28,6 +30,7 @@ from .model import (P_CB, P_CJ, P_CTOR, P_CV, P_CW, P_DT, P_FLOOR, P_G, P_GN, P_
                     P_WLIM)
 
 N_STATS = 7
+NH = 6  # columns of a pair's history: tangential spring, then the force of its last awake step
 
 
 def _twins(loop):
@@ -273,7 +276,8 @@ def _pair_loop_py(x, u, v, w, active, pairs, npairs, phist, prm, Fb, Tb, eb, ob,
     for k in prange(npairs):
         i, j = pairs[k, 0], pairs[k, 1]
         if not (active[i] and active[j]):
-            phist[k, 0] = phist[k, 1] = phist[k, 2] = 0.0
+            for a in range(NH):
+                phist[k, a] = 0.0
             eb[k], ob[k] = 0.0, -1.0
             continue
         if active[i] == 2 and active[j] == 2:  # both asleep: nothing moves, the history waits
@@ -284,7 +288,8 @@ def _pair_loop_py(x, u, v, w, active, pairs, npairs, phist, prm, Fb, Tb, eb, ob,
         xi_, xj_ = _row(x, i), _row(x, j)
         dc = _sub(xi_, xj_)
         if _dot(dc, dc) >= reach * reach:  # enclosing spheres apart
-            phist[k, 0] = phist[k, 1] = phist[k, 2] = 0.0
+            for a in range(NH):
+                phist[k, a] = 0.0
             eb[k], ob[k] = 0.0, -1.0
             continue
         ui, uj = _row(u, i), _row(u, j)
@@ -296,7 +301,8 @@ def _pair_loop_py(x, u, v, w, active, pairs, npairs, phist, prm, Fb, Tb, eb, ob,
         dv = _sub(c1, c2)
         dist = math.sqrt(_dot(dv, dv))
         if dist >= d:
-            phist[k, 0] = phist[k, 1] = phist[k, 2] = 0.0
+            for a in range(NH):
+                phist[k, a] = 0.0
             eb[k], ob[k] = 0.0, -1.0
             continue
         si, sj = 2 * k, 2 * k + 1
@@ -327,10 +333,12 @@ def _pair_loop_py(x, u, v, w, active, pairs, npairs, phist, prm, Fb, Tb, eb, ob,
             _addto(Tb, si, _cross(ri, f))
             _addto(Tb, sj, _cross(rj, _mul(f, -1.0)))
         eb[k], ob[k] = e, delta / d
-        # one asleep: pushed hard (the force on i, either contact's), or struck, it wakes
-        if active[i] != active[j] and (Fb[si, 0] ** 2 + Fb[si, 1] ** 2 + Fb[si, 2] ** 2 > prm[P_WAKE] ** 2
-                                       or _dot(vr, vr) > prm[P_WAKEV] ** 2):
-            wake[i if active[i] == 2 else j] = 1
+        if active[i] == 1 and active[j] == 1:  # both awake: the force a sleeper's push is measured from
+            phist[k, 3], phist[k, 4], phist[k, 5] = Fb[si, 0], Fb[si, 1], Fb[si, 2]
+        else:  # one asleep: its load changed (the force on i, either contact's), or struck, it wakes
+            df = (Fb[si, 0] - phist[k, 3], Fb[si, 1] - phist[k, 4], Fb[si, 2] - phist[k, 5])
+            if _dot(df, df) > prm[P_WAKE] ** 2 or _dot(vr, vr) > prm[P_WAKEV] ** 2:
+                wake[i if active[i] == 2 else j] = 1
 
 
 def _wall_loop_py(x, u, v, w, act, whist, prm, F, T, ew, ow):
@@ -750,10 +758,11 @@ def build_pairs(x, u, active, fibre, prm, cap, par=False):
 
 @njit(cache=True)
 def carry_history(old_pairs, old_n, old_hist, new_pairs, new_n, n_el):
-    """Tangential history of the new list's pairs, taken over from the old list where a pair was
+    """History (every column) of the new list's pairs, taken over from the old list where a pair was
     there. Lists from build_pairs are ordered by their first element: each new pair then looks
     among the few old pairs of the same first element; any other list is matched by sorting."""
-    hist = np.zeros((max(new_n, 1), 3))
+    nc = old_hist.shape[1]
+    hist = np.zeros((max(new_n, 1), nc))
     if old_n == 0:
         return hist
     by_first = True
@@ -771,7 +780,8 @@ def carry_history(old_pairs, old_n, old_hist, new_pairs, new_n, n_el):
             i, j = new_pairs[q, 0], new_pairs[q, 1]
             for o in range(first[i], first[i + 1]):
                 if old_pairs[o, 1] == j:
-                    hist[q, 0], hist[q, 1], hist[q, 2] = old_hist[o, 0], old_hist[o, 1], old_hist[o, 2]
+                    for a in range(nc):
+                        hist[q, a] = old_hist[o, a]
                     break
         return hist
     keys = old_pairs[:old_n, 0] * n_el + old_pairs[:old_n, 1]
@@ -782,7 +792,8 @@ def carry_history(old_pairs, old_n, old_hist, new_pairs, new_n, n_el):
         pos = np.searchsorted(sk, key)
         if pos < old_n and sk[pos] == key:
             o = order[pos]
-            hist[q, 0], hist[q, 1], hist[q, 2] = old_hist[o, 0], old_hist[o, 1], old_hist[o, 2]
+            for a in range(nc):
+                hist[q, a] = old_hist[o, a]
     return hist
 
 

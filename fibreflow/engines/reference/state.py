@@ -50,7 +50,7 @@ class State:
                 setattr(self, name, np.zeros((n, 3)))
         if self.pairs is None:
             self.pairs = np.zeros((16, 2), np.int64)
-            self.phist = np.zeros((16, 3))
+            self.phist = np.zeros((16, kn.NH))
         if self.whist is None:
             self.whist = np.zeros((n, 4, 3))
         if self.stats is None:
@@ -59,6 +59,8 @@ class State:
             self.impact = np.zeros((0, 0))
         if self.quiet is None:
             self.quiet = np.zeros(n)
+        if self.phist.shape[1] < kn.NH:  # a checkpoint from before the wake's reference force: none yet
+            self.phist = np.concatenate([self.phist, np.zeros((len(self.phist), kn.NH - self.phist.shape[1]))], axis=1)
         self.prm = np.asarray(self.prm, float)
         if len(self.prm) < N_PARAMS:  # a checkpoint from before a parameter existed: it is off (0)
             self.prm = np.concatenate([self.prm, np.zeros(N_PARAMS - len(self.prm))])
