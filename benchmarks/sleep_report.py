@@ -38,7 +38,8 @@ def steps_ratio(sweep_dir: Path, a: str, b: str) -> tuple[float, float, float]:
 
 
 def report_lines(sweep_dir: Path) -> list[str]:
-    """The report's body: the pairs with the rule's verdict, then each twin's means and times."""
+    """The report's body: the pairs with the rule's verdict, then each twin's means and times (the
+    steps time of a sleeping case over the seeds it shares with its awake twin)."""
     rows = points(sweep_dir, units={})
     by = {r["point"]: r for r in rows}
     twins = sleep_against_awake(rows)
@@ -48,9 +49,14 @@ def report_lines(sweep_dir: Path) -> list[str]:
              "the sleeping run's steps time over the awake run's.", "",
              "| case | seeds | steps | vf sensor | vf bed | S | sd: vf sensor, vf bed, S | time to rest (s) | "
              "steps time (s) | steps time / awake, by seed |", "|---|---|---|---|---|---|---|---|---|---|"]
+    shown = set()  # an awake case twin to several sleeping ones is listed once, over all its seeds
     for v in twins:
-        ta, tb, ratio = steps_ratio(sweep_dir, v["awake"], v["point"])
+        _, tb, ratio = steps_ratio(sweep_dir, v["awake"], v["point"])
+        ta = steps_ratio(sweep_dir, v["awake"], v["awake"])[0]
         for name, t, rat in ((v["awake"], ta, ""), (v["point"], tb, f"{ratio:.2f}")):
+            if name in shown:
+                continue
+            shown.add(name)
             r = by[name]
             sd = ", ".join(f"{r[k + '_sd']:.3f}" for k in ("vf_sensor", "vf_bed", "s2")) if name == v["awake"] else ""
             lines.append(f"| {name} | {len(r['seeds'])} | {r['steps']:.0f} | {r['vf_sensor']:.3f} ± {r['vf_sensor_ci95']:.3f} | "
