@@ -122,17 +122,20 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "profile": Key("bool", False, doc="pour on LAMMPS: LAMMPS prints its timing breakdown after every chunk "
                        "and summary.json sums it (lammps_sections_s); the physics is the same"),
         "sleep": Key("bool", False, doc="pour: a fibre at rest sleeps (not integrated) until awake fibres wake it: "
-                     "on the reference engine a push past run.sleep_wake_force or a strike faster than twice "
-                     "run.sleep_speed (its contacts with other sleepers skipped, docs/reference.md); on LAMMPS, "
+                     "on the reference engine a contact's change of push past run.sleep_wake_force or a strike "
+                     "faster than twice run.sleep_speed (its contacts with other sleepers skipped, "
+                     "docs/reference.md); on LAMMPS, "
                      "with a stream or a column, a change of push past run.sleep_wake_push "
                      "(docs/model.md, \"Sleeping fibres\")"),
         "sleep_speed": _f(0.005, 0.0, 10.0, "run.sleep: a fibre is quiet while its fastest point moves slower than "
                           "this, m/s", lo_open=True),
         "sleep_hold_time": _f(0.05, 0.0, 100.0, "run.sleep: a fibre sleeps once it, and every awake fibre it "
                               "touches, has been quiet this long (at the checks), s"),
-        "sleep_wake_force": _f(50.0, 0.0, 1e6, "run.sleep: a contact force on a sleeping fibre above this many of "
-                               "its own weights wakes it (a rested bed's contacts carry up to tens of weights: "
-                               "docs/reference.md, \"Sleeping fibres\"); the reference engine's", lo_open=True),
+        "sleep_wake_force": _f(0.3, 0.0, 1e6, "run.sleep on the reference engine: a contact on a sleeping fibre "
+                               "whose force departs by more than this many of the fibre's weights from the one it "
+                               "carried when both its fibres were last awake (a new contact: from none) wakes it "
+                               "(0.3: a fibre dropped on a bed long asleep moves as many fibres as awake, 3 or more "
+                               "about 0.6 as many; docs/reference.md, \"Sleeping fibres\")", lo_open=True),
         "sleep_wake_push": _f(0.3, 0.0, 1e6, "run.sleep on LAMMPS: a sleeping sphere whose force departs from the one "
                               "it carried when it fell asleep by more than this many of the fibre's weights wakes "
                               "its fibre (0.3: a fibre dropped on a bed long asleep moves as many fibres as awake, "

@@ -9,9 +9,9 @@ from ..mechanics import G_ACCEL
 
 
 def wake_thresholds(run: dict, fibre_mass: float) -> tuple[float, float]:
-    """The reference engine's (force, speed) past which a sleeper wakes: a contact force of
-    run.sleep_wake_force of the fibre's weights, and contact points struck at twice run.sleep_speed,
-    a quiet fibre's fastest."""
+    """The reference engine's (force, speed) past which a sleeper wakes: a contact's force departing
+    by run.sleep_wake_force of the fibre's weights from the one it carried when both its fibres were
+    last awake, and contact points struck at twice run.sleep_speed, a quiet fibre's fastest."""
     return run["sleep_wake_force"] * fibre_mass * G_ACCEL, 2.0 * run["sleep_speed"]
 
 

@@ -16,8 +16,9 @@ from ...scene import Scene
 (P_DT, P_R, P_H, P_M, P_IAX, P_ITR, P_K, P_KT, P_GN, P_GW, P_MU, P_MUW, P_VR, P_FLOOR, P_G,
  P_KJ, P_CJ, P_KB, P_CB, P_KTOR, P_CTOR, P_WLIM, P_CV, P_CW, P_SKIN, P_WDRIVE, P_WAKE, P_WAKEV, P_WFIBRE) = range(29)
 N_PARAMS = 29
-# P_WAKE, P_WAKEV: the contact force (N) and the contact points' relative speed (m/s) from an awake
-# element above which a sleeping one wakes; 0, 0: no fibre sleeps. P_WFIBRE 1: the angular-velocity
+# P_WAKE, P_WAKEV: the change of a contact's force (N, from its last step with both fibres awake) and
+# the contact points' relative speed (m/s) from an awake element above which a sleeping one wakes;
+# 0, 0: no fibre sleeps. P_WFIBRE 1: the angular-velocity
 # limit acts on each fibre's rigid rotation (run.omega_limit_on = "fibre"), 0: on each element
 
 
