@@ -371,9 +371,19 @@ def resolve(raw: dict, source: str | None = None) -> Scene:
                                  f"{'the top level' if not section else '[' + section + ']'}: "
                                  + ", ".join(keys) + hint)
         data[section] = out
+    for key, engine in UNUSED_WAKE_KEY.items():
+        if data[""].get("engine") == engine and data["run"][key] in FORMER_DEFAULTS[key]:
+            data["run"][key] = SCHEMA["run"][key].default
     scene = Scene(data, source)
     check_consistency(scene)
     return scene
+
+
+# Each engine's wake rule has its own key; a resolved scene records the other's too. One written
+# when that key had another default records that value, which never acted: it reads as the default
+# of now, so a kept run's scene still loads and is still the same scene.
+UNUSED_WAKE_KEY = {"sleep_wake_force": "lammps", "sleep_wake_push": "reference"}
+FORMER_DEFAULTS = {"sleep_wake_force": (50.0,), "sleep_wake_push": (1.0,)}
 
 
 def check_consistency(s: Scene) -> None:

@@ -215,6 +215,24 @@ def test_sleep_is_refused_where_fibres_cannot_sleep(raw, message):
         resolve(raw)
 
 
+def test_each_engine_refuses_the_other_engines_wake_key_but_reads_its_former_default_as_today_s():
+    """A wake key of the other engine, set, is refused naming the engine's own; a kept scene that
+    records the other engine's key at its former default (run.sleep_wake_force 50 and
+    run.sleep_wake_push 1, which never acted there) loads as the same scene as one written now."""
+    lam = {"name": "x", "scene": "pour", "engine": "lammps", "run": {"sleep": True}}
+    with pytest.raises(SceneError, match=r"run.sleep_wake_force = 3.0: the lammps engine wakes a sleeping fibre "
+                                         r"on run.sleep_wake_push .*allowed with engine = 'lammps': 0.3"):
+        resolve({**lam, "run": {"sleep": True, "sleep_wake_force": 3.0}})
+    kept = resolve({**lam, "run": {"sleep": True, "sleep_wake_force": 50.0}})
+    assert kept.to_dict() == resolve(lam).to_dict()
+    ref = {"name": "x", "scene": "pour", "engine": "reference", "run": {"sleep": True}}
+    with pytest.raises(SceneError, match=r"run.sleep_wake_push = 2.0: the reference engine"):
+        resolve({**ref, "run": {"sleep": True, "sleep_wake_push": 2.0}})
+    assert resolve({**ref, "run": {"sleep": True, "sleep_wake_push": 1.0}}).to_dict() == resolve(ref).to_dict()
+    # on its own engine a former default is a value like any other
+    assert resolve({**ref, "run": {"sleep": True, "sleep_wake_force": 50.0}})["run"]["sleep_wake_force"] == 50.0
+
+
 def test_lammps_refuses_sleep_in_a_column_that_is_all_in_from_the_start():
     """A column whose fibres are all in the simulation from the start has no entries at which the
     worker makes its bodies anew: the LAMMPS engine's check refuses sleep there, before any run."""
