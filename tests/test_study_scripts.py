@@ -237,9 +237,10 @@ def test_fill_candidate_reports_its_cost_and_the_lammps_pairs(tmp_path):
 
 
 def test_sleep_report_pairs_each_sleeping_case_with_its_awake_twin_and_times_the_steps(tmp_path):
-    """Known summaries of runs/sweeps/sleep_bench.toml: the sleeping flexible runs' sensor cell 0.004
-    above the awake ones' seed by seed (the awake sd over seeds 1-5, 0.01 apart: 0.0158), so within;
-    the rigid ones 0.03 above, so not; the steps' time half the awake one's on every seed."""
+    """Known summaries of runs/sweeps/sleep_bench.toml: the sleeping flexible runs' sensor cell (at
+    each wake force) 0.004 above the awake ones' seed by seed (the awake sd over seeds 1-5, 0.01
+    apart: 0.0158), so within; the rigid ones 0.03 above, so not; the steps' time half the awake
+    one's on every seed; the awake twin listed once."""
     def summary(r):
         sleeps = "sleep" in r.case
         up = (0.03 if "rigid" in r.case else 0.004) if sleeps else 0.0
@@ -252,12 +253,14 @@ def test_sleep_report_pairs_each_sleeping_case_with_its_awake_twin_and_times_the
     p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "sleep_report.py"), str(tmp_path / "sleep_bench")],
                        capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert p.returncode == 0, p.stderr
-    flex, rigid = _row(p.stdout, "sleep"), _row(p.stdout, "rigid sleep")
+    flex, rigid = _row(p.stdout, "sleep wake 0.3"), _row(p.stdout, "rigid sleep wake 0.3")
     assert flex[1] == "awake" and flex[2] == "5" and flex[3] == "30.0%" and flex[5] == "- (0.67)"
     assert flex[6] == "0.004 ± 0.000" and flex[9] == "yes"
     assert rigid[1] == "rigid awake" and rigid[6] == "0.030 ± 0.000" and rigid[9] == "no"
-    sleeping = [r for r in p.stdout.splitlines() if r.startswith("| sleep | 5 |")][0]
+    sleeping = [r for r in p.stdout.splitlines() if r.startswith("| sleep wake 0.3 | 5 |")][0]
     assert sleeping.rstrip(" |").endswith("0.50")
+    # an awake twin of several sleeping cases is listed once in the table of means
+    assert sum(r.startswith("| awake | 5 |") for r in p.stdout.splitlines()) == 1
 
 
 def test_sleep_late_drop_sets_each_sleeping_cases_strike_beside_its_awake_twins(tmp_path):
