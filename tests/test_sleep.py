@@ -109,6 +109,25 @@ def test_a_sleeper_wakes_on_a_change_of_its_load_not_on_the_load_it_fell_asleep_
     assert grown.wakes == 1 and np.all(grown.active == 1)
 
 
+def test_a_checkpoint_from_before_the_contacts_reference_force_resumes_with_none(tmp_path):
+    """A checkpoint written when a pair's history held only its tangential spring (3 columns)
+    loads with the reference forces at zero, as for contacts made since, and steps on."""
+    from fibreflow.engines.reference import kernels as kn
+
+    st = _loaded_sleeper(30.0, wake_force=1.0)
+    st.run(10)
+    st.save(tmp_path / "new.npz")
+    with np.load(tmp_path / "new.npz") as z:
+        old = {k: z[k] for k in z.files}
+    old["phist"] = old["phist"][:, :3]
+    np.savez(tmp_path / "old.npz", **old)
+    back = State.load(tmp_path / "old.npz")
+    assert back.phist.shape == (len(st.phist), kn.NH)
+    assert np.array_equal(back.phist[:, :3], st.phist[:, :3]) and not back.phist[:, 3:].any()
+    back.run(1)  # the 30-weight load is new to the sleeper now: it wakes, as a new contact would
+    assert back.wakes == st.wakes + 1
+
+
 def test_a_fibre_falling_on_a_sleeping_bed_wakes_the_fibres_it_moves_and_no_others():
     """Three rigid fibres asleep on the floor, two of them side by side touching (A, B) and one far
     off (C), and a fourth falling at 1 m/s across A's middle: A wakes as it is struck, B as A is
