@@ -332,6 +332,18 @@ class Scene:
         return dumps_toml(self.to_dict())
 
 
+# Each engine's wake rule has its own key (OWN_WAKE_KEY); a resolved scene records the other's
+# too. One written when that key had another default records that value, which never acted: it
+# reads as the default of now, so a kept run's scene still loads and is still the same scene.
+OWN_WAKE_KEY = {"reference": "sleep_wake_force", "lammps": "sleep_wake_push"}
+FORMER_DEFAULTS = {"sleep_wake_force": (50.0,), "sleep_wake_push": (1.0,)}
+
+
+def _other_wake_key(engine: str) -> str | None:
+    """The wake key of the engine that is not ``engine`` (None for an engine without sleep)."""
+    return next((k for e, k in OWN_WAKE_KEY.items() if e != engine), None) if engine in OWN_WAKE_KEY else None
+
+
 def resolve(raw: dict, source: str | None = None) -> Scene:
     """Validate ``raw`` (the parsed TOML) against the schema and fill in defaults."""
     if not isinstance(raw, dict):
@@ -371,19 +383,12 @@ def resolve(raw: dict, source: str | None = None) -> Scene:
                                  f"{'the top level' if not section else '[' + section + ']'}: "
                                  + ", ".join(keys) + hint)
         data[section] = out
-    for key, engine in UNUSED_WAKE_KEY.items():
-        if data[""].get("engine") == engine and data["run"][key] in FORMER_DEFAULTS[key]:
-            data["run"][key] = SCHEMA["run"][key].default
+    other = _other_wake_key(data[""].get("engine"))
+    if other and data["run"][other] in FORMER_DEFAULTS[other]:
+        data["run"][other] = SCHEMA["run"][other].default
     scene = Scene(data, source)
     check_consistency(scene)
     return scene
-
-
-# Each engine's wake rule has its own key; a resolved scene records the other's too. One written
-# when that key had another default records that value, which never acted: it reads as the default
-# of now, so a kept run's scene still loads and is still the same scene.
-UNUSED_WAKE_KEY = {"sleep_wake_force": "lammps", "sleep_wake_push": "reference"}
-FORMER_DEFAULTS = {"sleep_wake_force": (50.0,), "sleep_wake_push": (1.0,)}
 
 
 def check_consistency(s: Scene) -> None:
@@ -418,13 +423,11 @@ def check_consistency(s: Scene) -> None:
         raise SceneError("run.sleep = true on the LAMMPS engine needs fibres that enter one by one (pour.fill "
                          "'stream' or 'column'; here: 'layers'); or use the reference engine")
     # each engine's wake rule has its own key: the other's is refused when set
-    for key, engine, own in (("sleep_wake_force", "lammps", "sleep_wake_push"),
-                             ("sleep_wake_push", "reference", "sleep_wake_force")):
-        default = SCHEMA["run"][key].default
-        if s["run"]["sleep"] and s.data[""]["engine"] == engine and s["run"][key] != default:
-            raise SceneError(f"run.{key} = {s['run'][key]!r}: the {engine} engine wakes a sleeping fibre on "
-                             f"run.{own} (docs/reference.md and docs/model.md, \"Sleeping fibres\"); allowed "
-                             f"with engine = '{engine}': {default!r}")
+    engine, key = s.data[""]["engine"], _other_wake_key(s.data[""]["engine"])
+    if s["run"]["sleep"] and key and s["run"][key] != SCHEMA["run"][key].default:
+        raise SceneError(f"run.{key} = {s['run'][key]!r}: the {engine} engine wakes a sleeping fibre on "
+                         f"run.{OWN_WAKE_KEY[engine]} (docs/reference.md and docs/model.md, \"Sleeping fibres\"); "
+                         f"allowed with engine = '{engine}': {SCHEMA['run'][key].default!r}")
     p = s["pour"]
     if s.kind == "pour" and (p["late_count"] or p["late_delay"]):
         if p["fill"] != "stream":
