@@ -52,10 +52,10 @@ def report_lines(sweep_dir: Path) -> list[str]:
     shown = set()  # an awake case twin to several sleeping ones is listed once, over all its seeds
     for v in twins:
         _, tb, ratio = steps_ratio(sweep_dir, v["awake"], v["point"])
-        ta = steps_ratio(sweep_dir, v["awake"], v["awake"])[0]
-        for name, t, rat in ((v["awake"], ta, ""), (v["point"], tb, f"{ratio:.2f}")):
-            if name in shown:
-                continue
+        rows_now = [(v["point"], tb, f"{ratio:.2f}")]
+        if v["awake"] not in shown:
+            rows_now.insert(0, (v["awake"], steps_ratio(sweep_dir, v["awake"], v["awake"])[0], ""))
+        for name, t, rat in rows_now:
             shown.add(name)
             r = by[name]
             sd = ", ".join(f"{r[k + '_sd']:.3f}" for k in ("vf_sensor", "vf_bed", "s2")) if name == v["awake"] else ""
