@@ -421,6 +421,36 @@ def test_rod_collisions_conserve_momentum(oblique):
     assert not np.allclose(st.v, v)  # and momentum was exchanged
 
 
+def test_forces_computed_again_at_the_same_state_leave_the_friction_spring_as_it_was():
+    """A refresh (fibres entering, a sleeper woken) computes the forces of the state as it stands:
+    no time passes, so a sliding contact's tangential spring must not grow by its slip again (it did
+    by v_t dt at each refresh before the fix), and every refresh gives the same forces."""
+    sc = _scene(fibre={"model": "rigid", "aspect_ratio": 10.0})
+    m = ref_model(sc)
+    dt = choose_timestep(sc, m)[0]
+    # rod 2 lies across rod 1, overlapping it by 1% of d, and slides along it at 1 mm/s (below the
+    # Coulomb limit, which would cap the spring whatever it had grown by)
+    starts = np.array([[-m.h - m.r, 0.0, 0.0], [0.0, -m.h - m.r, 0.99 * m.d]])
+    axes = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    st = _state(m, sc, dt, starts, axes, np.array([[0.0, 0.0, 0.0], [1e-3, 0.0, 0.0]]))
+    st.run(0)  # the first forces (the list built): no slip yet
+    assert st.npairs == 1 and not st.phist[0, :3].any() and st.stats[6] == 1
+    st.run(5)  # five steps of slip along x, the dashpot slowing it: at most 5 x 1 mm/s x dt
+    spring = st.phist[:st.npairs, :3].copy()
+    assert 0.1 * 5e-3 * dt < abs(spring[0, 0]) < 5e-3 * dt
+    forces = []
+    for _ in range(3):
+        st.stale = 1
+        st.run(0)
+        forces.append(st.F.copy())
+    # the same to round-off (the spring is turned into the tangent plane again); one more slip
+    # would move it by some 20%. (The forces differ from the step's own: its dashpots saw the
+    # velocities of the half step.)
+    np.testing.assert_allclose(st.phist[:st.npairs, :3], spring, rtol=1e-9, atol=1e-9 * np.abs(spring).max())
+    for f in forces[1:]:
+        np.testing.assert_allclose(f, forces[0], rtol=1e-9, atol=1e-9 * np.abs(f).max())
+
+
 def _fibre_omega(st):
     """The fibre's rigid angular velocity about its centre of mass, I_f^-1 L_f (numpy, its own way)."""
     m, i_ax, i_tr = st.prm[kn.P_M], st.prm[kn.P_IAX], st.prm[kn.P_ITR]

@@ -968,7 +968,12 @@ def advance(nsteps, x, u, p, v, L, w, F, T, active, mode, fibre, joints, pairs, 
     if rebuild == 2:
         pairs, npairs, phist = _rebuild(x, u, active, fibre, pairs, npairs, phist, xb, ub, prm, stats, par)
     if rebuild > 0:
+        # the forces of the state as it stands, after a change from outside: no time passes, so no
+        # tangential spring may grow by its slip (it grew at the step that reached this state)
+        dt = prm[P_DT]
+        prm[P_DT] = 0.0
         compute_forces(x, u, p, v, L, w, active, mode, pairs, npairs, phist, whist, joints, prm, F, T, stats, par)
+        prm[P_DT] = dt
     done = 0
     for _ in range(nsteps):
         if par:
