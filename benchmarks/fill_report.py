@@ -22,7 +22,7 @@ import numpy as np
 
 from fibreflow import rundir as rd
 from fibreflow.studies.compare import BASE, identity, matches, paper_rows
-from fibreflow.studies.pool import SWEEP_FILE, run_dir
+from fibreflow.studies.pool import SWEEP_FILE, run_in
 from fibreflow.studies.sweep import ci95_half, load_sweep
 
 COLUMNS = ("case", "engine", "at rest", "S", "within 30 deg", "mean angle (deg)", "vf sensor", "paper", "vf bed",
@@ -91,7 +91,7 @@ def main() -> None:
         for case in sw.cases:
             for engine in sw.engines:
                 runs = [r for r in sw.runs if r.case == case and r.engine == engine]
-                dirs = [run_dir(sd.parent, sw, r) for r in runs]
+                dirs = [run_in(sd, r) for r in runs]
                 sums = [rd.read_summary(d) or {} for d in dirs]
                 settled = sum(s.get("status") == "settled" for s in sums)
                 timed = sum(s.get("status") == "max_time" for s in sums)

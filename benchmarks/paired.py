@@ -16,7 +16,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from _study import emit  # noqa: E402
 from fibreflow import rundir as rd  # noqa: E402
-from fibreflow.studies.pool import SWEEP_FILE, run_dir  # noqa: E402
+from fibreflow.studies.pool import SWEEP_FILE, run_in  # noqa: E402
 from fibreflow.studies.sweep import ci95_half, load_sweep  # noqa: E402
 
 KEYS = (("vf_sensor", 3), ("vf_bed", 3), ("s2", 2), ("share_within_30_deg", 2), ("simulated_time", 1),
@@ -28,7 +28,7 @@ def summaries(sweep_dir: Path, case: str) -> dict[int, dict]:
     runs = [r for r in sw.runs if r.case == case]
     if not runs:
         raise SystemExit(f"{sweep_dir}: no case {case!r}; cases: {', '.join(sw.cases)}")
-    return {r.seed: rd.read_summary(run_dir(sweep_dir.parent, sw, r)) or {} for r in runs}
+    return {r.seed: rd.read_summary(run_in(sweep_dir, r)) or {} for r in runs}
 
 
 def table(sweep_dir: Path, pairs: list[tuple[str, str]]) -> list[str]:

@@ -23,7 +23,7 @@ from _study import ci95, emit  # noqa: E402
 import sleep_report  # noqa: E402
 from fibreflow import rundir as rd  # noqa: E402
 from fibreflow.analysis.wakes import late_strike  # noqa: E402
-from fibreflow.studies.pool import SWEEP_FILE, run_dir  # noqa: E402
+from fibreflow.studies.pool import SWEEP_FILE, run_in  # noqa: E402
 from fibreflow.studies.sweep import load_sweep  # noqa: E402
 
 SPEEDS = (0.005, 0.01, 0.05)
@@ -42,7 +42,7 @@ def strikes(sweep_dir: Path) -> list[dict]:
     sw = load_sweep(sweep_dir / SWEEP_FILE)
     rows = []
     for r in sw.runs:
-        d = run_dir(sweep_dir.parent, sw, r)
+        d = run_in(sweep_dir, r)
         s = rd.read_summary(d) or {}
         if s.get("status") != "settled":
             continue

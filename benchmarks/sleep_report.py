@@ -18,7 +18,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from _study import emit  # noqa: E402
 from fibreflow import rundir as rd  # noqa: E402
 from fibreflow.studies.bench import _sleep_lines, points, sleep_against_awake  # noqa: E402
-from fibreflow.studies.pool import SWEEP_FILE, run_dir  # noqa: E402
+from fibreflow.studies.pool import SWEEP_FILE, run_in  # noqa: E402
 from fibreflow.studies.sweep import load_sweep  # noqa: E402
 
 
@@ -27,7 +27,7 @@ def steps_ratio(sweep_dir: Path, a: str, b: str) -> tuple[float, float, float]:
     sw = load_sweep(sweep_dir / SWEEP_FILE)
     t = {}
     for r in sw.runs:
-        s = rd.read_summary(run_dir(sweep_dir.parent, sw, r)) or {}
+        s = rd.read_summary(run_in(sweep_dir, r)) or {}
         if s.get("status") == "settled":
             t[(r.case, r.seed)] = s["wall_parts_s"]["steps"]
     seeds = [s for s in sw.seeds if (a, s) in t and (b, s) in t]

@@ -41,6 +41,33 @@ def test_collect_counts_every_sitting_of_a_resumed_run_and_none_it_cannot_know(t
     assert c["integrated_fibre_steps_per_s"] == 80.0 and c["integrated_fibre_steps_per_s_n"] == 2
 
 
+def test_a_sweep_directory_named_otherwise_than_its_sweep_is_collected_from_its_own_runs(tmp_path):
+    """A kept copy under another name (runs/results/X holding sweep NAME's runs) beside a
+    directory of the sweep's own name: collect, and the reports built on the same lookup, read the
+    copy's runs (they read the other directory's before)."""
+    import shutil
+
+    from fibreflow import rundir as rd
+    from fibreflow.studies.collect import collect
+    from fibreflow.studies.compare import gather
+    from fibreflow.studies.pool import prepare, run_dir, run_in
+
+    sw = load_sweep(sweep_file(tmp_path, 'seeds = [1, 2]\n'))
+    out = tmp_path / "out"
+    prepare(sw, out)
+    for r in sw.runs:
+        rd.write_json(run_dir(out, sw, r) / rd.SUMMARY, {"status": "settled", "resolved_scene": r.scene.to_dict(),
+                                                          "vf_sensor": 0.5, "fibre_steps": 6000})
+    shutil.copytree(out / "sw", out / "kept")
+    for r in sw.runs:
+        s = rd.read_summary(run_in(out / "kept", r))
+        rd.write_json(run_in(out / "kept", r) / rd.SUMMARY, {**s, "vf_sensor": 0.25})
+    runs, cases, _ = collect(out / "kept")
+    assert [x["vf_sensor"] for x in runs] == [0.25, 0.25] and cases[0]["vf_sensor"] == 0.25
+    assert gather(out / "kept")[0]["values"]["vf_sensor"] == [0.25, 0.25]
+    assert [x["vf_sensor"] for x in collect(out / "sw")[0]] == [0.5, 0.5]
+
+
 def test_collect_gives_each_case_its_dimensionless_groups(tmp_path):
     """Exact values for the base scene (lambda 10, d 0.01 m, E 2.8e7 Pa, 2700 kg/m^3, 3 elements):
     B = rho g A L^3 / (E I) = 16 rho g L^3 / (E d^2), the fibre's own whatever its model (a rigid

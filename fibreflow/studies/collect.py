@@ -14,7 +14,7 @@ import numpy as np
 from .. import rundir as rd
 from .beside import BESIDE_DIR, COMMAND, RESULT
 from .peers import CALIBRATION, PEERS_DIR
-from .pool import SWEEP_FILE, run_dir, state_of
+from .pool import SWEEP_FILE, run_in, state_of
 from .sweep import ci95_half, load_sweep
 
 MEASURES = ("vf_sensor", "vf_larger", "vf_bed", "s2", "share_within_30_deg", "mean_angle_deg", "contacts_per_fibre",
@@ -110,7 +110,7 @@ def collect(sweep_dir: Path) -> tuple[list[dict], list[dict], list[dict]]:
         raise FileNotFoundError(f"{sweep_dir}: no {SWEEP_FILE}; is it a sweep directory?")
     runs = []
     for r in sweep.runs:
-        d = run_dir(sweep_dir.parent, sweep, r)
+        d = run_in(sweep_dir, r)
         s = rd.read_summary(d) if d.exists() else None
         row = {"case": r.case, "engine": r.engine, "seed": r.seed, "dir": d.name, "state": state_of(d),
                "status": (s or {}).get("status"), **{k: str(v) for k, v in r.varied.items()}}

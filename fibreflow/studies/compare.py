@@ -15,7 +15,7 @@ import numpy as np
 
 from .. import rundir as rd
 from .collect import read_histogram
-from .pool import SWEEP_FILE, run_dir
+from .pool import SWEEP_FILE, run_in
 from .sweep import ci95_half, load_sweep
 
 BASE = {"friction": 0.2, "initial_speed": 0.40, "stiffness_scale": 1.0}  # Tables 1 and 3
@@ -72,13 +72,13 @@ def gather(sweep_dir: Path) -> list[dict]:
     out = []
     for case, engine in sw.case_engines:
         runs = [r for r in sw.runs if r.case == case and r.engine == engine]
-        sums = [rd.read_summary(run_dir(sweep_dir.parent, sw, r)) for r in runs]
+        sums = [rd.read_summary(run_in(sweep_dir, r)) for r in runs]
         ok = [s for s in sums if s and s.get("status") == "settled" and "vf_sensor" in s]
         vals = {k: [s[k] for s in ok if isinstance(s.get(k), (int, float))]
                 for k in ("vf_sensor", "vf_larger", "vf_bed", "s2", "share_within_30_deg", "wall_time_s")}
         out.append({"case": case, "engine": engine, "ident": identity(runs[0].scene), "runs": len(runs),
                     "ran": sum(s is not None for s in sums), "settled": len(ok), "seeds": [s["resolved_scene"]["seed"] for s in ok], "values": vals,
-                    "dirs": [run_dir(sweep_dir.parent, sw, r) for r in runs]})
+                    "dirs": [run_in(sweep_dir, r) for r in runs]})
     return out
 
 

@@ -24,7 +24,15 @@ SWEEP_FILE = "sweep.toml"
 
 
 def run_dir(out: Path, sweep: Sweep, run) -> Path:
+    """Where a sweep run under ``out`` makes its run (out/NAME/case_seed)."""
     return Path(out) / sweep.name / run.dirname
+
+
+def run_in(sweep_dir: Path, run) -> Path:
+    """A run's directory in the sweep directory that holds it (its sweep.toml beside): a kept copy
+    may be named otherwise than its sweep, and its runs are its own, not those of a directory of
+    the sweep's name beside it."""
+    return Path(sweep_dir) / run.dirname
 
 
 def state_of(d: Path) -> str:
