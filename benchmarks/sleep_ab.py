@@ -58,8 +58,9 @@ def main(argv=None) -> int:
              f"{datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC, {platform.node()}, {a.np} thread(s); the settings "
              "alternate in one sitting, after an untimed warm-up run. Steps: the wall time of the time stepping "
              "(summary.json wall_parts_s.steps); differences from the awake run of the same seed.", "",
-             "| setting | runs | steps, median s | ratio to awake | element-steps slept | wakes | sensor cell | "
-             "Δ sensor | whole bed | Δ bed | S | ΔS |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| setting | runs | settled | simulated, median s | steps, median s | ratio to awake | element-steps slept | "
+             "wakes | sensor cell | Δ sensor | whole bed | Δ bed | S | ΔS |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     t_awake = statistics.median(s["wall_parts_s"]["steps"] for s in base)
     for k in settings:
         rs = runs[k]
@@ -69,7 +70,9 @@ def main(argv=None) -> int:
         label = "awake (run.sleep = false)" if k is None else f"sleep_speed {k:g} m/s"
         share = "" if k is None else f"{med('sleep_share'):.1%}"
         wakes = "" if k is None else f"{med('wakes'):.0f}"
-        lines.append(f"| {label} | {len(rs)} | {t:.1f} | {t / t_awake:.2f} | {share} | {wakes} | "
+        settled = sum(s.get("status") == "settled" for s in rs)  # a run that never came to rest shows here
+        lines.append(f"| {label} | {len(rs)} | {settled} | {med('simulated_time'):.2f} | {t:.1f} | {t / t_awake:.2f} | "
+                     f"{share} | {wakes} | "
                      f"{med('vf_sensor'):.4f} | {diff('vf_sensor'):+.4f} | {med('vf_bed'):.4f} | {diff('vf_bed'):+.4f} | "
                      f"{med('s2'):.3f} | {diff('s2'):+.3f} |")
     text = "\n".join(lines) + "\n"
@@ -77,7 +80,7 @@ def main(argv=None) -> int:
     if a.report:
         a.report.write_text(text)
         (a.out / "sleep_ab.json").write_text(json.dumps({str(k): [{key: s.get(key) for key in (
-            "steps", "vf_sensor", "vf_bed", "s2", "sleep_share", "wakes", "wall_parts_s")} for s in v]
+            "status", "steps", "simulated_time", "vf_sensor", "vf_bed", "s2", "sleep_share", "wakes", "wall_parts_s")} for s in v]
             for k, v in runs.items()}, indent=1))
     return 0
 
