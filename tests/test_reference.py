@@ -747,15 +747,16 @@ def _pour_raw(name, model="flexible", count=30, **over):
 
 
 # test_reference_pour_settles_and_is_analysed's scene (60 fibres of 3 elements, lambda 10, 0.21 m
-# vessel, the default stream) at seeds 4-11, measured on main at 08d9f5c (2026-12-24): the table the
-# test's bounds come from (tests/conftest.py: seed_band)
-REF_POUR_SEEDS = {"bed_height": [0.0438, 0.0474, 0.0369, 0.0410, 0.0396, 0.0465, 0.0459, 0.0369],
-                  "vf_bed": [0.296, 0.267, 0.327, 0.312, 0.315, 0.274, 0.274, 0.340],
-                  "s2": [-0.441, -0.433, -0.437, -0.452, -0.450, -0.440, -0.457, -0.458]}
+# vessel, the default stream) at seeds 4-11, measured on main at 0d2412b (2026-12-25, the refresh fix
+# in; settled at 2.45-3.08 s simulated): the table the test's bounds come from (tests/conftest.py:
+# seed_band)
+REF_POUR_SEEDS = {"bed_height": [0.0417, 0.0493, 0.0405, 0.0454, 0.0414, 0.0439, 0.0509, 0.0406],
+                  "vf_bed": [0.304, 0.260, 0.311, 0.283, 0.305, 0.285, 0.255, 0.313],
+                  "s2": [-0.465, -0.437, -0.456, -0.448, -0.471, -0.455, -0.471, -0.449]}
 
 
 def test_reference_pour_settles_and_is_analysed(tmp_path):
-    sc = resolve(_pour_raw("refpour", count=60))
+    sc = resolve(_pour_raw("refpour", count=60, run={"max_time": 5.0}))  # seeds 4-11 rest by 3.1 s
     s = run_scene(sc, tmp_path)
     assert s["status"] == "settled", s.get("reason")
     assert s["engine"] == "reference" and s["n_atoms"] == 180 and s["n_bonds"] == 120
