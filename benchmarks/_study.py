@@ -80,9 +80,11 @@ def two_cores(flag: str) -> list[int]:
     return cores
 
 
-def emit(text: str, report: str | None) -> None:
+def emit(text: str, report: str | Path | None) -> None:
+    """Print a report, and write it to ``report`` (its folder made) if given."""
     print(text)
     if report:
+        Path(report).parent.mkdir(parents=True, exist_ok=True)
         Path(report).write_text(text + "\n")
 
 

@@ -17,6 +17,8 @@ import sys
 from datetime import datetime, timezone
 from pathlib import Path
 
+from _study import emit  # run as a file: benchmarks/ is on sys.path
+
 KEYS = (("simulated_time", "to rest (s)", 3), ("bed_height", "bed height (m)", 4), ("vf_bed", "whole bed", 3),
         ("s2", "S", 3))
 
@@ -66,11 +68,7 @@ def main(argv=None) -> int:
         lines.append(f"| mean ± sd of the {len(ok)} settled | | " + " | ".join(
             f"{statistics.mean(s[k] for s in ok):.{p}f} ± {statistics.stdev(s[k] for s in ok):.{p}f}"
             for k, _, p in KEYS) + " |")
-    text = "\n".join(lines) + "\n"
-    print(text)
-    if a.report:
-        a.report.parent.mkdir(parents=True, exist_ok=True)
-        a.report.write_text(text)
+    emit("\n".join(lines), a.report)
     return 0
 
 

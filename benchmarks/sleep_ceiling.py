@@ -21,6 +21,8 @@ import time
 from datetime import datetime, timezone
 from pathlib import Path
 
+from _study import emit  # run as a file: benchmarks/ is on sys.path
+
 import numpy as np
 
 PHASES = ("fill", "end of the fill", "settle")
@@ -175,11 +177,7 @@ def main(argv=None) -> int:
         lines.append(f"- The last sleeping run's last checkpoint ({f:.1%} of the elements asleep) steps in "
                      f"{cost['as saved']:.3f} ms as saved and {cost['all awake']:.3f} ms with every fibre woken: a "
                      f"sleeping element costs {per:.2f} of an awake one's step (median of 3 x 200 steps).")
-    text = "\n".join(lines) + "\n"
-    print(text)
-    if a.report:
-        a.report.parent.mkdir(parents=True, exist_ok=True)
-        a.report.write_text(text)
+    emit("\n".join(lines), a.report)
     return 0
 
 
