@@ -9,7 +9,6 @@ are the test's REF_POUR_SEEDS. Writes a markdown report (--report) and prints it
 from __future__ import annotations
 
 import argparse
-import math
 import platform
 import statistics
 import subprocess
@@ -19,17 +18,18 @@ from pathlib import Path
 
 from _study import emit  # run as a file: benchmarks/ is on sys.path
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the checkout, whose tests hold the scene
+from tests.test_reference import _pour_raw  # noqa: E402
+
 KEYS = (("simulated_time", "to rest (s)", 3), ("bed_height", "bed height (m)", 4), ("vf_bed", "whole bed", 3),
         ("s2", "S", 3))
 
 
 def scene(seed: int, max_time: float) -> dict:
-    """The test's scene (tests/test_reference.py, _pour_raw with count = 60) at this seed."""
-    return {"name": f"refpour_s{seed}", "scene": "pour", "engine": "reference", "seed": seed,
-            "fibre": {"model": "flexible", "aspect_ratio": 10.0, "n_elem": 3},
-            "vessel": {"diameter": 0.21, "height": 1.0}, "pour": {"count": 60},
-            "run": {"max_time": max_time, "omega_limit_fill": 4 * math.pi, "omega_limit_settle": 4 * math.pi,
-                    "checkpoint_interval": 0.05, "dump_interval": 0.1}}
+    """The test's own scene (tests/test_reference.py, _pour_raw with count = 60) at this seed."""
+    raw = _pour_raw(f"refpour_s{seed}", count=60, run={"max_time": max_time})
+    raw["seed"] = seed
+    return raw
 
 
 def seeds_of(text: str) -> list[int]:

@@ -31,8 +31,8 @@ PHASES = ("fill", "end of the fill", "settle")
 def run_logged(scene_path: Path, out: Path, sleep: bool, threads: int, seed: int | None = None) -> tuple[dict, list[dict]]:
     """The pour, with one record per call of State.run: the steps made, their wall time, the fibres
     live and asleep, and (awake) the fibres the fall-asleep rule would put to sleep."""
-    from fibreflow.engines.reference import kernels as kn
     from fibreflow.engines.reference.model import P_DT
+    from fibreflow.engines.reference.pour import rest_view
     from fibreflow.engines.reference.state import State
     from fibreflow.plan import sleep as rule
     from fibreflow.run import run_scene
@@ -57,11 +57,7 @@ def run_logged(scene_path: Path, out: Path, sleep: bool, threads: int, seed: int
         act = self.active.reshape(nf, ne)
         rec["live"], rec["asleep"] = int((act > 0).all(axis=1).sum()), int((act == 2).all(axis=1).sum())
         if not sleep and nsteps > 0:
-            awake = (act == 1).all(axis=1)
-            fast = (np.linalg.norm(self.v, axis=1) + np.linalg.norm(self.omega(), axis=1) * self.prm[2])
-            fast = fast.reshape(nf, ne).max(axis=1)
-            touch = kn.touching(self.x, self.u, self.pairs, self.npairs, self.prm)
-            pairs = self.fibre[self.pairs[:self.npairs][touch]] - 1
+            awake, fast, pairs = rest_view(self, ne)
             h, _ = rule.fall_asleep(awake, fast, pairs, held.get("h", np.zeros(nf)), nsteps * self.prm[P_DT],
                                     speed, hold)
             held["h"] = h

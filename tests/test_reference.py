@@ -748,8 +748,8 @@ def _pour_raw(name, model="flexible", count=30, **over):
 
 # test_reference_pour_settles_and_is_analysed's scene (60 fibres of 3 elements, lambda 10, 0.21 m
 # vessel, the default stream) at seeds 4-11, measured on main at 0d2412b (2026-12-25, the refresh fix
-# in; settled at 2.45-3.08 s simulated): the table the test's bounds come from (tests/conftest.py:
-# seed_band)
+# in; settled at 2.45-3.08 s simulated; `python benchmarks/ref_pour_seeds.py --seeds 4-11`): the table
+# the test's bounds come from (tests/conftest.py: seed_band)
 REF_POUR_SEEDS = {"bed_height": [0.0417, 0.0493, 0.0405, 0.0454, 0.0414, 0.0439, 0.0509, 0.0406],
                   "vf_bed": [0.304, 0.260, 0.311, 0.283, 0.305, 0.285, 0.255, 0.313],
                   "s2": [-0.465, -0.437, -0.456, -0.448, -0.471, -0.455, -0.471, -0.449]}

@@ -89,16 +89,23 @@ def _speeds(state: State) -> tuple[float, float]:
     return ke, vmax
 
 
-def fall_asleep(state: State, n_elem: int, rule: dict, elapsed: float) -> int:
-    """run.sleep at a check, ``elapsed`` s after the last (plan.sleep.fall_asleep, the rule both
-    engines share): an element's fastest point is |v| + |w| h. Returns the fibres put to sleep."""
+def rest_view(state: State, n_elem: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What the fall-asleep rule reads of a state: which fibres are awake, each fibre's fastest
+    point (an element's is |v| + |w| h) and the (k, 2) fibre indices of the pairs in contact."""
     nf = state.n // n_elem
     awake = (state.active.reshape(nf, n_elem) == 1).all(axis=1)
     fast = (np.linalg.norm(state.v, axis=1) + np.linalg.norm(state.omega(), axis=1) * state.prm[2])
     touch = kn.touching(state.x, state.u, state.pairs, state.npairs, state.prm)
-    pairs = state.fibre[state.pairs[:state.npairs][touch]] - 1
-    held, fall = sleep_rule.fall_asleep(awake, fast.reshape(nf, n_elem).max(axis=1), pairs,
-                                        state.quiet.reshape(nf, n_elem)[:, 0], elapsed, rule["speed"], rule["hold_time"])
+    return awake, fast.reshape(nf, n_elem).max(axis=1), state.fibre[state.pairs[:state.npairs][touch]] - 1
+
+
+def fall_asleep(state: State, n_elem: int, rule: dict, elapsed: float) -> int:
+    """run.sleep at a check, ``elapsed`` s after the last (plan.sleep.fall_asleep, the rule both
+    engines share). Returns the fibres put to sleep."""
+    nf = state.n // n_elem
+    awake, fastest, pairs = rest_view(state, n_elem)
+    held, fall = sleep_rule.fall_asleep(awake, fastest, pairs, state.quiet.reshape(nf, n_elem)[:, 0], elapsed,
+                                        rule["speed"], rule["hold_time"])
     state.quiet[:] = np.repeat(held, n_elem)
     state.sleep_fibres(fall + 1)
     return len(fall)
